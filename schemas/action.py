@@ -1,0 +1,73 @@
+"""Action envelopes: goal -> feedback* -> result, with cancel, a timeout and an id.
+
+An action ``<name>`` served by ``<service>`` lives under ``<ns>/<service>/action/<name>/``:
+
+| key | kind | payload |
+|---|---|---|
+| ``goal`` | queryable | `GoalRequest[G]` -> `GoalResponse` (accepted or the reason not) |
+| ``cancel`` | queryable | `CancelRequest` -> `GoalResponse` |
+| ``feedback/<goal_id>`` | publication | `Feedback[F]` |
+| ``result/<goal_id>`` | publication | `Result[R]` |
+| ``status`` | publication | `ActionStatus` on every state change (for observers) |
+
+The client subscribes to feedback and result before it sends the goal, fails the goal at once when
+the server's liveliness token disappears, and cancels and fails it when its timeout expires.
+"""
+
+from __future__ import annotations
+
+from typing import Generic, Literal, TypeVar
+
+from pydantic import BaseModel, Field
+
+from schemas.codec import Message
+from schemas.common import Header
+
+G = TypeVar("G", bound=BaseModel)
+F = TypeVar("F", bound=BaseModel)
+R = TypeVar("R", bound=BaseModel)
+
+GoalState = Literal["accepted", "executing", "succeeded", "failed", "canceled", "timed_out", "rejected"]
+TERMINAL_STATES = ("succeeded", "failed", "canceled", "timed_out", "rejected")
+
+
+class GoalRequest(Message, Generic[G]):
+    header: Header = Header()
+    goal_id: str
+    timeout_s: float = Field(60.0, gt=0.0)
+    goal: G
+
+
+class GoalResponse(Message):
+    goal_id: str
+    accepted: bool
+    reason: str = ""
+
+
+class CancelRequest(Message):
+    goal_id: str
+
+
+class Feedback(Message, Generic[F]):
+    header: Header = Header()
+    goal_id: str
+    feedback: F
+
+
+class Result(Message, Generic[R]):
+    """The end of a goal. ``result`` is present when ``state == "succeeded"`` (and may be when
+    it failed with partial data); ``reason`` says why otherwise."""
+
+    header: Header = Header()
+    goal_id: str
+    state: GoalState
+    reason: str = ""
+    result: R | None = None
+
+
+class ActionStatus(Message):
+    header: Header = Header()
+    action: str
+    goal_id: str
+    state: GoalState
+    reason: str = ""

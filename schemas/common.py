@@ -1,0 +1,112 @@
+"""Types shared by many messages: the header, geometry, wrenches, heartbeats.
+
+Geometry is in SI units, frames named by the header: ``base`` (on the floor midway between the
+drive wheels, x forward, y left, z up), ``odom`` (integrated wheel odometry), ``world`` (sim and
+evaluation only), or a sensor frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+
+from schemas.codec import Message, NDArray
+
+FRAMES = ("base", "odom", "world")
+"""The robot frames every geometric message may name (sensor frames add their own)."""
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError("must be finite")
+    return v
+
+
+Finite = Annotated[float, AfterValidator(_finite)]
+"""A float that is not NaN or infinite."""
+
+Vec3 = tuple[Finite, Finite, Finite]
+"""(x, y, z) in metres unless the field name says otherwise."""
+
+Transform4 = Annotated[np.ndarray, NDArray("float64", (4, 4))]
+"""Homogeneous 4x4 transform, ``T_a_in_b`` maps points in frame a to frame b."""
+
+
+class Struct(BaseModel):
+    """A nested (non-top-level) part of a message."""
+
+    model_config = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
+
+
+class Header(Struct):
+    """Every message's stamp (seconds on the robot clock: sim time in sim, wall time on hardware)
+    and the frame its geometry is expressed in (empty when it has none)."""
+
+    stamp_s: Finite = 0.0
+    frame: str = ""
+
+
+class Pose2D(Struct):
+    """Planar pose: position (m) and heading (rad, counter-clockwise from x) in a named frame."""
+
+    x_m: Finite = 0.0
+    y_m: Finite = 0.0
+    theta_rad: Finite = 0.0
+
+
+class Pose3D(Struct):
+    """Position (m) and orientation as a unit quaternion (w, x, y, z)."""
+
+    position_m: Vec3 = (0.0, 0.0, 0.0)
+    quat_wxyz: tuple[Finite, Finite, Finite, Finite] = (1.0, 0.0, 0.0, 0.0)
+
+
+class Wrench(Struct):
+    """Force (N) and torque (N m) in the sensor's frame."""
+
+    force_n: Vec3 = (0.0, 0.0, 0.0)
+    torque_nm: Vec3 = (0.0, 0.0, 0.0)
+
+
+class Heartbeat(Message):
+    """Published ~2 Hz by every service on ``<ns>/<service>/heartbeat``: a liveliness token survives a
+    hung Python loop, a heartbeat does not."""
+
+    header: Header = Header()
+    service: str
+    pid: int
+    state: Literal["starting", "running", "stopping"] = "running"
+    uptime_s: float = 0.0
+    loop_lag_ms: float = 0.0
+    msgs_in: int = 0
+    msgs_out: int = 0
+    dropped: int = 0
+    decode_errors: int = 0
+    errors: int = 0
+
+
+class ErrorReply(Message):
+    """The answer of a queryable to a request it cannot serve; ``reason`` is for a person."""
+
+    reason: str
+    request_schema: str = ""
+
+
+class Ack(Message):
+    """A plain yes/no answer with a readable reason."""
+
+    ok: bool
+    reason: str = ""
+
+
+class Empty(Message):
+    """A request with no parameters."""
+
+
+__all__ = [
+    "FRAMES", "Finite", "Vec3", "Transform4", "Struct", "Header", "Pose2D", "Pose3D", "Wrench",
+    "Heartbeat", "ErrorReply", "Ack", "Empty", "Field",
+]

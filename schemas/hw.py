@@ -1,0 +1,235 @@
+"""The hardware interface (DESIGN.md section 5): what the sim provides and a real driver would.
+
+Keys are under ``<ns>/hw/`` (see `schemas.keys`). Commands are "in" to the hardware, states
+"out". Every command key has a watchdog on the hardware side where the design asks for one
+(`BaseCmdVel` goes stale after ~0.25 s and the base stops).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from schemas.codec import Message, NDArray
+from schemas.common import Finite, Header, Pose2D, Struct, Transform4, Wrench
+
+ARM_JOINTS = ("base_yaw", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
+"""The Katana 6M-like arm's five joints, in the order of every arm array."""
+
+Float32Vec = Annotated[np.ndarray, NDArray("float32", (None,))]
+Arm5 = Annotated[np.ndarray, NDArray("float64", (5,))]
+
+
+class BaseCmdVel(Message):
+    """Velocity command of the differential-drive base, in ``base``."""
+
+    header: Header = Header(frame="base")
+    linear_mps: Finite = Field(0.0, ge=-2.0, le=2.0, description="forward speed; 2 m/s is EL-E's max")
+    angular_radps: Finite = Field(0.0, ge=-6.0, le=6.0)
+
+
+class Odometry(Message):
+    """Wheel odometry: pose in ``odom`` (drifts, as wheel odometry does), twist in ``base``."""
+
+    header: Header = Header(frame="odom")
+    pose: Pose2D = Pose2D()
+    linear_mps: Finite = 0.0
+    angular_radps: Finite = 0.0
+
+
+class ZenitherCmd(Message):
+    """Target height of the laser on the carriage above the floor (0.02 .. 0.925 m)."""
+
+    header: Header = Header()
+    height_m: Finite = Field(ge=0.0, le=1.0)
+
+
+class ZenitherState(Message):
+    header: Header = Header()
+    height_m: Finite
+    velocity_mps: Finite = 0.0
+    target_m: Finite = 0.0
+    moving: bool = False
+
+
+class TiltCmd(Message):
+    """Laser tilt servo: target angle (rad, positive = laser looks down) and slew speed."""
+
+    header: Header = Header()
+    angle_rad: Finite = Field(ge=-1.7, le=1.7)
+    speed_radps: Finite = Field(1.0, gt=0.0, le=10.0)
+
+
+class TiltState(Message):
+    """Encoder reading of the tilt servo (0.3 deg resolution on EL-E's Dynamixel RX-28)."""
+
+    header: Header = Header()
+    angle_rad: Finite
+    velocity_radps: Finite = 0.0
+    target_rad: Finite = 0.0
+    moving: bool = False
+
+
+class LaserScan(Message):
+    """One line of the Hokuyo UTM-30LX-like range finder (270 deg, 0.25 deg steps).
+
+    ``ranges_m[i]`` is at angle ``angle_min_rad + i * angle_increment_rad`` in the laser's own
+    frame (x forward, counter-clockwise positive); NaN is no return. ``tilt_rad`` and
+    ``carriage_height_m`` are the servo angle and laser height at the line's time, so the line
+    can be placed in ``base`` with the robot description.
+    """
+
+    header: Header = Header(frame="laser")
+    angle_min_rad: Finite
+    angle_increment_rad: Finite = Field(gt=0.0)
+    range_min_m: Finite = 0.1
+    range_max_m: Finite = 30.0
+    ranges_m: Float32Vec
+    intensities: Float32Vec | None = None
+    tilt_rad: Finite = 0.0
+    carriage_height_m: Finite = 0.0
+    scan_time_s: Finite = 0.025
+
+    @model_validator(mode="after")
+    def _same_length(self) -> "LaserScan":
+        if self.intensities is not None and self.intensities.shape != self.ranges_m.shape:
+            raise ValueError("intensities and ranges_m differ in length")
+        return self
+
+
+class ArmCmd(Message):
+    """Joint targets of the 5-DoF arm, in `ARM_JOINTS` order (rad)."""
+
+    header: Header = Header()
+    positions_rad: Arm5
+    max_speed_radps: Finite = Field(1.0, gt=0.0, le=5.0)
+
+
+class ArmState(Message):
+    header: Header = Header()
+    positions_rad: Arm5
+    velocities_radps: Arm5
+    efforts_nm: Arm5
+    target_rad: Arm5
+    at_target: bool = False
+
+
+class GripperCmd(Message):
+    """Opening between the fingers (m, 0 .. 0.12) and the closing effort limit (N)."""
+
+    header: Header = Header()
+    aperture_m: Finite = Field(ge=0.0, le=0.15)
+    effort_n: Finite = Field(10.0, ge=0.0, le=40.0)
+
+
+class GripperState(Message):
+    header: Header = Header()
+    aperture_m: Finite
+    velocity_mps: Finite = 0.0
+    effort_n: Finite = 0.0
+    target_m: Finite = 0.0
+
+
+class FingerWrenches(Message):
+    """The two fingers' 6-axis force/torque sensors (ATI Nano25 on EL-E), each in its finger frame."""
+
+    header: Header = Header()
+    left: Wrench
+    right: Wrench
+
+
+class ForcePlateWrench(Message):
+    """The 6-axis force plate under the arm (AMTI HE6X6: 89 N z, 44 N x/y)."""
+
+    header: Header = Header(frame="forceplate")
+    wrench: Wrench
+
+
+class PalmIR(Message):
+    """IR beam between the fingers: blocked when something is between them."""
+
+    header: Header = Header()
+    blocked: bool
+    range_m: Finite | None = None
+
+
+class CameraIntrinsics(Struct):
+    """Pinhole intrinsics (pixels) in the OpenCV convention: x right, y down, z forward."""
+
+    fx: Finite = Field(gt=0.0)
+    fy: Finite = Field(gt=0.0)
+    cx: Finite
+    cy: Finite
+
+
+IMAGE_CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
+IMAGE_COMPRESSED = ("jpeg", "png")
+
+
+class Image(Message):
+    """A camera frame: raw (`rgb8`, `bgr8`, `mono8`) or compressed (`jpeg`, `png`) bytes, with
+    its intrinsics and the camera's pose in ``base`` at capture time (OpenCV optical frame)."""
+
+    header: Header = Header()
+    camera: str
+    width: int = Field(gt=0, le=8192)
+    height: int = Field(gt=0, le=8192)
+    encoding: Literal["rgb8", "bgr8", "mono8", "jpeg", "png"] = "rgb8"
+    data: bytes
+    intrinsics: CameraIntrinsics
+    T_camera_in_base: Transform4
+
+    @model_validator(mode="after")
+    def _size_matches(self) -> "Image":
+        channels = IMAGE_CHANNELS.get(self.encoding)
+        if channels is not None and len(self.data) != self.width * self.height * channels:
+            raise ValueError(
+                f"{self.encoding} image of {self.width}x{self.height} needs "
+                f"{self.width * self.height * channels} bytes, has {len(self.data)}"
+            )
+        return self
+
+    def to_array(self) -> np.ndarray:
+        """Decoded pixels, HxWxC uint8 (RGB for colour images)."""
+        if self.encoding in IMAGE_CHANNELS:
+            c = IMAGE_CHANNELS[self.encoding]
+            arr = np.frombuffer(self.data, np.uint8).reshape(self.height, self.width, c)
+            return arr[..., ::-1] if self.encoding == "bgr8" else (arr[..., 0] if c == 1 else arr)
+        import cv2
+
+        arr = cv2.imdecode(np.frombuffer(self.data, np.uint8), cv2.IMREAD_UNCHANGED)
+        if arr is None:
+            raise ValueError(f"cannot decode {self.encoding} image")
+        return arr[..., ::-1] if arr.ndim == 3 else arr
+
+
+class PanTiltCmd(Message):
+    """Target of the stereo head's pan/tilt unit (rad; tilt positive = looking down)."""
+
+    header: Header = Header()
+    pan_rad: Finite = Field(ge=-3.2, le=3.2)
+    tilt_rad: Finite = Field(ge=-1.6, le=1.6)
+    speed_radps: Finite = Field(2.0, gt=0.0, le=10.0)
+
+
+class PanTiltState(Message):
+    header: Header = Header()
+    pan_rad: Finite
+    tilt_rad: Finite
+    moving: bool = False
+
+
+class EStop(Message):
+    """Latched stop of every actuator: ``engaged=True`` stops, ``engaged=False`` releases."""
+
+    header: Header = Header()
+    engaged: bool = True
+    reason: str = ""
+
+
+class EStopState(Message):
+    header: Header = Header()
+    engaged: bool
+    reason: str = ""

@@ -1,0 +1,38 @@
+"""The supervisor's own messages: the state of a stack's services, and control requests."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from schemas.codec import Message
+from schemas.common import Header, Struct
+
+ProcessState = Literal["pending", "starting", "running", "backoff", "failed", "exited", "stopping", "stopped"]
+
+
+class ServiceStatus(Struct):
+    name: str
+    state: ProcessState
+    pid: int | None = None
+    uptime_s: float = 0.0
+    restarts: int = 0
+    exit_code: int | None = None
+    last_heartbeat_age_s: float | None = None
+    loop_lag_ms: float | None = None
+    dropped: int = 0
+    decode_errors: int = 0
+    alive: bool = False
+    reason: str = ""
+
+
+class StackStatus(Message):
+    header: Header = Header()
+    stack: str
+    run_dir: str
+    services: list[ServiceStatus]
+
+
+class ServiceRequest(Message):
+    """Name a service (restart), or none for the whole stack (down)."""
+
+    service: str = ""

@@ -1,0 +1,387 @@
+"""The ``elle`` command: start and watch stacks, talk to the bus, run benchmarks.
+
+    elle up [compose/sim.toml]      start a stack under the supervisor (Ctrl-C stops it all)
+    elle status [--json]            the services of the running stack
+    elle down | elle restart NAME
+    elle echo elle/hw/base/odom     print decoded messages
+    elle list                       live services and the keys seen
+    elle click 1.2 0.0 0.75         publish a 3D click (base frame)
+    elle schemas [NAME]             JSON Schema of every message
+    elle bench bus [--json]         benchmarks (bus, sim, perception, interface)
+
+Commands that talk to a running stack connect to ``$ELLE_CONNECT`` (default
+``tcp/127.0.0.1:7447``, the default stack's router) under ``$ELLE_NAMESPACE`` (default ``elle``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import importlib
+import json
+import os
+import sys
+import time
+from typing import Any
+
+SERVICES = ("sim", "interface", "perception", "navigation", "manipulation", "executive")
+
+
+def _bus_options(args: argparse.Namespace):
+    from services.common.bus import BusOptions
+
+    return BusOptions(namespace=args.namespace, connect=args.connect or [os.environ.get("ELLE_CONNECT", "tcp/127.0.0.1:7447")], connect_timeout_s=3.0)
+
+
+async def _with_bus(args: argparse.Namespace, fn) -> int:
+    from services.common.bus import Bus
+
+    try:
+        bus = Bus(_bus_options(args), name="cli")
+        await bus.open()
+    except Exception as exc:
+        print(f"elle: cannot reach the bus at {', '.join(_bus_options(args).connect)}: {exc}\n"
+              f"  is a stack running? start one with `elle up`", file=sys.stderr)
+        return 2
+    try:
+        return await fn(bus)
+    finally:
+        await bus.close()
+
+
+# -- up / status / down / restart ------------------------------------------------------------------
+def cmd_up(args: argparse.Namespace) -> int:
+    from services.common.service import setup_logging
+    from services.supervisor.stack import load_stack
+    from services.supervisor.supervisor import Supervisor
+
+    setup_logging(os.environ.get("ELLE_LOG_LEVEL", "WARNING"))
+    try:
+        stack = load_stack(args.stack, listen=args.listen)
+    except (OSError, ValueError) as exc:
+        print(f"elle up: cannot load stack {args.stack or 'compose/sim.toml'}: {exc}", file=sys.stderr)
+        return 2
+    sup = Supervisor(stack, colour=False if args.no_colour else None)
+    return asyncio.run(sup.run())
+
+
+def _format_age(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}s"
+
+
+def _print_status_table(st: Any) -> None:
+    rows = [("SERVICE", "STATE", "PID", "UPTIME", "RESTARTS", "HEARTBEAT", "LAG", "DROPS", "DECODE-ERR", "NOTE")]
+    for s in st.services:
+        rows.append((
+            s.name, s.state, str(s.pid or "-"), f"{s.uptime_s:.0f}s", str(s.restarts),
+            _format_age(s.last_heartbeat_age_s) + " ago" if s.last_heartbeat_age_s is not None else "-",
+            "-" if s.loop_lag_ms is None else f"{s.loop_lag_ms:.1f}ms", str(s.dropped), str(s.decode_errors), s.reason,
+        ))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    print(f"stack {st.stack}   logs: {st.run_dir}")
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    from schemas.common import Empty
+    from schemas.supervisor import StackStatus
+    from services.common.bus import QueryError
+
+    async def run(bus) -> int:
+        try:
+            st = await bus.query(bus.keys.supervisor("status"), Empty(), StackStatus, timeout=args.timeout)
+        except QueryError as exc:
+            print(f"elle status: no supervisor answered ({exc.reason})", file=sys.stderr)
+            return 1
+        if args.json:
+            print(json.dumps([s.model_dump() for s in st.services], indent=2))
+        else:
+            _print_status_table(st)
+        return 0
+
+    return asyncio.run(_with_bus(args, run))
+
+
+def cmd_down(args: argparse.Namespace) -> int:
+    from schemas.common import Ack, Empty
+    from services.common.bus import QueryError
+
+    async def run(bus) -> int:
+        try:
+            ack = await bus.query(bus.keys.supervisor("down"), Empty(), Ack, timeout=args.timeout)
+        except QueryError as exc:
+            print(f"elle down: {exc.reason}", file=sys.stderr)
+            return 1
+        print(ack.reason)
+        if args.wait:  # until the supervisor's token is gone
+            t_end = time.monotonic() + 30
+            while time.monotonic() < t_end and await bus.alive(bus.keys.live("supervisor"), timeout=0.5):
+                await asyncio.sleep(0.2)
+        return 0
+
+    return asyncio.run(_with_bus(args, run))
+
+
+def cmd_restart(args: argparse.Namespace) -> int:
+    from schemas.common import Ack
+    from schemas.supervisor import ServiceRequest
+    from services.common.bus import QueryError
+
+    async def run(bus) -> int:
+        try:
+            ack = await bus.query(bus.keys.supervisor("restart"), ServiceRequest(service=args.service), Ack, timeout=30)
+        except QueryError as exc:
+            print(f"elle restart: {exc.reason}", file=sys.stderr)
+            return 1
+        print(ack.reason)
+        return 0
+
+    return asyncio.run(_with_bus(args, run))
+
+
+# -- echo / list / click ----------------------------------------------------------------------------
+def _decode_any(key: str, enc: str, data: bytes) -> tuple[str, Any]:
+    """Decode by the schema the encoding names; returns (schema, printable)."""
+    from schemas import registry
+    from schemas.codec import DecodeError, _unpack, decode, to_jsonable
+
+    schema = enc.partition(";")[2]
+    name = schema.rsplit("/", 1)[0]
+    model = registry().get(name)
+    if model is None:
+        for candidate in registry().values():  # generics are registered on first use
+            if candidate.schema_name() == name:
+                model = candidate
+    if model is not None:
+        try:
+            return schema, to_jsonable(decode(model, data, key=key, encoding=enc))
+        except DecodeError as exc:
+            return schema, {"decode_error": exc.reason}
+    try:
+        obj = _unpack(data)
+        return schema or "?", obj if isinstance(obj, (dict, list, int, float, str)) else repr(obj)[:200]
+    except Exception:
+        return schema or "?", f"<{len(data)} bytes, not msgpack>"
+
+
+def cmd_echo(args: argparse.Namespace) -> int:
+    import zenoh
+
+    async def run(bus) -> int:
+        q: asyncio.Queue = asyncio.Queue(maxsize=1000)
+
+        def on_sample(sample: Any) -> None:
+            try:
+                item = (str(sample.key_expr), str(sample.encoding), sample.payload.to_bytes())
+            except Exception:
+                return
+
+            def put() -> None:
+                if not q.full():
+                    q.put_nowait(item)
+
+            bus._hand_over(put)
+
+        sub = bus.session.declare_subscriber(args.key, zenoh.handlers.Callback(on_sample, indirect=False))
+        n = 0
+        try:
+            while args.count is None or n < args.count:
+                try:
+                    key, enc, data = await asyncio.wait_for(q.get(), args.timeout) if args.timeout else await q.get()
+                except asyncio.TimeoutError:
+                    print(f"elle echo: nothing on {args.key} for {args.timeout:.0f} s", file=sys.stderr)
+                    return 1
+                schema, obj = _decode_any(key, enc, data)
+                n += 1
+                if args.json:
+                    print(json.dumps({"key": key, "schema": schema, "msg": obj}, default=str), flush=True)
+                else:
+                    print(f"--- {key} [{schema}]")
+                    print(json.dumps(obj, indent=2, default=str), flush=True)
+        finally:
+            sub.undeclare()
+        return 0
+
+    try:
+        return asyncio.run(_with_bus(args, run))
+    except KeyboardInterrupt:
+        return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    import zenoh
+
+    async def run(bus) -> int:
+        seen: dict[str, tuple[str, int]] = {}
+
+        def on_sample(sample: Any) -> None:
+            try:
+                k, e = str(sample.key_expr), str(sample.encoding)
+            except Exception:
+                return
+
+            def add() -> None:
+                prev = seen.get(k, (e, 0))
+                seen[k] = (e, prev[1] + 1)
+
+            bus._hand_over(add)
+
+        sub = bus.session.declare_subscriber(bus.keys.everything, zenoh.handlers.Callback(on_sample, indirect=False))
+        live = await bus.alive(bus.keys.live("*"), timeout=1.0)
+        await asyncio.sleep(args.seconds)
+        sub.undeclare()
+        print("live services:")
+        for k in live:
+            print(f"  {k.rsplit('/', 1)[-1]}")
+        print(f"keys seen in {args.seconds:.1f} s:")
+        for k in sorted(seen):
+            enc, n = seen[k]
+            print(f"  {k:<48} {n / args.seconds:7.1f} Hz  {enc.partition(';')[2]}")
+        return 0
+
+    return asyncio.run(_with_bus(args, run))
+
+
+def cmd_click(args: argparse.Namespace) -> int:
+    from schemas.click import Click, ClickStatus
+    from schemas.common import Header
+    from services.common.bus import Fifo
+
+    async def run(bus) -> int:
+        click = Click(header=Header(stamp_s=time.time(), frame=args.frame), point_m=(args.x, args.y, args.z), source="cli")
+        status = bus.subscribe(bus.keys.click_status, ClickStatus, Fifo(16))
+        await asyncio.sleep(0.3)  # let the subscription reach the router before we publish
+        bus.publish(bus.keys.click_in, click)
+        print(f"click {click.id}: ({args.x:.3f}, {args.y:.3f}, {args.z:.3f}) m in {args.frame} -> {bus.keys.click_in}")
+        if args.no_wait:
+            return 0
+        try:
+            st = await status.wait_for(lambda s: s.id == click.id, args.timeout)
+        except asyncio.TimeoutError:
+            print(f"no answer from the interface within {args.timeout:.0f} s (is it running?)", file=sys.stderr)
+            return 1
+        print("accepted" if st.accepted else f"rejected: {st.reason}")
+        return 0 if st.accepted else 3
+
+    return asyncio.run(_with_bus(args, run))
+
+
+# -- schemas / bench -----------------------------------------------------------------------------
+def cmd_schemas(args: argparse.Namespace) -> int:
+    from schemas import json_schemas, registry
+
+    models = registry()
+    if args.name:
+        if args.name not in models:
+            print(f"elle schemas: no schema {args.name!r}; known: {', '.join(sorted(models))}", file=sys.stderr)
+            return 2
+        models = {args.name: models[args.name]}
+    out = json_schemas(models.values())
+    if args.list:
+        for sid, sch in sorted(out.items()):
+            print(f"{sid:<28} {sch['x-zenoh-encoding']}")
+        return 0
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace, rest: list[str]) -> int:
+    modname = "services.common.bench_bus" if args.name == "bus" else f"services.{args.name}.bench"
+    try:
+        mod = importlib.import_module(modname)
+    except ModuleNotFoundError as exc:
+        print(f"elle bench: no benchmark {args.name!r} ({exc})", file=sys.stderr)
+        return 2
+    result = mod.run(rest)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        report = getattr(mod, "report", None)
+        print(report(result) if report else json.dumps(result, indent=2))
+    return 0
+
+
+# -- parser ---------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="elle", description="EL-E on Zenoh: start, watch and talk to the robot's services.")
+    p.add_argument("--connect", action="append", help="Zenoh endpoint of the stack's router (default $ELLE_CONNECT or tcp/127.0.0.1:7447)")
+    p.add_argument("--namespace", default=os.environ.get("ELLE_NAMESPACE", "elle"))
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("up", help="start a stack under the supervisor")
+    s.add_argument("stack", nargs="?", help="stack file (default compose/sim.toml)")
+    s.add_argument("--listen", action="append", help="router endpoint(s), overriding the stack file")
+    s.add_argument("--no-colour", action="store_true")
+    s.set_defaults(fn=cmd_up)
+
+    s = sub.add_parser("status", help="services of the running stack")
+    s.add_argument("--json", action="store_true")
+    s.add_argument("--timeout", type=float, default=3.0)
+    s.set_defaults(fn=cmd_status)
+
+    s = sub.add_parser("down", help="stop the running stack")
+    s.add_argument("--timeout", type=float, default=3.0)
+    s.add_argument("--wait", action="store_true", help="return once the supervisor is gone")
+    s.set_defaults(fn=cmd_down)
+
+    s = sub.add_parser("restart", help="restart one service")
+    s.add_argument("service")
+    s.set_defaults(fn=cmd_restart)
+
+    s = sub.add_parser("echo", help="print decoded messages on a key expression")
+    s.add_argument("key")
+    s.add_argument("-n", "--count", type=int)
+    s.add_argument("--timeout", type=float, default=None, help="give up after this many seconds without a message")
+    s.add_argument("--json", action="store_true", help="one JSON object per line")
+    s.set_defaults(fn=cmd_echo)
+
+    s = sub.add_parser("list", help="live services and the keys seen")
+    s.add_argument("--seconds", type=float, default=1.0)
+    s.set_defaults(fn=cmd_list)
+
+    s = sub.add_parser("click", help="publish a 3D click")
+    s.add_argument("x", type=float)
+    s.add_argument("y", type=float)
+    s.add_argument("z", type=float)
+    s.add_argument("--frame", default="base")
+    s.add_argument("--timeout", type=float, default=5.0)
+    s.add_argument("--no-wait", action="store_true", help="do not wait for the interface's answer")
+    s.set_defaults(fn=cmd_click)
+
+    s = sub.add_parser("schemas", help="JSON Schema of every message")
+    s.add_argument("name", nargs="?")
+    s.add_argument("--list", action="store_true", help="names and encodings only")
+    s.set_defaults(fn=cmd_schemas)
+
+    s = sub.add_parser("bench", help="benchmarks: bus, sim, perception, interface")
+    s.add_argument("name")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=cmd_bench, takes_rest=True)
+
+    for name in SERVICES:  # service-specific subcommands: services.<name>.cli.register(sub)
+        try:
+            mod = importlib.import_module(f"services.{name}.cli")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"services.{name}.cli":
+                raise
+            continue
+        mod.register(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    if rest and not getattr(args, "takes_rest", False):
+        parser.error(f"unrecognised arguments: {' '.join(rest)}")
+    try:
+        if getattr(args, "takes_rest", False):
+            return args.fn(args, rest)
+        return args.fn(args)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,579 @@
+"""The Bus: one Zenoh session per process, typed pub/sub, queries and liveliness on asyncio.
+
+Zenoh calls our callbacks on its own threads. A callback here only copies the payload out of the
+sample and hands it to the asyncio loop with ``loop.call_soon_threadsafe``; it never blocks and
+never calls the Zenoh API. Decoding and validation happen on the loop, where a bad payload is
+dropped, counted and logged once per key per interval: the service keeps running.
+
+    async with Bus(BusOptions(connect=["tcp/127.0.0.1:7447"])) as bus:
+        odom = bus.subscribe(bus.keys.base_odom, Odometry, Latest())
+        bus.publish(bus.keys.base_cmd_vel, BaseCmdVel(linear_mps=0.2))
+        print(await odom.get(timeout=1.0))
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import inspect
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Awaitable, Callable, Generic, TypeVar
+
+import zenoh
+from pydantic import BaseModel, Field
+
+from schemas.codec import DecodeError, Message, decode, encode
+from schemas.common import ErrorReply
+from schemas.keys import DEFAULT_NAMESPACE, Keys
+
+log = logging.getLogger("elle.bus")
+M = TypeVar("M", bound=Message)
+Q = TypeVar("Q", bound=Message)
+P = TypeVar("P", bound=Message)
+
+DECODE_LOG_INTERVAL_S = 5.0
+
+
+class BusOptions(BaseModel):
+    """How a process joins the Zenoh network. Defaults: a peer of the supervisor's router on
+    loopback, multicast scouting off, listening on loopback only."""
+
+    namespace: str = DEFAULT_NAMESPACE
+    mode: str = Field("peer", pattern="^(peer|client|router)$")
+    connect: list[str] = ["tcp/127.0.0.1:7447"]
+    listen: list[str] = ["tcp/127.0.0.1:0"]
+    connect_timeout_s: float = 10.0
+
+    def zenoh_config(self) -> zenoh.Config:
+        import json
+
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(self.mode))
+        conf.insert_json5("connect/endpoints", json.dumps(self.connect))
+        conf.insert_json5("listen/endpoints", json.dumps(self.listen))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        if self.mode != "router" and self.connect:
+            conf.insert_json5("connect/timeout_ms", json.dumps(int(self.connect_timeout_s * 1000)))
+            conf.insert_json5("connect/exit_on_failure", "true")
+        return conf
+
+
+class QueryError(RuntimeError):
+    """A query that got no usable answer: the server refused (``reason``), or nobody answered."""
+
+    def __init__(self, key: str, reason: str):
+        self.key = key
+        self.reason = reason
+        super().__init__(f"query {key}: {reason}")
+
+
+class QueryTimeout(QueryError):
+    pass
+
+
+class RequestError(Exception):
+    """Raise in a query handler to refuse a request with a reason a person can read."""
+
+
+@dataclass
+class Latest:
+    """Keep only the newest sample (sensor streams); older unread ones are superseded."""
+
+
+@dataclass
+class Fifo:
+    """Bounded FIFO (commands, clicks): when full, the oldest sample is dropped and counted."""
+
+    maxsize: int = 64
+
+
+QueuePolicy = Latest | Fifo
+
+
+@dataclass
+class BusCounters:
+    msgs_in: int = 0
+    msgs_out: int = 0
+    dropped: int = 0
+    decode_errors: int = 0
+    handler_errors: int = 0
+    decode_errors_by_key: dict[str, int] = field(default_factory=lambda: collections.defaultdict(int))
+
+
+class Subscription(Generic[M]):
+    """A typed subscription. ``await sub.get()`` for the next message; ``sub.latest`` for the last
+    decoded one; ``async for msg in sub``; or a callback given to `Bus.subscribe`."""
+
+    def __init__(self, bus: "Bus", key: str, model: type[M], policy: QueuePolicy):
+        self.bus = bus
+        self.key = key
+        self.model = model
+        self.policy = policy
+        self.latest: M | None = None
+        self.latest_key: str | None = None
+        self.received = 0
+        self.dropped = 0
+        self.decode_errors = 0
+        self._queue: collections.deque[tuple[str, str, bytes]] = collections.deque()
+        self._event = asyncio.Event()
+        self._zsub: Any = None
+        self._closed = False
+        self._sync_cb: Callable[[M], Any] | None = None
+        self._task: asyncio.Task | None = None
+
+    # called on the loop thread
+    def _push(self, key: str, enc: str, data: bytes) -> None:
+        if self._closed:
+            return
+        self.bus.counters.msgs_in += 1
+        if isinstance(self.policy, Latest):
+            self._queue.clear()
+            self._queue.append((key, enc, data))
+        else:
+            self._queue.append((key, enc, data))
+            if len(self._queue) > self.policy.maxsize:
+                self._queue.popleft()
+                self.dropped += 1
+                self.bus.counters.dropped += 1
+        if self._sync_cb is not None:
+            self._drain_sync()
+        else:
+            self._event.set()
+
+    def _decode(self, key: str, enc: str, data: bytes) -> M | None:
+        try:
+            msg = decode(self.model, data, key=key, encoding=enc)
+        except DecodeError as exc:
+            self.decode_errors += 1
+            self.bus._count_decode_error(key, exc)
+            return None
+        self.received += 1
+        self.latest = msg
+        self.latest_key = key
+        return msg
+
+    def _drain_sync(self) -> None:
+        while self._queue:
+            msg = self._decode(*self._queue.popleft())
+            if msg is not None:
+                try:
+                    self._sync_cb(msg)  # type: ignore[misc]
+                except Exception:
+                    self.bus.counters.handler_errors += 1
+                    log.exception("handler for %s failed", self.key)
+
+    def get_nowait(self) -> M | None:
+        """The next queued message, or None if none is queued (decoding as needed)."""
+        while self._queue:
+            msg = self._decode(*self._queue.popleft())
+            if msg is not None:
+                return msg
+        self._event.clear()
+        return None
+
+    async def get(self, timeout: float | None = None) -> M:
+        """Wait for the next message; raises `asyncio.TimeoutError` after ``timeout`` seconds."""
+
+        async def _next() -> M:
+            while True:
+                msg = self.get_nowait()
+                if msg is not None:
+                    return msg
+                await self._event.wait()
+
+        if timeout is None:
+            return await _next()
+        return await asyncio.wait_for(_next(), timeout)
+
+    async def wait_for(self, predicate: Callable[[M], bool], timeout: float) -> M:
+        """Wait until a message satisfies ``predicate``."""
+
+        async def _loop() -> M:
+            while True:
+                msg = await self.get()
+                if predicate(msg):
+                    return msg
+
+        return await asyncio.wait_for(_loop(), timeout)
+
+    def __aiter__(self):
+        return self
+
+    async def __anext__(self) -> M:
+        if self._closed:
+            raise StopAsyncIteration
+        return await self.get()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self._task is not None:
+            self._task.cancel()
+        if self._zsub is not None:
+            try:
+                self._zsub.undeclare()
+            except Exception:  # session may already be closed
+                pass
+        self.bus._subs.discard(self)
+
+
+class Publisher(Generic[M]):
+    """A typed publisher on one key. ``matching`` tells whether anyone subscribes (so sensors can
+    render only on demand)."""
+
+    def __init__(self, bus: "Bus", key: str, model: type[M]):
+        self.bus = bus
+        self.key = key
+        self.model = model
+        self._pub = bus.session.declare_publisher(key, encoding=zenoh.Encoding(model.zenoh_encoding()))
+
+    def put(self, msg: M) -> None:
+        if not isinstance(msg, self.model):
+            raise TypeError(f"{self.key} publishes {self.model.__name__}, not {type(msg).__name__}")
+        self._pub.put(encode(msg))
+        self.bus.counters.msgs_out += 1
+
+    def put_bytes(self, payload: bytes) -> None:
+        """Publish already-encoded bytes (benchmarks, bad-payload tests)."""
+        self._pub.put(payload)
+        self.bus.counters.msgs_out += 1
+
+    @property
+    def matching(self) -> bool:
+        try:
+            return bool(self._pub.matching_status.matching)
+        except Exception:
+            return True
+
+    def close(self) -> None:
+        try:
+            self._pub.undeclare()
+        except Exception:
+            pass
+
+
+class Bus:
+    """One Zenoh session, bridged to the running asyncio loop. Use as ``async with``."""
+
+    def __init__(self, options: BusOptions | None = None, *, name: str = "client"):
+        self.options = options or BusOptions()
+        self.name = name
+        self.keys = Keys(self.options.namespace)
+        self.counters = BusCounters()
+        self.session: Any = None
+        self.loop: asyncio.AbstractEventLoop | None = None
+        self._subs: set[Subscription] = set()
+        self._declared: list[Any] = []
+        self._tasks: set[asyncio.Task] = set()
+        self._decode_log_at: dict[str, float] = {}
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    async def open(self) -> "Bus":
+        self.loop = asyncio.get_running_loop()
+        conf = self.options.zenoh_config()
+        # zenoh.open blocks while it connects; keep the loop responsive meanwhile
+        self.session = await asyncio.to_thread(zenoh.open, conf)
+        return self
+
+    async def close(self) -> None:
+        for sub in list(self._subs):
+            sub.close()
+        for task in list(self._tasks):
+            task.cancel()
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()
+            except Exception:
+                pass
+        self._declared.clear()
+        if self.session is not None:
+            session, self.session = self.session, None
+            await asyncio.to_thread(session.close)
+
+    async def __aenter__(self) -> "Bus":
+        return await self.open()
+
+    async def __aexit__(self, *exc: Any) -> None:
+        await self.close()
+
+    # -- the thread -> loop hand-over ----------------------------------------------------------
+    def _hand_over(self, fn: Callable[..., Any], *args: Any) -> None:
+        loop = self.loop
+        if loop is None or loop.is_closed():
+            return
+        try:
+            loop.call_soon_threadsafe(fn, *args)
+        except RuntimeError:  # loop closed between the check and the call
+            pass
+
+    def _count_decode_error(self, key: str, exc: DecodeError) -> None:
+        self.counters.decode_errors += 1
+        self.counters.decode_errors_by_key[key] += 1
+        now = time.monotonic()
+        if now - self._decode_log_at.get(key, -1e9) >= DECODE_LOG_INTERVAL_S:
+            self._decode_log_at[key] = now
+            n = self.counters.decode_errors_by_key[key]
+            log.warning("dropped bad payload (%d so far on this key): %s", n, exc)
+
+    def _spawn(self, coro: Awaitable[Any]) -> asyncio.Task:
+        task = asyncio.ensure_future(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+        return task
+
+    # -- pub/sub --------------------------------------------------------------------------------
+    def publisher(self, key: str, model: type[M]) -> Publisher[M]:
+        pub = Publisher(self, key, model)
+        self._declared.append(pub._pub)
+        return pub
+
+    def publish(self, key: str, msg: Message) -> None:
+        """One-off put (for a stream, declare a `publisher`)."""
+        self.session.put(key, encode(msg), encoding=zenoh.Encoding(type(msg).zenoh_encoding()))
+        self.counters.msgs_out += 1
+
+    def publish_bytes(self, key: str, payload: bytes, encoding: str | None = None) -> None:
+        """Put raw bytes: for benchmarks and bad-payload tests only."""
+        if encoding is None:
+            self.session.put(key, payload)
+        else:
+            self.session.put(key, payload, encoding=zenoh.Encoding(encoding))
+        self.counters.msgs_out += 1
+
+    def subscribe(
+        self,
+        key: str,
+        model: type[M],
+        policy: QueuePolicy | None = None,
+        callback: Callable[[M], Any] | None = None,
+    ) -> Subscription[M]:
+        """Typed subscription with a declared queue policy (default `Latest`).
+
+        ``callback``: a plain function is called on the loop thread for every message in order;
+        a coroutine function runs in a consumer task, one message at a time (with `Latest`, the
+        newest when it is free). Exceptions in callbacks are logged and counted, never fatal.
+        """
+        sub: Subscription[M] = Subscription(self, key, model, policy or Latest())
+        if callback is not None:
+            if inspect.iscoroutinefunction(callback):
+                sub._task = self._spawn(self._consume(sub, callback))
+            else:
+                sub._sync_cb = callback
+
+        def on_sample(sample: Any) -> None:  # Zenoh thread: copy out and hand over, nothing else
+            try:
+                data = sample.payload.to_bytes()
+                enc = str(sample.encoding)
+                k = str(sample.key_expr)
+            except Exception:
+                return
+            self._hand_over(sub._push, k, enc, data)
+
+        sub._zsub = self.session.declare_subscriber(key, zenoh.handlers.Callback(on_sample, indirect=False))
+        self._subs.add(sub)
+        return sub
+
+    async def _consume(self, sub: Subscription[M], callback: Callable[[M], Awaitable[Any]]) -> None:
+        while not sub._closed:
+            msg = await sub.get()
+            try:
+                await callback(msg)
+            except asyncio.CancelledError:
+                raise
+            except Exception:
+                self.counters.handler_errors += 1
+                log.exception("handler for %s failed", sub.key)
+
+    # -- queries --------------------------------------------------------------------------------
+    async def query(
+        self,
+        key: str,
+        request: Message | None,
+        response_model: type[P],
+        timeout: float = 5.0,
+    ) -> P:
+        """Ask the queryable on ``key``; the first good reply wins. `ErrorReply` -> `QueryError`."""
+        replies = await self._get(key, request, timeout)
+        if not replies:
+            raise QueryTimeout(key, f"no reply within {timeout:.1f} s (is the service running?)")
+        last_error = "no valid reply"
+        for rkey, enc, data, is_err in replies:
+            if is_err or enc.endswith(";" + ErrorReply.schema_id()):
+                try:
+                    err = decode(ErrorReply, data, key=rkey)
+                    last_error = err.reason
+                except DecodeError:
+                    last_error = data.decode("utf-8", "replace")[:200] or "error reply"
+                continue
+            try:
+                return decode(response_model, data, key=rkey, encoding=enc)  # type: ignore[return-value]
+            except DecodeError as exc:
+                self._count_decode_error(rkey, exc)
+                last_error = str(exc)
+        raise QueryError(key, last_error)
+
+    async def _get(self, key: str, request: Message | None, timeout: float) -> list[tuple[str, str, bytes, bool]]:
+        loop = asyncio.get_running_loop()
+        done: asyncio.Future = loop.create_future()
+        replies: list[tuple[str, str, bytes, bool]] = []
+
+        def on_reply(reply: Any) -> None:  # Zenoh thread
+            try:
+                if reply.ok is not None:
+                    s = reply.ok
+                    item = (str(s.key_expr), str(s.encoding), s.payload.to_bytes(), False)
+                else:
+                    e = reply.err
+                    item = (key, str(e.encoding), e.payload.to_bytes(), True)
+            except Exception:
+                return
+            self._hand_over(replies.append, item)
+
+        def on_done() -> None:  # Zenoh thread: all replies in (or timeout)
+            self._hand_over(lambda: done.done() or done.set_result(None))
+
+        kwargs: dict[str, Any] = {"timeout": timeout}
+        if request is not None:
+            kwargs["payload"] = encode(request)
+            kwargs["encoding"] = zenoh.Encoding(type(request).zenoh_encoding())
+        self.counters.msgs_out += 1
+        self.session.get(key, zenoh.handlers.Callback(on_reply, on_done, indirect=False), **kwargs)
+        try:
+            await asyncio.wait_for(asyncio.shield(done), timeout + 1.0)
+        except asyncio.TimeoutError:
+            pass
+        # replies handed over before on_done are already queued ahead of it on the loop
+        self.counters.msgs_in += len(replies)
+        return replies
+
+    def serve(
+        self,
+        key: str,
+        request_model: type[Q],
+        response_model: type[P],
+        handler: Callable[[Q], Awaitable[P] | P],
+    ) -> Any:
+        """Answer queries on ``key``. The handler gets the decoded request and returns the reply;
+        a bad request, a `RequestError` or any exception is answered with an `ErrorReply`."""
+
+        def on_query(query: Any) -> None:  # Zenoh thread
+            try:
+                payload = query.payload
+                data = payload.to_bytes() if payload is not None else b""
+                enc = str(query.encoding) if query.encoding is not None else ""
+            except Exception:
+                data, enc = b"", ""
+            self._hand_over(lambda: self._spawn(self._answer(query, key, data, enc, request_model, handler)))
+
+        qable = self.session.declare_queryable(key, zenoh.handlers.Callback(on_query, indirect=False))
+        self._declared.append(qable)
+        return qable
+
+    async def _answer(self, query: Any, key: str, data: bytes, enc: str, request_model: type[Q], handler: Any) -> None:
+        self.counters.msgs_in += 1
+        try:
+            try:
+                request = decode(request_model, data if data else b"\x80", key=key, encoding=enc or None)
+            except DecodeError as exc:
+                self._count_decode_error(key, exc)
+                self._reply(query, key, ErrorReply(reason=exc.reason, request_schema=request_model.schema_id()))
+                return
+            try:
+                result = handler(request)
+                if inspect.isawaitable(result):
+                    result = await result
+            except RequestError as exc:
+                self._reply(query, key, ErrorReply(reason=str(exc), request_schema=request_model.schema_id()))
+                return
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:
+                self.counters.handler_errors += 1
+                log.exception("query handler for %s failed", key)
+                self._reply(query, key, ErrorReply(reason=f"internal error: {exc!r}"))
+                return
+            self._reply(query, key, result)
+        finally:
+            try:
+                query.drop()
+            except Exception:
+                pass
+
+    def _reply(self, query: Any, key: str, msg: Message) -> None:
+        try:
+            query.reply(query.key_expr, encode(msg), encoding=zenoh.Encoding(type(msg).zenoh_encoding()))
+            self.counters.msgs_out += 1
+        except Exception:
+            log.exception("cannot reply on %s", key)
+
+    # -- liveliness -------------------------------------------------------------------------------
+    def declare_token(self, key: str) -> Any:
+        token = self.session.liveliness().declare_token(key)
+        self._declared.append(token)
+        return token
+
+    def watch_liveliness(self, key_expr: str, on_change: Callable[[str, bool], Any]) -> Any:
+        """Call ``on_change(key, alive)`` on the loop for every token appearing or vanishing
+        (tokens already alive are reported at once)."""
+
+        def on_sample(sample: Any) -> None:  # Zenoh thread
+            try:
+                alive = sample.kind == zenoh.SampleKind.PUT
+                k = str(sample.key_expr)
+            except Exception:
+                return
+            self._hand_over(on_change, k, alive)
+
+        sub = self.session.liveliness().declare_subscriber(
+            key_expr, zenoh.handlers.Callback(on_sample, indirect=False), history=True
+        )
+        self._declared.append(sub)
+        return sub
+
+    async def alive(self, key_expr: str, timeout: float = 1.0) -> list[str]:
+        """Keys of the liveliness tokens alive now under ``key_expr``."""
+        loop = asyncio.get_running_loop()
+        done: asyncio.Future = loop.create_future()
+        keys: list[str] = []
+
+        def on_reply(reply: Any) -> None:
+            try:
+                if reply.ok is not None:
+                    k = str(reply.ok.key_expr)
+                    self._hand_over(keys.append, k)
+            except Exception:
+                pass
+
+        def on_done() -> None:
+            self._hand_over(lambda: done.done() or done.set_result(None))
+
+        self.session.liveliness().get(key_expr, zenoh.handlers.Callback(on_reply, on_done, indirect=False), timeout=timeout)
+        try:
+            await asyncio.wait_for(asyncio.shield(done), timeout + 1.0)
+        except asyncio.TimeoutError:
+            pass
+        return sorted(set(keys))
+
+    async def wait_alive(self, key: str, timeout: float) -> bool:
+        """Wait until the liveliness token ``key`` exists."""
+        event = asyncio.Event()
+
+        def on_change(k: str, alive: bool) -> None:
+            if alive:
+                event.set()
+
+        sub = self.watch_liveliness(key, on_change)
+        try:
+            await asyncio.wait_for(event.wait(), timeout)
+            return True
+        except asyncio.TimeoutError:
+            return False
+        finally:
+            try:
+                sub.undeclare()
+                self._declared.remove(sub)
+            except Exception:
+                pass

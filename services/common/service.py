@@ -1,0 +1,272 @@
+"""The Service base: typed config, explicit lifecycle, liveliness, heartbeat, graceful stop.
+
+A service is a subclass with a ``name``, a pydantic ``Config`` and an ``async setup()`` that
+wires its pure algorithms to keys; long-running loops are started with ``self.spawn()``:
+
+    class Echo(Service):
+        name = "echo"
+        Config = EchoConfig
+
+        async def setup(self) -> None:
+            self.bus.subscribe(self.keys.click, Click, Fifo(), self.on_click)
+
+    if __name__ == "__main__":
+        run_service(Echo)           # python -m services.echo --set rate_hz=5
+
+Lifecycle: ``async with svc:`` opens the bus, declares ``<ns>/live/<name>``, starts the clock
+and the heartbeat, runs ``setup()``; leaving it (SIGTERM/SIGINT, or `stop()`) runs
+``teardown()`` and closes everything within ``stop_timeout_s`` (2 s). A spawned task that
+crashes stops the service with exit code 1, so the supervisor restarts it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import os
+import signal
+import sys
+import time
+from typing import Any, Awaitable, ClassVar
+
+from pydantic import BaseModel, ValidationError
+
+from schemas.common import Header, Heartbeat
+
+from services.common.bus import Bus, BusOptions
+from services.common.clock import Clock
+
+log = logging.getLogger("elle.service")
+
+HEARTBEAT_PERIOD_S = 0.5
+
+
+class EmptyConfig(BaseModel):
+    """A service with nothing to configure."""
+
+
+class Service:
+    name: ClassVar[str] = "service"
+    Config: ClassVar[type[BaseModel]] = EmptyConfig
+    stop_timeout_s: ClassVar[float] = 2.0
+
+    def __init__(self, config: BaseModel | None = None, bus_options: BusOptions | None = None):
+        self.config = config if config is not None else self.Config()
+        self.bus_options = bus_options or BusOptions()
+        self.bus = Bus(self.bus_options, name=self.name)
+        self.keys = self.bus.keys
+        self.log = logging.getLogger(f"elle.{self.name}")
+        self.clock: Clock | None = None
+        self.state = "starting"
+        self.errors = 0
+        self.loop_lag_ms = 0.0
+        self._t0 = time.monotonic()
+        self._stop = asyncio.Event()
+        self._tasks: set[asyncio.Task] = set()
+        self._failure: BaseException | None = None
+
+    # -- to override ----------------------------------------------------------------------------
+    async def setup(self) -> None:
+        """Declare subscriptions, publishers, queryables and actions; spawn loops."""
+
+    async def teardown(self) -> None:
+        """Release hardware, stop motion; called once on the way out."""
+
+    # -- lifecycle --------------------------------------------------------------------------------
+    async def __aenter__(self) -> "Service":
+        self._stop = asyncio.Event()
+        await self.bus.open()
+        self.clock = Clock(self.bus)
+        self._hb_pub = self.bus.publisher(self.keys.heartbeat(self.name), Heartbeat)
+        await self.setup()
+        self.bus.declare_token(self.keys.live(self.name))
+        self.state = "running"
+        self.spawn(self._heartbeat_loop(), name="heartbeat")
+        self.log.info("%s running (pid %d)", self.name, os.getpid())
+        return self
+
+    async def __aexit__(self, *exc: Any) -> None:
+        self.state = "stopping"
+        try:
+            await asyncio.wait_for(self._shutdown(), self.stop_timeout_s)
+        except asyncio.TimeoutError:
+            self.log.warning("shutdown took longer than %.1f s", self.stop_timeout_s)
+
+    async def _shutdown(self) -> None:
+        try:
+            await self.teardown()
+        except Exception:
+            self.log.exception("teardown failed")
+        for task in list(self._tasks):
+            task.cancel()
+        if self._tasks:
+            await asyncio.gather(*self._tasks, return_exceptions=True)
+        try:
+            self._publish_heartbeat()
+        except Exception:
+            pass
+        await self.bus.close()
+
+    def spawn(self, coro: Awaitable[Any], name: str = "") -> asyncio.Task:
+        """Run a coroutine for the service's lifetime; if it crashes, the service stops (exit 1)."""
+        task = asyncio.ensure_future(coro)
+        if name:
+            task.set_name(f"{self.name}:{name}")
+        self._tasks.add(task)
+        task.add_done_callback(self._task_done)
+        return task
+
+    def _task_done(self, task: asyncio.Task) -> None:
+        self._tasks.discard(task)
+        if task.cancelled():
+            return
+        exc = task.exception()
+        if exc is not None:
+            self.log.error("task %s crashed: %r", task.get_name(), exc, exc_info=exc)
+            self._failure = exc
+            self._stop.set()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    async def wait_stopped(self) -> None:
+        await self._stop.wait()
+        if self._failure is not None:
+            raise RuntimeError(f"{self.name} stopped because a task crashed") from self._failure
+
+    # -- heartbeat --------------------------------------------------------------------------------
+    def now(self) -> float:
+        return self.clock.now() if self.clock else time.time()
+
+    def header(self, frame: str = "") -> Header:
+        return Header(stamp_s=self.now(), frame=frame)
+
+    def _publish_heartbeat(self) -> None:
+        c = self.bus.counters
+        self._hb_pub.put(
+            Heartbeat(
+                header=self.header(),
+                service=self.name,
+                pid=os.getpid(),
+                state=self.state,  # type: ignore[arg-type]
+                uptime_s=time.monotonic() - self._t0,
+                loop_lag_ms=self.loop_lag_ms,
+                msgs_in=c.msgs_in,
+                msgs_out=c.msgs_out,
+                dropped=c.dropped,
+                decode_errors=c.decode_errors,
+                errors=c.handler_errors + self.errors,
+            )
+        )
+
+    async def _heartbeat_loop(self) -> None:
+        # wall time on purpose: it measures the Python loop, not the robot
+        while True:
+            t = time.monotonic()
+            await asyncio.sleep(HEARTBEAT_PERIOD_S)
+            lag = (time.monotonic() - t - HEARTBEAT_PERIOD_S) * 1000.0
+            self.loop_lag_ms = max(0.0, lag)
+            self._publish_heartbeat()
+
+
+# -- the command line of every service ------------------------------------------------------------
+def _parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def apply_overrides(base: dict, overrides: list[str]) -> dict:
+    """``["a.b=1", "name=x"]`` applied onto a nested dict (values parsed as JSON when they are)."""
+    out = json.loads(json.dumps(base))
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"override {item!r} is not key=value")
+        path, value = item.split("=", 1)
+        node = out
+        parts = path.strip().split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = _parse_value(value)
+    return out
+
+
+def build_arg_parser(service_cls: type[Service]) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"python -m services.{service_cls.name}", description=service_cls.__doc__)
+    p.add_argument("--config-json", default="{}", help="config as JSON (the supervisor passes the stack file's table)")
+    p.add_argument("--config", help="config file (TOML or JSON)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
+    p.add_argument("--connect", action="append", help="Zenoh endpoint(s) to connect to (default tcp/127.0.0.1:7447)")
+    p.add_argument("--listen", action="append", help="Zenoh endpoint(s) to listen on (default tcp/127.0.0.1:0)")
+    p.add_argument("--namespace", default=os.environ.get("ELLE_NAMESPACE", "elle"))
+    p.add_argument("--log-level", default=os.environ.get("ELLE_LOG_LEVEL", "INFO"))
+    p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    return p
+
+
+def resolve_config(service_cls: type[Service], args: argparse.Namespace) -> BaseModel:
+    data: dict = {}
+    if args.config:
+        with open(args.config, "rb") as fh:
+            if args.config.endswith(".toml"):
+                import tomllib
+
+                data = tomllib.load(fh)
+            else:
+                data = json.load(fh)
+    data.update(json.loads(args.config_json))
+    data = apply_overrides(data, args.set)
+    return service_cls.Config.model_validate(data)
+
+
+def setup_logging(level: str) -> None:
+    logging.basicConfig(
+        level=getattr(logging, level.upper(), logging.INFO),
+        format="%(asctime)s.%(msecs)03d %(levelname)-7s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+        stream=sys.stderr,
+    )
+
+
+async def serve_forever(svc: Service) -> None:
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            loop.add_signal_handler(sig, svc.stop)
+        except (NotImplementedError, RuntimeError):
+            pass
+    async with svc:
+        await svc.wait_stopped()
+
+
+def run_service(service_cls: type[Service], argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m services.<name>``: parse, print the resolved config, run."""
+    args = build_arg_parser(service_cls).parse_args(argv)
+    setup_logging(args.log_level)
+    try:
+        config = resolve_config(service_cls, args)
+    except (ValidationError, ValueError, OSError) as exc:
+        print(f"{service_cls.name}: bad config: {exc}", file=sys.stderr)
+        return 2
+    if args.print_config:
+        print(config.model_dump_json(indent=2))
+        return 0
+    bus_kwargs: dict[str, Any] = {"namespace": args.namespace}
+    if args.connect:
+        bus_kwargs["connect"] = args.connect
+    if args.listen:
+        bus_kwargs["listen"] = args.listen
+    options = BusOptions(**bus_kwargs)
+    log.info("%s config: %s", service_cls.name, config.model_dump_json())
+    log.info("%s bus: %s", service_cls.name, options.model_dump_json())
+    try:
+        asyncio.run(serve_forever(service_cls(config, options)))
+    except RuntimeError as exc:
+        log.error("%s", exc)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    return 0

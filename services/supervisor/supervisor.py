@@ -1,0 +1,337 @@
+"""The process supervisor behind ``elle up``: router, start order, logs, restarts, clean stop.
+
+It opens the router session (loopback by default), starts each service of a stack file as its
+own process (``python -m <module>``) once the services it depends on are alive, prefixes and
+colours their output and keeps one log file per service in the run folder, restarts crashed
+services per their policy with exponential backoff up to ``max_restarts``, and on SIGINT/SIGTERM
+(or an ``elle down``) stops them in reverse order: SIGTERM, then SIGKILL of the whole process
+group for what has not stopped in ``stop_timeout_s``. Every child arms PR_SET_PDEATHSIG
+(`services.supervisor.launch`), so not
+even a ``kill -9`` of the supervisor leaves orphans.
+
+It serves, under ``<ns>/supervisor/``: ``status`` (`StackStatus`), ``restart`` and ``down``
+(`ServiceRequest` -> `Ack`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+from schemas.common import Ack, Empty, Header, Heartbeat
+from schemas.supervisor import ServiceRequest, ServiceStatus, StackStatus
+
+from services.common.bus import Bus, BusOptions, Latest, RequestError
+from services.supervisor.stack import REPO_ROOT, ServiceSpec, Stack
+
+log = logging.getLogger("elle.supervisor")
+
+COLOURS = ["\033[36m", "\033[33m", "\033[35m", "\033[32m", "\033[34m", "\033[91m", "\033[96m", "\033[93m"]
+RESET = "\033[0m"
+
+
+@dataclass
+class Proc:
+    name: str
+    spec: ServiceSpec
+    colour: str
+    state: str = "pending"
+    process: asyncio.subprocess.Process | None = None
+    started_at: float = 0.0
+    restarts: int = 0
+    restart_times: list[float] = field(default_factory=list)
+    exit_code: int | None = None
+    alive: bool = False
+    alive_event: asyncio.Event = field(default_factory=asyncio.Event)
+    heartbeat: Heartbeat | None = None
+    heartbeat_at: float | None = None
+    reason: str = ""
+    log_file: TextIO | None = None
+    stopping: bool = False
+    next_backoff_s: float = 0.0
+
+
+class Supervisor:
+    def __init__(self, stack: Stack, run_dir: Path | None = None, *, colour: bool | None = None, echo: bool = True):
+        self.stack = stack
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.run_dir = run_dir or (REPO_ROOT / "runs" / f"{stack.name}-{stamp}-{os.getpid()}")
+        self.colour = sys.stdout.isatty() if colour is None else colour
+        self.echo = echo
+        enabled = stack.enabled()
+        self.procs = {n: Proc(n, spec, COLOURS[i % len(COLOURS)]) for i, (n, spec) in enumerate(enabled.items())}
+        self.order = [n for n in stack.start_order() if n in self.procs]
+        self.bus: Bus | None = None
+        self._stopping = asyncio.Event()
+        self._tasks: set[asyncio.Task] = set()
+        self.width = max([len(n) for n in self.procs] + [10])
+
+    # -- output -------------------------------------------------------------------------------
+    def _print(self, name: str, line: str, colour: str = "") -> None:
+        if not self.echo:
+            return
+        prefix = f"{name:<{self.width}} | "
+        if self.colour and colour:
+            prefix = f"{colour}{prefix}{RESET}"
+        sys.stdout.write(prefix + line + "\n")
+        sys.stdout.flush()
+
+    def say(self, msg: str) -> None:
+        log.info(msg)
+        self._print("supervisor", msg, "\033[1m")
+
+    async def _pump(self, proc: Proc, stream: asyncio.StreamReader) -> None:
+        while True:
+            raw = await stream.readline()
+            if not raw:
+                return
+            line = raw.decode("utf-8", "replace").rstrip("\n")
+            if proc.log_file:
+                proc.log_file.write(line + "\n")
+                proc.log_file.flush()
+            self._print(proc.name, line, proc.colour)
+
+    # -- bus side -----------------------------------------------------------------------------
+    def _on_live(self, key: str, alive: bool) -> None:
+        name = key.rsplit("/", 1)[-1]
+        proc = self.procs.get(name)
+        if proc is None:
+            return
+        proc.alive = alive
+        if alive:
+            proc.alive_event.set()
+            if proc.state == "starting":
+                proc.state = "running"
+        else:
+            proc.alive_event.clear()
+
+    def _on_heartbeat(self, hb: Heartbeat) -> None:
+        proc = self.procs.get(hb.service)
+        if proc is not None:
+            proc.heartbeat = hb
+            proc.heartbeat_at = time.monotonic()
+
+    def status(self) -> StackStatus:
+        now = time.monotonic()
+        out = []
+        for n in self.order:
+            p = self.procs[n]
+            running = p.process is not None and p.process.returncode is None
+            out.append(
+                ServiceStatus(
+                    name=n,
+                    state=p.state,  # type: ignore[arg-type]
+                    pid=p.process.pid if running and p.process else None,
+                    uptime_s=(now - p.started_at) if running else 0.0,
+                    restarts=p.restarts,
+                    exit_code=p.exit_code,
+                    last_heartbeat_age_s=(now - p.heartbeat_at) if p.heartbeat_at else None,
+                    loop_lag_ms=p.heartbeat.loop_lag_ms if p.heartbeat else None,
+                    dropped=p.heartbeat.dropped if p.heartbeat else 0,
+                    decode_errors=p.heartbeat.decode_errors if p.heartbeat else 0,
+                    alive=p.alive,
+                    reason=p.reason,
+                )
+            )
+        return StackStatus(header=Header(stamp_s=time.time()), stack=self.stack.name, run_dir=str(self.run_dir), services=out)
+
+    async def _restart_request(self, req: ServiceRequest) -> Ack:
+        proc = self.procs.get(req.service)
+        if proc is None:
+            raise RequestError(f"no service {req.service!r} in stack {self.stack.name}")
+        self.say(f"restart of {req.service} requested")
+        await self._stop_proc(proc)
+        proc.restarts += 1
+        proc.state = "pending"
+        proc.stopping = False
+        await self._launch(proc)
+        return Ack(ok=True, reason=f"{req.service} restarted")
+
+    async def _down_request(self, req: Empty) -> Ack:
+        self.say("down requested")
+        asyncio.get_running_loop().call_later(0.1, self._stopping.set)
+        return Ack(ok=True, reason="stopping the stack")
+
+    # -- processes ------------------------------------------------------------------------------
+    def _command(self, proc: Proc) -> list[str]:
+        cmd = [sys.executable, "-u", "-m", "services.supervisor.launch", str(os.getpid()), proc.spec.module]
+        cmd += list(proc.spec.args)  # first: a module may take positional arguments
+        cmd += ["--namespace", self.stack.namespace]
+        for ep in self.stack.connect:
+            cmd += ["--connect", ep]
+        if proc.spec.config:
+            cmd += ["--config-json", json.dumps(proc.spec.config)]
+        return cmd
+
+    async def _launch(self, proc: Proc) -> None:
+        env = dict(os.environ)
+        env.update(proc.spec.env)
+        env["PYTHONUNBUFFERED"] = "1"
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO_ROOT), env.get("PYTHONPATH", "")]))
+        env["ELLE_SERVICE"] = proc.name
+        if proc.log_file is None:
+            proc.log_file = open(self.run_dir / f"{proc.name}.log", "a", encoding="utf-8")
+        cmd = self._command(proc)
+        proc.log_file.write(f"# {time.strftime('%H:%M:%S')} start: {' '.join(cmd)}\n")
+        proc.process = await asyncio.create_subprocess_exec(
+            *cmd,
+            stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.STDOUT,
+            stdin=asyncio.subprocess.DEVNULL,
+            env=env,
+            cwd=str(REPO_ROOT),
+            start_new_session=True,  # its own process group: killed as a whole on stop
+        )
+        proc.started_at = time.monotonic()
+        proc.exit_code = None
+        proc.state = "running" if proc.alive else "starting"
+        proc.reason = ""
+        self.say(f"started {proc.name} (pid {proc.process.pid})")
+        self._spawn(self._watch(proc, proc.process))
+
+    def _spawn(self, coro: Any) -> None:
+        t = asyncio.ensure_future(coro)
+        self._tasks.add(t)
+        t.add_done_callback(self._tasks.discard)
+
+    async def _watch(self, proc: Proc, process: asyncio.subprocess.Process) -> None:
+        assert process.stdout is not None
+        await self._pump(proc, process.stdout)
+        code = await process.wait()
+        if proc.process is not process:  # replaced by a restart meanwhile
+            return
+        proc.exit_code = code
+        proc.alive = False
+        proc.alive_event.clear()
+        if proc.stopping or self._stopping.is_set():
+            proc.state = "stopped"
+            return
+        self.say(f"{proc.name} exited with code {code}")
+        policy = proc.spec.restart
+        if policy == "never" or (policy == "on-failure" and code == 0):
+            proc.state = "exited"
+            proc.reason = f"exit code {code}, restart policy {policy}"
+            return
+        now = time.monotonic()
+        proc.restart_times = [t for t in proc.restart_times if now - t < proc.spec.restart_window_s]
+        if len(proc.restart_times) >= proc.spec.max_restarts:
+            proc.state = "failed"
+            proc.reason = f"crashed {len(proc.restart_times) + 1} times within {proc.spec.restart_window_s:.0f} s (max_restarts {proc.spec.max_restarts})"
+            self.say(f"{proc.name} failed: {proc.reason}; not restarting")
+            return
+        n = len(proc.restart_times)
+        delay = min(proc.spec.backoff_initial_s * (2 ** n), proc.spec.backoff_max_s)
+        proc.next_backoff_s = delay
+        proc.state = "backoff"
+        proc.reason = f"restarting in {delay:.1f} s after exit code {code}"
+        self.say(f"{proc.name}: {proc.reason}")
+        try:
+            await asyncio.wait_for(self._stopping.wait(), delay)
+            return  # the stack is stopping: do not restart
+        except asyncio.TimeoutError:
+            pass
+        proc.restart_times.append(time.monotonic())
+        proc.restarts += 1
+        await self._launch(proc)
+
+    async def _stop_proc(self, proc: Proc) -> None:
+        proc.stopping = True
+        process = proc.process
+        if process is None or process.returncode is not None:
+            proc.state = "stopped" if proc.state not in ("failed", "exited") else proc.state
+            return
+        proc.state = "stopping"
+        try:
+            process.send_signal(signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        try:
+            await asyncio.wait_for(process.wait(), proc.spec.stop_timeout_s)
+        except asyncio.TimeoutError:
+            self.say(f"{proc.name} did not stop in {proc.spec.stop_timeout_s:.1f} s: killing it")
+        self._kill_group(process.pid)
+        try:
+            await asyncio.wait_for(process.wait(), 2.0)
+        except asyncio.TimeoutError:
+            pass
+        proc.exit_code = process.returncode
+        proc.state = "stopped"
+
+    @staticmethod
+    def _kill_group(pid: int) -> None:
+        try:
+            os.killpg(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    # -- the whole stack ------------------------------------------------------------------------
+    async def run(self) -> int:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, self._stopping.set)
+            except (NotImplementedError, RuntimeError):
+                pass
+        opts = BusOptions(namespace=self.stack.namespace, mode="router", connect=[], listen=self.stack.zenoh.listen)
+        self.bus = Bus(opts, name="supervisor")
+        await self.bus.open()
+        try:
+            k = self.bus.keys
+            self.bus.watch_liveliness(k.live("*"), self._on_live)
+            self.bus.subscribe(k.heartbeat("*"), Heartbeat, Latest(), self._on_heartbeat)
+            self.bus.serve(k.supervisor("status"), Empty, StackStatus, lambda _req: self.status())
+            self.bus.serve(k.supervisor("restart"), ServiceRequest, Ack, self._restart_request)
+            self.bus.serve(k.supervisor("down"), Empty, Ack, self._down_request)
+            self.bus.declare_token(k.live("supervisor"))
+            (self.run_dir / "stack.json").write_text(
+                json.dumps({"stack": self.stack.name, "path": self.stack.path, "connect": self.stack.connect, "pid": os.getpid(), "namespace": self.stack.namespace})
+            )
+            self.say(f"stack {self.stack.name}: router on {', '.join(self.stack.zenoh.listen)}; logs in {self.run_dir}")
+            starter = asyncio.ensure_future(self._start_all())
+            await self._stopping.wait()
+            starter.cancel()
+            await asyncio.gather(starter, return_exceptions=True)
+            await self.stop_all()
+        finally:
+            for t in list(self._tasks):
+                t.cancel()
+            await asyncio.gather(*self._tasks, return_exceptions=True)
+            for p in self.procs.values():
+                if p.log_file:
+                    p.log_file.close()
+            await self.bus.close()
+        failed = [p.name for p in self.procs.values() if p.state == "failed"]
+        return 1 if failed else 0
+
+    async def _start_all(self) -> None:
+        for name in self.order:
+            proc = self.procs[name]
+            for dep in proc.spec.depends_on:
+                dp = self.procs.get(dep)
+                if dp is None:
+                    continue
+                if not dp.alive:
+                    self.say(f"{name} waits for {dep} to be alive")
+                try:
+                    await asyncio.wait_for(dp.alive_event.wait(), dp.spec.start_timeout_s)
+                except asyncio.TimeoutError:
+                    self.say(f"{dep} not alive after {dp.spec.start_timeout_s:.0f} s; starting {name} anyway")
+            await self._launch(proc)
+
+    async def stop_all(self) -> None:
+        self.say("stopping the stack")
+        for name in reversed(self.order):
+            proc = self.procs[name]
+            proc.stopping = True
+        # stop dependants before their dependencies, but do not wait one by one longer than needed
+        await asyncio.gather(*(self._stop_proc(self.procs[n]) for n in reversed(self.order)))
+        self.say("all services stopped")
