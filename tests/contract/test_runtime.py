@@ -1,0 +1,193 @@
+"""The runtime over a real loopback Zenoh router: pub/sub, queries, actions (cancel, timeout,
+server death), the clock following a published sim clock, bad payloads counted, clean stop."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+import time
+
+import pytest
+
+from schemas.click import Click
+from schemas.common import Empty
+from schemas.sim import Clock
+from services.common.actions import ActionClient
+from services.common.bus import Fifo, Latest, QueryError, QueryTimeout
+from services.common.clock import Clock as RobotClock
+from tests.harness import ServiceUnderTest, bad_payload_sweep, heartbeat
+from tests.helpers.echo_service import CountFeedback, CountGoal, CountResult
+
+ECHO = "tests.helpers.echo_service"
+
+
+async def test_pubsub_fifo_and_latest(router, namespace):
+    async with router.bus(namespace) as a, router.bus(namespace) as b:
+        key = a.keys.service("t", "clicks")
+        fifo = b.subscribe(key, Click, Fifo(100))
+        latest = b.subscribe(key, Click, Latest())
+        # publish until the first one arrives: the subscription has then reached the publisher
+        probe = Click(point_m=(0, 0, 0), source="test")
+        pub = a.publisher(key, Click)
+        t_end = time.monotonic() + 5
+        while fifo.get_nowait() is None:
+            assert time.monotonic() < t_end, "subscription never matched"
+            pub.put(probe)
+            await asyncio.sleep(0.05)
+        while fifo.get_nowait() is not None:
+            pass
+        for i in range(10):
+            pub.put(Click(point_m=(float(i), 0, 0), source="test"))
+        got = [await fifo.get(timeout=2) for _ in range(10)]
+        assert [c.point_m[0] for c in got] == list(range(10))
+        last = await latest.wait_for(lambda c: c.point_m[0] == 9.0, 2)
+        assert last.point_m == (9.0, 0.0, 0.0)
+
+
+async def test_fifo_overflow_drops_oldest_and_counts(router, namespace):
+    async with router.bus(namespace) as a, router.bus(namespace) as b:
+        key = a.keys.service("t", "flood")
+        sub = b.subscribe(key, Click, Fifo(5))
+        pub = a.publisher(key, Click)
+        t_end = time.monotonic() + 5
+        while sub.received == 0 and not sub._queue:
+            assert time.monotonic() < t_end
+            pub.put(Click(point_m=(-1, 0, 0)))
+            await asyncio.sleep(0.05)
+        sub._queue.clear()
+        for i in range(50):
+            pub.put(Click(point_m=(float(i), 0, 0)))
+
+        async def all_in() -> None:
+            while sub.dropped < 45:
+                await asyncio.sleep(0.01)
+
+        await asyncio.wait_for(all_in(), 5)
+        rest = [sub.get_nowait() for _ in range(5)]
+        assert [c.point_m[0] for c in rest] == [45, 46, 47, 48, 49]
+        assert b.counters.dropped >= 45
+
+
+async def test_service_pubsub_query_and_clean_stop(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest(ECHO, router, namespace, name="echo") as svc:
+        out = bus.subscribe(bus.keys.service("echo", "out"), Click, Fifo(10))
+        click = Click(point_m=(1.0, 2.0, 0.7), source="test")
+
+        async def echo_once() -> Click:
+            while True:
+                bus.publish(bus.keys.service("echo", "in"), click)
+                try:
+                    return await out.get(timeout=0.2)
+                except asyncio.TimeoutError:
+                    continue
+
+        echoed = await asyncio.wait_for(echo_once(), 5)
+        assert echoed.id == click.id and echoed.point_m == click.point_m
+        stamp = await bus.query(bus.keys.query("echo", "stamp"), Empty(), Clock, timeout=2)
+        assert abs(stamp.sim_time_s - time.time()) < 5  # no sim clock: wall time
+        hb = await heartbeat(bus, "echo")
+        assert hb.pid == svc.proc.pid and hb.msgs_in >= 1 and hb.msgs_out >= 1
+    assert svc.stop_duration_s < 2.5
+
+
+async def test_query_errors_are_readable(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest(ECHO, router, namespace, name="echo"):
+        with pytest.raises(QueryTimeout, match="no reply"):
+            await bus.query(bus.keys.query("echo", "nobody-here"), Empty(), Clock, timeout=0.5)
+        # a request of the wrong schema is answered with the reason, not silence
+        with pytest.raises(QueryError, match="extra|wrong schema"):
+            await bus.query(bus.keys.query("echo", "stamp"), Click(point_m=(0, 0, 0)), Clock, timeout=2)
+
+
+async def test_bad_payloads_counted_service_survives(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest(ECHO, router, namespace, name="echo") as svc:
+        report = await bad_payload_sweep(bus, svc, [bus.keys.service("echo", "in")])
+        assert report["decode_errors"] >= report["sent"]
+        # and it still works
+        out = bus.subscribe(bus.keys.service("echo", "out"), Click, Fifo(10))
+        bus.publish(bus.keys.service("echo", "in"), Click(point_m=(3, 3, 3)))
+        assert (await out.get(timeout=3)).point_m == (3.0, 3.0, 3.0)
+
+
+async def test_action_feedback_result_failure(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest(ECHO, router, namespace, name="echo"):
+        client = ActionClient(bus, "echo", "count", CountGoal, CountFeedback, CountResult)
+        handle = await client.send(CountGoal(n=5, step_s=0.01), timeout_s=10)
+        res = await asyncio.wait_for(handle.result(), 10)
+        assert res.state == "succeeded" and res.result.total == 5
+        fbs = []
+        while not handle.feedback.empty():
+            fbs.append(handle.feedback.get_nowait().i)
+        assert fbs == [0, 1, 2, 3, 4]
+        failed = await client.run(CountGoal(n=5, fail_at=2), timeout_s=10)
+        assert failed.state == "failed" and "fail at 2" in failed.reason
+
+
+async def test_action_cancel_busy_and_timeout(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest(ECHO, router, namespace, name="echo"):
+        client = ActionClient(bus, "echo", "count", CountGoal, CountFeedback, CountResult)
+        long = await client.send(CountGoal(n=1000, step_s=0.05), timeout_s=60)
+        await asyncio.wait_for(long.feedback.get(), 5)
+        busy = await client.send(CountGoal(n=1), timeout_s=5)
+        rejected = await busy.result()
+        assert rejected.state == "rejected" and "busy" in rejected.reason
+        await long.cancel()
+        res = await asyncio.wait_for(long.result(), 5)
+        assert res.state == "canceled"
+        timed = await client.run(CountGoal(n=1000, step_s=0.05), timeout_s=0.5)
+        assert timed.state == "timed_out"
+
+
+async def test_action_fails_at_once_when_server_dies(router, namespace):
+    async with router.bus(namespace) as bus:
+        async with ServiceUnderTest(ECHO, router, namespace, name="echo", expect_clean_exit=False) as svc:
+            client = ActionClient(bus, "echo", "count", CountGoal, CountFeedback, CountResult)
+            handle = await client.send(CountGoal(n=10_000, step_s=0.05), timeout_s=120)
+            await asyncio.wait_for(handle.feedback.get(), 5)
+            os.kill(svc.proc.pid, signal.SIGKILL)
+            t0 = time.monotonic()
+            res = await asyncio.wait_for(handle.result(), 10)
+            assert res.state == "failed" and "died" in res.reason
+            assert time.monotonic() - t0 < 5, "the client must not wait for the goal timeout"
+
+
+async def test_service_clock_follows_published_sim_clock(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest(ECHO, router, namespace, name="echo"):
+        pub = bus.publisher(bus.keys.sim_clock, Clock)
+
+        async def stamped_at(t: float) -> float:
+            while True:
+                pub.put(Clock(sim_time_s=t))
+                st = await bus.query(bus.keys.query("echo", "stamp"), Empty(), Clock, timeout=2)
+                if st.sim_time_s == t:
+                    return st.sim_time_s
+                await asyncio.sleep(0.05)
+
+        assert await asyncio.wait_for(stamped_at(42.5), 5) == 42.5
+        # an action step of 1 s robot time completes when the sim clock advances, not on wall time
+        client = ActionClient(bus, "echo", "count", CountGoal, CountFeedback, CountResult)
+        handle = await client.send(CountGoal(n=1, step_s=1.0), timeout_s=30)
+        await asyncio.wait_for(handle.feedback.get(), 5)
+        await asyncio.sleep(0.3)
+        assert not handle.done(), "1 s of sim time has not passed: the goal must still run"
+        for t in (42.9, 43.2, 43.6):
+            pub.put(Clock(sim_time_s=t))
+            await asyncio.sleep(0.02)
+        res = await asyncio.wait_for(handle.result(), 5)
+        assert res.state == "succeeded"
+
+
+async def test_local_clock_wall_then_sim(router, namespace):
+    async with router.bus(namespace) as bus, router.bus(namespace) as sim:
+        clock = RobotClock(bus)
+        assert not clock.following_sim and abs(clock.now() - time.time()) < 1
+        pub = sim.publisher(sim.keys.sim_clock, Clock)
+        sleeper = asyncio.ensure_future(clock.sleep(100.0))  # 100 s: only the sim can make this quick
+        t = 0.0
+        while not sleeper.done():
+            t += 5.0
+            pub.put(Clock(sim_time_s=t, real_time_factor=50))
+            await asyncio.sleep(0.01)
+            assert t < 10_000
+        assert clock.following_sim and clock.now() >= 100.0 and clock.real_time_factor == 50

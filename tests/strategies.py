@@ -1,0 +1,126 @@
+"""Hypothesis strategies for every message model, derived from the models' own annotations.
+
+`strategy_for(Model)` walks the fields: floats within the field's ge/le bounds, Literals,
+tuples, lists, optionals, nested structs, and `NDArray` fields as arrays of the declared dtype
+and shape. Models with cross-field rules get a small fix-up (`_FIXUPS`).
+"""
+
+from __future__ import annotations
+
+import types
+import typing
+from typing import Any, Literal, Union
+
+import numpy as np
+from annotated_types import Ge, Gt, Le, Lt
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+from pydantic import BaseModel
+
+from schemas.codec import NDArray
+
+
+def _float_strategy(metadata: list[Any]) -> st.SearchStrategy:
+    lo, hi = -1e6, 1e6
+    exclude_lo = exclude_hi = False
+    for m in metadata:
+        if isinstance(m, Ge):
+            lo = float(m.ge)
+        elif isinstance(m, Gt):
+            lo, exclude_lo = float(m.gt), True
+        elif isinstance(m, Le):
+            hi = float(m.le)
+        elif isinstance(m, Lt):
+            hi, exclude_hi = float(m.lt), True
+    return st.floats(lo, hi, allow_nan=False, allow_infinity=False, exclude_min=exclude_lo, exclude_max=exclude_hi)
+
+
+def _int_strategy(metadata: list[Any]) -> st.SearchStrategy:
+    lo, hi = -(2**31), 2**31
+    for m in metadata:
+        if isinstance(m, Ge):
+            lo = int(m.ge)
+        elif isinstance(m, Gt):
+            lo = int(m.gt) + 1
+        elif isinstance(m, Le):
+            hi = int(m.le)
+        elif isinstance(m, Lt):
+            hi = int(m.lt) - 1
+    return st.integers(lo, hi)
+
+
+def _array_strategy(spec: NDArray) -> st.SearchStrategy:
+    shape = st.tuples(*[st.just(d) if d is not None else st.integers(0, 40) for d in spec.shape])
+    if spec.dtype.kind == "f":
+        elements = st.floats(-1e6, 1e6, allow_nan=False, width=spec.dtype.itemsize * 8)
+    else:
+        elements = None
+    return shape.flatmap(lambda s: hnp.arrays(spec.dtype, s, elements=elements))
+
+
+def strategy_for_annotation(ann: Any, metadata: list[Any] | None = None) -> st.SearchStrategy:
+    metadata = list(metadata or [])
+    origin = typing.get_origin(ann)
+    if origin is typing.Annotated:
+        base, *extra = typing.get_args(ann)
+        for e in extra:
+            if isinstance(e, NDArray):
+                return _array_strategy(e)
+        return strategy_for_annotation(base, metadata + [e for e in extra])
+    if origin in (Union, types.UnionType):
+        return st.one_of(*[strategy_for_annotation(a, metadata) for a in typing.get_args(ann)])
+    if origin is Literal:
+        return st.sampled_from(typing.get_args(ann))
+    if origin is tuple:
+        return st.tuples(*[strategy_for_annotation(a) for a in typing.get_args(ann)])
+    if origin is list:
+        (item,) = typing.get_args(ann)
+        return st.lists(strategy_for_annotation(item), max_size=4)
+    if origin is dict:
+        k, v = typing.get_args(ann)
+        return st.dictionaries(strategy_for_annotation(k), strategy_for_annotation(v), max_size=3)
+    if ann is type(None):
+        return st.none()
+    if ann is float:
+        return _float_strategy(metadata)
+    if ann is int:
+        return _int_strategy(metadata)
+    if ann is bool:
+        return st.booleans()
+    if ann is str:
+        return st.text(max_size=20)
+    if ann is bytes:
+        return st.binary(max_size=64)
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return strategy_for(ann)
+    raise NotImplementedError(f"no strategy for {ann!r}")
+
+
+def _field_strategy(field: Any) -> st.SearchStrategy:
+    for m in field.metadata:  # pydantic moves Annotated[...] extras of a field into .metadata
+        if isinstance(m, NDArray):
+            return _array_strategy(m)
+    return strategy_for_annotation(field.annotation, field.metadata)
+
+
+def _fix_image(kw: dict) -> dict:
+    channels = {"rgb8": 3, "bgr8": 3, "mono8": 1}.get(kw["encoding"])
+    if channels is not None:
+        kw["width"], kw["height"] = min(kw["width"], 16), min(kw["height"], 16)
+        kw["data"] = bytes(kw["width"] * kw["height"] * channels)
+    return kw
+
+
+def _fix_laser(kw: dict) -> dict:
+    if kw.get("intensities") is not None:
+        kw["intensities"] = np.zeros_like(kw["ranges_m"])
+    return kw
+
+
+_FIXUPS = {"Image": _fix_image, "LaserScan": _fix_laser}
+
+
+def strategy_for(model: type[BaseModel]) -> st.SearchStrategy:
+    fields = {name: _field_strategy(f) for name, f in model.model_fields.items()}
+    fix = _FIXUPS.get(model.__name__, lambda kw: kw)
+    return st.fixed_dictionaries(fields).map(fix).map(lambda kw: model(**kw))
