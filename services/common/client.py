@@ -1,0 +1,48 @@
+"""A synchronous client for scripts and notebooks: click from Python in two lines.
+
+    from services.common.client import send_click
+    status = send_click(1.5, 0.0, 0.72)        # base frame, metres
+
+It connects to ``$ELLE_CONNECT`` (default ``tcp/127.0.0.1:7447``, the default stack's router).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import time
+
+from schemas.click import Click, ClickSource, ClickStatus
+from schemas.common import Header
+
+from services.common.bus import Bus, BusOptions, Fifo
+
+
+def _options(connect: str | None, namespace: str | None) -> BusOptions:
+    return BusOptions(
+        namespace=namespace or os.environ.get("ELLE_NAMESPACE", "elle"),
+        connect=[connect or os.environ.get("ELLE_CONNECT", "tcp/127.0.0.1:7447")],
+        connect_timeout_s=3.0,
+    )
+
+
+async def send_click_async(
+    x_m: float, y_m: float, z_m: float, *, frame: str = "base", source: ClickSource = "python",
+    wait_s: float | None = 5.0, connect: str | None = None, namespace: str | None = None,
+) -> ClickStatus | Click:
+    """Publish a `Click`; with ``wait_s``, return the interface's `ClickStatus` (TimeoutError
+    if none came), else the click that was sent."""
+    async with Bus(_options(connect, namespace), name="client") as bus:
+        click = Click(header=Header(stamp_s=time.time(), frame=frame), point_m=(x_m, y_m, z_m), source=source)
+        status = bus.subscribe(bus.keys.click_status, ClickStatus, Fifo(16))
+        await asyncio.sleep(0.3)  # let the subscription reach the router before publishing
+        bus.publish(bus.keys.click_in, click)
+        if wait_s is None:
+            await asyncio.sleep(0.1)  # let the put leave before the session closes
+            return click
+        return await status.wait_for(lambda s: s.id == click.id, wait_s)
+
+
+def send_click(x_m: float, y_m: float, z_m: float, **kwargs) -> ClickStatus | Click:
+    """Blocking `send_click_async`."""
+    return asyncio.run(send_click_async(x_m, y_m, z_m, **kwargs))
