@@ -6,7 +6,7 @@ from __future__ import annotations
 from pydantic import Field
 
 from schemas.codec import Message
-from schemas.common import Finite, Header, Pose3D, Struct, Vec3
+from schemas.common import Finite, Header, Pose2D, Pose3D, Struct, Vec3
 
 
 class Clock(Message):
@@ -35,16 +35,38 @@ class LaserPointerCmd(Message):
 
 class ObjectTruth(Struct):
     name: str
-    category: str
+    category: str = ""
     pose: Pose3D
 
 
+class ContactTruth(Struct):
+    """A contact of a finger pad with something (the object's body name, the normal force)."""
+
+    finger: str
+    geom: str
+    body: str
+    normal_force_n: float
+
+
 class Truth(Message):
-    """Ground truth: robot pose and every object's pose in ``world``, gripper contacts."""
+    """Ground truth in ``world``: the robot's planar pose, every object's pose, finger contacts,
+    the laser spot. For the evaluation harness and tests only."""
 
     header: Header = Header(frame="world")
-    robot: Pose3D
-    objects: list[ObjectTruth] = []
-    gripper_contacts: list[str] = []
-    laser_spot_world_m: Vec3 | None = None
     scenario: str = ""
+    robot: Pose2D
+    objects: list[ObjectTruth] = []
+    gripper_contacts: list[ContactTruth] = []
+    laser_spot_world_m: Vec3 | None = None
+
+
+class SnapshotRequest(Message):
+    """Ask the sim to write PNGs of the chase camera and the robot's cameras into ``out_dir``."""
+
+    out_dir: str = "runs/snapshots"
+    cameras: list[str] = ["chase", "omni", "stereo_left", "stereo_right", "hand"]
+
+
+class SnapshotReply(Message):
+    paths: list[str]
+    sim_time_s: float

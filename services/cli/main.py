@@ -114,10 +114,14 @@ def cmd_down(args: argparse.Namespace) -> int:
             print(f"elle down: {exc.reason}", file=sys.stderr)
             return 1
         print(ack.reason)
-        if args.wait:  # until the supervisor's token is gone
-            t_end = time.monotonic() + 30
-            while time.monotonic() < t_end and await bus.alive(bus.keys.live("supervisor"), timeout=0.5):
-                await asyncio.sleep(0.2)
+        if args.wait:  # until the supervisor's liveliness token is gone
+            gone = asyncio.Event()
+            bus.watch_liveliness(bus.keys.live("supervisor"), lambda _k, alive: None if alive else gone.set())
+            try:
+                await asyncio.wait_for(gone.wait(), 30)
+            except asyncio.TimeoutError:
+                print("elle down: the supervisor is still alive after 30 s", file=sys.stderr)
+                return 1
         return 0
 
     return asyncio.run(_with_bus(args, run))
@@ -227,10 +231,18 @@ def cmd_list(args: argparse.Namespace) -> int:
 
             bus._hand_over(add)
 
-        sub = bus.session.declare_subscriber(bus.keys.everything, zenoh.handlers.Callback(on_sample, indirect=False))
-        live = await bus.alive(bus.keys.live("*"), timeout=1.0)
+        # cameras are rendered only while someone subscribes: leave them out unless --cameras
+        tops = ("sim", "interface", "perception", "navigation", "manipulation", "executive", "supervisor", "echo")
+        exprs = [bus.keys.everything] if args.cameras else (
+            [f"{bus.keys.ns}/hw/*", f"{bus.keys.ns}/hw/*/*"] + [f"{bus.keys.ns}/{top}/**" for top in tops]
+        )
+        subs = [bus.session.declare_subscriber(e, zenoh.handlers.Callback(on_sample, indirect=False)) for e in exprs]
+        live: dict[str, bool] = {}
+        bus.watch_liveliness(bus.keys.live("*"), lambda k, alive: live.__setitem__(k, alive))
         await asyncio.sleep(args.seconds)
-        sub.undeclare()
+        for sub in subs:
+            sub.undeclare()
+        live = sorted(k for k, alive in live.items() if alive)  # type: ignore[assignment]
         print("live services:")
         for k in live:
             print(f"  {k.rsplit('/', 1)[-1]}")
@@ -251,7 +263,6 @@ def cmd_click(args: argparse.Namespace) -> int:
     async def run(bus) -> int:
         click = Click(header=Header(stamp_s=time.time(), frame=args.frame), point_m=(args.x, args.y, args.z), source="cli")
         status = bus.subscribe(bus.keys.click_status, ClickStatus, Fifo(16))
-        await asyncio.sleep(0.3)  # let the subscription reach the router before we publish
         bus.publish(bus.keys.click_in, click)
         print(f"click {click.id}: ({args.x:.3f}, {args.y:.3f}, {args.z:.3f}) m in {args.frame} -> {bus.keys.click_in}")
         if args.no_wait:
@@ -338,6 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("list", help="live services and the keys seen")
     s.add_argument("--seconds", type=float, default=1.0)
+    s.add_argument("--cameras", action="store_true", help="also subscribe to camera images (makes the sim render them)")
     s.set_defaults(fn=cmd_list)
 
     s = sub.add_parser("click", help="publish a 3D click")

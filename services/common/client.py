@@ -35,7 +35,6 @@ async def send_click_async(
     async with Bus(_options(connect, namespace), name="client") as bus:
         click = Click(header=Header(stamp_s=time.time(), frame=frame), point_m=(x_m, y_m, z_m), source=source)
         status = bus.subscribe(bus.keys.click_status, ClickStatus, Fifo(16))
-        await asyncio.sleep(0.3)  # let the subscription reach the router before publishing
         bus.publish(bus.keys.click_in, click)
         if wait_s is None:
             await asyncio.sleep(0.1)  # let the put leave before the session closes

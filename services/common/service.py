@@ -200,7 +200,8 @@ def build_arg_parser(service_cls: type[Service]) -> argparse.ArgumentParser:
     p.add_argument("--config", help="config file (TOML or JSON)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field")
     p.add_argument("--connect", action="append", help="Zenoh endpoint(s) to connect to (default tcp/127.0.0.1:7447)")
-    p.add_argument("--listen", action="append", help="Zenoh endpoint(s) to listen on (default tcp/127.0.0.1:0)")
+    p.add_argument("--listen", action="append", help="Zenoh endpoint(s) to listen on (peer mode only)")
+    p.add_argument("--mode", choices=["client", "peer"], default="client", help="Zenoh session mode (default client of the router)")
     p.add_argument("--namespace", default=os.environ.get("ELLE_NAMESPACE", "elle"))
     p.add_argument("--log-level", default=os.environ.get("ELLE_LOG_LEVEL", "INFO"))
     p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
@@ -254,11 +255,13 @@ def run_service(service_cls: type[Service], argv: list[str] | None = None) -> in
     if args.print_config:
         print(config.model_dump_json(indent=2))
         return 0
-    bus_kwargs: dict[str, Any] = {"namespace": args.namespace}
+    bus_kwargs: dict[str, Any] = {"namespace": args.namespace, "mode": args.mode}
     if args.connect:
         bus_kwargs["connect"] = args.connect
     if args.listen:
         bus_kwargs["listen"] = args.listen
+    elif args.mode == "peer":
+        bus_kwargs["listen"] = ["tcp/127.0.0.1:0"]
     options = BusOptions(**bus_kwargs)
     log.info("%s config: %s", service_cls.name, config.model_dump_json())
     log.info("%s bus: %s", service_cls.name, options.model_dump_json())

@@ -1,0 +1,34 @@
+"""The sim service's config: which world, how fast, and the publishing rates of DESIGN.md sec 5."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from services.sim.world import SimConfig
+
+
+class Rates(BaseModel):
+    """Publishing rates in Hz of *sim* time (at speed 20 the wall rate is 20x)."""
+
+    model_config = ConfigDict(extra="forbid")
+    clock_hz: float = Field(100.0, gt=0)
+    odom_hz: float = Field(50.0, gt=0)
+    joints_hz: float = Field(50.0, gt=0, description="zenither, tilt, arm, gripper, pan/tilt states")
+    wrench_hz: float = Field(100.0, gt=0, description="finger and force-plate wrenches, palm IR")
+    laser_hz: float = Field(40.0, gt=0, description="UTM-30LX lines: 40 Hz; the 2009 paper ran 20 Hz")
+    camera_hz: float = Field(10.0, gt=0, description="per subscribed camera")
+    truth_hz: float = Field(10.0, gt=0)
+
+
+class SimServiceConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    scenario: str = Field("phone_on_table", description="a name under services/sim/scenarios/ or a path")
+    seed: int | None = Field(None, description="overrides the scenario's seed")
+    speed: float | Literal["max"] = Field(1.0, description="real-time factor: 1 = wall time, 'max' = as fast as the CPU allows")
+    rates: Rates = Rates()
+    cameras: list[str] = Field(["omni", "stereo_left", "stereo_right", "hand"], description="cameras offered on hw/cam/<name>/image")
+    camera_encoding: Literal["rgb8", "jpeg", "png"] = "rgb8"
+    max_chunk_s: float = Field(0.01, gt=0, description="longest physics chunk between two looks at the bus")
+    engine: SimConfig = SimConfig()

@@ -1,0 +1,297 @@
+"""The sim service: `SimWorld` behind the hardware interface of DESIGN.md section 5.
+
+It steps MuJoCo in short chunks, publishes every sensor at its rate in *sim* time, paces sim time
+to the wall clock at ``speed`` (or runs as fast as it can with ``speed = "max"``), publishes the
+clock, and applies commands as they arrive (the base watchdog stops a stale ``cmd_vel``;
+``estop`` latches). Cameras are rendered only while someone subscribes to them (Zenoh matching
+status). Sim-only keys: ``sim/clock``, ``sim/reset`` (query), ``sim/laser_pointer``,
+``sim/snapshot`` (query) and ``sim/truth/state`` (for the evaluation harness and tests only).
+
+    MUJOCO_GL=egl python -m services.sim --set scenario=phone_on_table --set speed=max
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from schemas.common import Ack, Header, Pose2D, Pose3D, Wrench
+from schemas.hw import (
+    ArmCmd,
+    ArmState,
+    BaseCmdVel,
+    CameraIntrinsics,
+    EStop,
+    EStopState,
+    FingerWrenches,
+    ForcePlateWrench,
+    GripperCmd,
+    GripperState,
+    Image,
+    LaserScan,
+    Odometry,
+    PalmIR,
+    PanTiltCmd,
+    PanTiltState,
+    TiltCmd,
+    TiltState,
+    ZenitherCmd,
+    ZenitherState,
+)
+from schemas.sim import Clock, ContactTruth, LaserPointerCmd, ObjectTruth, ResetRequest, SnapshotReply, SnapshotRequest, Truth
+
+from services.common.bus import Fifo, Latest, RequestError
+from services.common.service import Service
+from services.sim.config import SimServiceConfig
+from services.sim.scenario import load as load_scenario
+from services.sim.world import SimWorld
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class _Every:
+    """A periodic schedule in sim time."""
+
+    def __init__(self, hz: float, t0: float):
+        self.period = 1.0 / hz
+        self.next = t0
+
+    def due(self, t: float) -> bool:
+        if t + 1e-9 >= self.next:
+            self.next += self.period
+            if self.next <= t:  # fell behind (e.g. after a reset): skip, do not burst
+                self.next = t + self.period
+            return True
+        return False
+
+
+class SimService(Service):
+    """EL-E's simulated hardware (MuJoCo)."""
+
+    name = "sim"
+    Config = SimServiceConfig
+    stop_timeout_s = 2.0
+
+    async def setup(self) -> None:
+        cfg: SimServiceConfig = self.config
+        self.world = SimWorld(load_scenario(cfg.scenario), cfg=cfg.engine)
+        if cfg.seed is not None:
+            self.world.reset(seed=cfg.seed)
+        self.log.info("scenario %s (seed %d), speed %s", self.world.scenario.name, self.world.scenario.seed, cfg.speed)
+        k, bus = self.keys, self.bus
+        self.pub_clock = bus.publisher(k.sim_clock, Clock)
+        self.pub_odom = bus.publisher(k.base_odom, Odometry)
+        self.pub_zen = bus.publisher(k.zenither_state, ZenitherState)
+        self.pub_tilt = bus.publisher(k.tilt_state, TiltState)
+        self.pub_arm = bus.publisher(k.arm_state, ArmState)
+        self.pub_grip = bus.publisher(k.gripper_state, GripperState)
+        self.pub_pt = bus.publisher(k.pantilt_state, PanTiltState)
+        self.pub_fingers = bus.publisher(k.fingers_wrench, FingerWrenches)
+        self.pub_plate = bus.publisher(k.forceplate_wrench, ForcePlateWrench)
+        self.pub_ir = bus.publisher(k.palm_ir, PalmIR)
+        self.pub_laser = bus.publisher(k.laser_scan, LaserScan)
+        self.pub_estop = bus.publisher(k.estop_state, EStopState)
+        self.pub_truth = bus.publisher(k.sim_truth("state"), Truth)
+        self.pub_cams = {name: bus.publisher(k.camera_image(name), Image) for name in cfg.cameras}
+
+        bus.subscribe(k.base_cmd_vel, BaseCmdVel, Latest(), self._guard(lambda m: self.world.set_base_cmd(m.linear_mps, m.angular_radps)))
+        bus.subscribe(k.zenither_cmd, ZenitherCmd, Latest(), self._guard(lambda m: self.world.set_zenither_target(m.height_m)))
+        bus.subscribe(k.tilt_cmd, TiltCmd, Latest(), self._guard(lambda m: self.world.set_tilt(m.angle_rad, m.speed_radps)))
+        bus.subscribe(k.arm_cmd, ArmCmd, Latest(), self._guard(lambda m: self.world.set_arm_targets(m.positions_rad)))
+        bus.subscribe(k.gripper_cmd, GripperCmd, Latest(), self._guard(lambda m: self.world.set_gripper(m.aperture_m, m.effort_n)))
+        bus.subscribe(k.pantilt_cmd, PanTiltCmd, Latest(), self._guard(lambda m: self.world.set_pantilt(m.pan_rad, m.tilt_rad)))
+        bus.subscribe(k.estop, EStop, Fifo(16), self._guard(self._on_estop))
+        bus.subscribe(k.sim_laser_pointer, LaserPointerCmd, Fifo(16), self._guard(self._on_pointer))
+        bus.serve(k.sim_reset, ResetRequest, Ack, self._on_reset)
+        bus.serve(k.sim_snapshot, SnapshotRequest, SnapshotReply, self._on_snapshot)
+        self._schedules()
+        self.rtf = 0.0
+        self.spawn(self._run(), name="physics")
+
+    def _schedules(self) -> None:
+        r, t = self.config.rates, self.world.time_s
+        self.every = {
+            "clock": _Every(r.clock_hz, t), "odom": _Every(r.odom_hz, t), "joints": _Every(r.joints_hz, t),
+            "wrench": _Every(r.wrench_hz, t), "laser": _Every(r.laser_hz, t), "camera": _Every(r.camera_hz, t),
+            "truth": _Every(r.truth_hz, t), "estop": _Every(1.0, t),
+        }
+
+    def _guard(self, fn):
+        """Apply a command; an invalid one (the engine refuses it) is counted, not fatal."""
+
+        def apply(msg) -> None:
+            try:
+                fn(msg)
+            except ValueError as exc:
+                self.errors += 1
+                self.log.warning("refused command: %s", exc)
+
+        return apply
+
+    # -- commands ---------------------------------------------------------------------------------
+    def _on_estop(self, msg: EStop) -> None:
+        if msg.engaged:
+            self.world.estop()
+            self.log.warning("ESTOP engaged: %s", msg.reason or "(no reason given)")
+        else:
+            self.world.clear_estop()
+            self.log.info("estop released")
+        self._publish_estop()
+
+    def _on_pointer(self, msg: LaserPointerCmd) -> None:
+        if msg.jitter_m is not None:
+            self.log.info("laser pointer jitter override is not supported by the engine; using the scenario's")
+        self.world.set_laser_pointer(msg.on, msg.target_world_m if msg.on else None)
+
+    async def _on_reset(self, req: ResetRequest) -> Ack:
+        try:
+            scenario = load_scenario(req.scenario)
+        except (OSError, ValueError) as exc:
+            raise RequestError(f"cannot load scenario {req.scenario!r}: {exc}") from None
+        self.world.reset(scenario, seed=req.seed)
+        self._schedules()
+        self._wall0 = time.monotonic()
+        self._sim0 = self.world.time_s
+        self.log.info("reset to scenario %s seed %d", scenario.name, req.seed)
+        return Ack(ok=True, reason=f"loaded {scenario.name} (seed {req.seed})")
+
+    async def _on_snapshot(self, req: SnapshotRequest) -> SnapshotReply:
+        from services.sim.snapshot import write_snapshots
+
+        out = Path(req.out_dir)
+        if not out.is_absolute():
+            out = REPO / out
+        try:
+            paths = write_snapshots(self.world, out, tuple(req.cameras))
+        except (KeyError, ValueError, OSError) as exc:
+            raise RequestError(f"snapshot failed: {exc}") from None
+        return SnapshotReply(paths=[str(p) for p in paths], sim_time_s=self.world.time_s)
+
+    # -- the physics loop -------------------------------------------------------------------------
+    async def _run(self) -> None:
+        w, cfg = self.world, self.config
+        speed = None if cfg.speed == "max" else float(cfg.speed)
+        dt = w.m.opt.timestep
+        self._wall0, self._sim0 = time.monotonic(), w.time_s
+        rtf_wall, rtf_sim = time.monotonic(), w.time_s
+        while True:
+            t = w.time_s
+            t_next = min(s.next for s in self.every.values())
+            chunk = min(max(t_next - t, dt), cfg.max_chunk_s)
+            w.step(max(1, int(round(chunk / dt))))
+            self._publish_due()
+            now = time.monotonic()
+            if now - rtf_wall >= 1.0:
+                self.rtf = (w.time_s - rtf_sim) / (now - rtf_wall)
+                rtf_wall, rtf_sim = now, w.time_s
+            if speed is not None:
+                ahead = (w.time_s - self._sim0) / speed - (now - self._wall0)
+                if ahead > 0:
+                    await asyncio.sleep(ahead)  # wall time on purpose: the sim is the clock
+                    continue
+                if ahead < -0.5:  # cannot keep up: do not try to catch up in a burst
+                    self._wall0 = now - (w.time_s - self._sim0) / speed
+            await asyncio.sleep(0)
+
+    def _h(self, frame: str = "") -> Header:
+        return Header(stamp_s=self.world.time_s, frame=frame)
+
+    def _publish_due(self) -> None:
+        w, e = self.world, self.every
+        t = w.time_s
+        if e["clock"].due(t):
+            self.pub_clock.put(Clock(sim_time_s=t, real_time_factor=self.rtf))
+        if e["odom"].due(t):
+            o = w.odom()
+            self.pub_odom.put(Odometry(header=self._h("odom"), pose=Pose2D(x_m=o.x_m, y_m=o.y_m, theta_rad=o.theta_rad),
+                                       linear_mps=o.v_mps, angular_radps=o.w_radps))
+        if e["joints"].due(t):
+            self._publish_joints()
+        if e["wrench"].due(t):
+            f = w.finger_wrenches()
+            self.pub_fingers.put(FingerWrenches(header=self._h(), left=_wrench(f[0]), right=_wrench(f[1])))
+            self.pub_plate.put(ForcePlateWrench(header=self._h("forceplate"), wrench=_wrench(w.forceplate_wrench())))
+            self.pub_ir.put(PalmIR(header=self._h(), blocked=w.palm_ir()))
+        if e["laser"].due(t):
+            line = w.laser_line()
+            self.pub_laser.put(LaserScan(
+                header=Header(stamp_s=line.stamp_s, frame="laser"), angle_min_rad=line.angle_min_rad,
+                angle_increment_rad=line.angle_increment_rad, range_min_m=w.rd.laser.range_min_m, range_max_m=w.rd.laser.range_max_m,
+                ranges_m=line.ranges_m, intensities=line.intensities, tilt_rad=line.tilt_rad,
+                carriage_height_m=line.carriage_height_m, scan_time_s=1.0 / self.config.rates.laser_hz))
+        if e["camera"].due(t):
+            for name, pub in self.pub_cams.items():
+                if pub.matching:
+                    self._publish_camera(name, pub)
+        if e["truth"].due(t) and self.pub_truth.matching:
+            self.pub_truth.put(self._truth())
+        if e["estop"].due(t):
+            self._publish_estop()
+
+    def _publish_joints(self) -> None:
+        w = self.world
+        z = w.zenither_state()
+        self.pub_zen.put(ZenitherState(header=self._h(), height_m=float(z.position[0]), velocity_mps=float(z.velocity[0]),
+                                       target_m=float(z.target[0]), moving=bool(abs(z.velocity[0]) > 1e-3)))
+        ts = w.tilt_state()
+        self.pub_tilt.put(TiltState(header=self._h(), angle_rad=float(ts.position[0]), velocity_radps=float(ts.velocity[0]),
+                                    target_rad=float(ts.target[0]), moving=bool(abs(ts.velocity[0]) > 1e-3)))
+        a = w.arm_state()
+        self.pub_arm.put(ArmState(header=self._h(), positions_rad=a.position, velocities_radps=a.velocity,
+                                  efforts_nm=np.zeros(5), target_rad=a.target,
+                                  at_target=bool(np.max(np.abs(a.position - a.target)) < 0.01)))
+        g = w.gripper_state()
+        self.pub_grip.put(GripperState(header=self._h(), aperture_m=float(g["aperture_m"]), effort_n=float(g["effort_n"]),
+                                       target_m=float(g["target_m"])))
+        p = w.pantilt_state()
+        self.pub_pt.put(PanTiltState(header=self._h(), pan_rad=float(p.position[0]), tilt_rad=float(p.position[1]),
+                                     moving=bool(np.max(np.abs(p.velocity)) > 1e-3)))
+
+    def _publish_camera(self, name: str, pub) -> None:
+        frame = self.world.render(name)
+        h, wd = frame.rgb.shape[:2]
+        enc = self.config.camera_encoding
+        if enc == "rgb8":
+            data = np.ascontiguousarray(frame.rgb).tobytes()
+        else:
+            ok, buf = cv2.imencode(".jpg" if enc == "jpeg" else ".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+            if not ok:
+                raise RuntimeError(f"cannot encode {name} as {enc}")
+            data = buf.tobytes()
+        pub.put(Image(header=Header(stamp_s=frame.stamp_s, frame=f"{name}_optical"), camera=name, width=wd, height=h,
+                      encoding=enc, data=data, intrinsics=CameraIntrinsics(fx=frame.fx, fy=frame.fy, cx=frame.cx, cy=frame.cy),
+                      T_camera_in_base=frame.T_camera_in_base))
+
+    def _publish_estop(self) -> None:
+        self.pub_estop.put(EStopState(header=self._h(), engaged=self.world.estopped))
+
+    def _truth(self) -> Truth:
+        tr = self.world.truth()
+        objs = []
+        kinds = {o.name: o.kind for o in self.world.built.objects}
+        for name, o in tr["objects"].items():
+            objs.append(ObjectTruth(name=name, category=kinds.get(name, ""), pose=Pose3D(position_m=tuple(o["pos_m"]), quat_wxyz=tuple(o["quat_wxyz"]))))
+        r = tr["robot"]
+        return Truth(header=self._h("world"), scenario=self.world.scenario.name,
+                     robot=Pose2D(x_m=r["x_m"], y_m=r["y_m"], theta_rad=r["yaw_rad"]), objects=objs,
+                     gripper_contacts=[ContactTruth(**c) for c in tr["gripper_contacts"]],
+                     laser_spot_world_m=None if tr["laser_spot_m"] is None else tuple(tr["laser_spot_m"]))
+
+    async def teardown(self) -> None:
+        try:
+            self.world.set_base_cmd(0.0, 0.0)
+            self.world.close()
+        except Exception:
+            pass
+
+
+def _wrench(v: np.ndarray) -> Wrench:
+    v = np.asarray(v, float)
+    if not np.all(np.isfinite(v)):
+        v = np.nan_to_num(v)
+    return Wrench(force_n=tuple(v[:3]), torque_nm=tuple(v[3:6]))
