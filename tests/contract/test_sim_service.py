@@ -1,0 +1,101 @@
+"""The sim service alone on a loopback bus: hardware keys at their rates, commands applied,
+the base watchdog and estop, cameras only on demand, reset, bad payloads on every command key."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import numpy as np
+
+from schemas.common import Ack
+from schemas.hw import (
+    ArmCmd, BaseCmdVel, EStop, EStopState, GripperCmd, Image, LaserScan, Odometry, PanTiltCmd, TiltCmd, ZenitherCmd,
+    ZenitherState,
+)
+from schemas.sim import Clock, ResetRequest
+from services.common.bus import Latest, QueryError
+from tests.harness import ServiceUnderTest, bad_payload_sweep, heartbeat
+
+SIM = dict(env={"MUJOCO_GL": "egl"}, start_timeout_s=60)
+
+
+async def drive(bus, v: float, w: float, seconds: float) -> None:
+    """Send cmd_vel at 20 Hz (wall) for ``seconds``."""
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        bus.publish(bus.keys.base_cmd_vel, BaseCmdVel(linear_mps=v, angular_radps=w))
+        await asyncio.sleep(0.05)
+
+
+async def test_sensors_cmd_vel_watchdog_estop(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": 1.0}, **SIM):
+        odom = bus.subscribe(bus.keys.base_odom, Odometry, Latest())
+        laser = bus.subscribe(bus.keys.laser_scan, LaserScan, Latest())
+        clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
+        first = await odom.get(timeout=10)
+        line = await laser.get(timeout=5)
+        assert line.ranges_m.shape == (1081,) and abs(line.angle_increment_rad - np.radians(0.25)) < 1e-9
+        assert (await clock.get(timeout=5)).sim_time_s > 0
+        await drive(bus, 0.5, 0.0, 1.5)
+        moving = await odom.get(timeout=2)
+        assert moving.pose.x_m - first.pose.x_m > 0.3, "cmd_vel did not move odom"
+        assert moving.linear_mps > 0.3
+        # stop sending: the watchdog (0.25 s of sim time) stops the base
+        stopped = await odom.wait_for(lambda o: abs(o.linear_mps) < 0.02, 3.0)
+        x_stop = stopped.pose.x_m
+        await asyncio.sleep(0.5)
+        assert abs((await odom.get(timeout=2)).pose.x_m - x_stop) < 0.02
+        # estop latches: commands are ignored until released
+        estop = bus.subscribe(bus.keys.estop_state, EStopState, Latest())
+        bus.publish(bus.keys.estop, EStop(engaged=True, reason="test"))
+        await estop.wait_for(lambda s: s.engaged, 3)
+        before = (await odom.get(timeout=2)).pose.x_m
+        await drive(bus, 0.5, 0.0, 1.0)
+        assert abs((await odom.get(timeout=2)).pose.x_m - before) < 0.02, "base moved under estop"
+        bus.publish(bus.keys.estop, EStop(engaged=False))
+        await estop.wait_for(lambda s: not s.engaged, 3)
+        await drive(bus, 0.5, 0.0, 1.0)
+        assert (await odom.get(timeout=2)).pose.x_m - before > 0.2
+
+
+async def test_zenither_cameras_on_demand_and_reset(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": "max"}, **SIM):
+        zen = bus.subscribe(bus.keys.zenither_state, ZenitherState, Latest())
+        await zen.get(timeout=10)
+        bus.publish(bus.keys.zenither_cmd, ZenitherCmd(height_m=0.6))
+        reached = await zen.wait_for(lambda z: abs(z.height_m - 0.6) < 0.01 and not z.moving, 20)
+        assert reached.target_m == 0.6
+        hb0 = await heartbeat(bus, "sim")
+        cams = bus.subscribe(bus.keys.camera_image("omni"), Image, Latest())
+        img = await cams.get(timeout=20)
+        arr = img.to_array()
+        assert arr.shape == (img.height, img.width, 3) and arr.std() > 5, "a rendered image has content"
+        assert img.T_camera_in_base.shape == (4, 4) and img.intrinsics.fx > 0
+        cams.close()
+        ack = await bus.query(bus.keys.sim_reset, ResetRequest(scenario="empty_chair", seed=3), Ack, timeout=60)
+        assert ack.ok and "empty_chair" in ack.reason
+        try:
+            await bus.query(bus.keys.sim_reset, ResetRequest(scenario="no_such_world"), Ack, timeout=10)
+            raise AssertionError("a bad scenario must be refused")
+        except QueryError as exc:
+            assert "no_such_world" in exc.reason
+        assert hb0.decode_errors == 0
+
+
+async def test_bad_payloads_on_every_command_key(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": 1.0}, **SIM) as svc:
+        k = bus.keys
+        keys = [k.base_cmd_vel, k.zenither_cmd, k.tilt_cmd, k.arm_cmd, k.gripper_cmd, k.pantilt_cmd, k.estop, k.sim_laser_pointer]
+        report = await bad_payload_sweep(bus, svc, keys)
+        assert report["decode_errors"] >= report["sent"]
+        # still commands the hardware
+        zen = bus.subscribe(k.zenither_state, ZenitherState, Latest())
+        bus.publish(k.zenither_cmd, ZenitherCmd(height_m=0.3))
+        await zen.wait_for(lambda z: z.target_m == 0.3, 5)
+        # valid messages of every command type are accepted without errors
+        for msg, key in ((TiltCmd(angle_rad=0.2), k.tilt_cmd), (ArmCmd(positions_rad=np.zeros(5)), k.arm_cmd),
+                         (GripperCmd(aperture_m=0.05), k.gripper_cmd), (PanTiltCmd(pan_rad=0.1, tilt_rad=0.2), k.pantilt_cmd)):
+            bus.publish(key, msg)
+        hb = await heartbeat(bus, "sim", timeout=3)
+        assert hb.errors == 0
