@@ -58,6 +58,8 @@ def cmd_up(args: argparse.Namespace) -> int:
     setup_logging(os.environ.get("ELLE_LOG_LEVEL", "WARNING"))
     try:
         stack = load_stack(args.stack, listen=args.listen)
+        if args.stack_namespace:
+            stack.namespace = args.stack_namespace
     except (OSError, ValueError) as exc:
         print(f"elle up: cannot load stack {args.stack or 'compose/sim.toml'}: {exc}", file=sys.stderr)
         return 2
@@ -323,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("up", help="start a stack under the supervisor")
     s.add_argument("stack", nargs="?", help="stack file (default compose/sim.toml)")
     s.add_argument("--listen", action="append", help="router endpoint(s), overriding the stack file")
+    s.add_argument("--stack-namespace", help="namespace of the stack's keys, overriding the stack file")
     s.add_argument("--no-colour", action="store_true")
     s.set_defaults(fn=cmd_up)
 
@@ -371,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true")
     s.set_defaults(fn=cmd_bench, takes_rest=True)
 
+    from services.cli import demo
+
+    demo.register(sub)
     for name in SERVICES:  # service-specific subcommands: services.<name>.cli.register(sub)
         try:
             mod = importlib.import_module(f"services.{name}.cli")
