@@ -34,6 +34,9 @@ class Click(Message):
     point_m: tuple[float, float, float]
     source: ClickSource = "python"
     uncertainty_m: float = 0.0
+    request_id: str = Field("", description="the ClickRequest this click answers, if any")
+    second_click_needed: bool = Field(
+        False, description="set by the interface: farther than the two-step approach distance (002 sec 4.2)")
 
 
 class PixelClick(Message):
@@ -58,9 +61,12 @@ class ClickStatus(Message):
 
 
 class ClickRequest(Message):
-    """The robot asks for a (second) click: the papers' two-step approach for far points."""
+    """The robot (or any client) asks for a click: the interface watches for the laser spot
+    until one comes or ``timeout_s`` passes; a UI shows ``reason`` to the user. The papers'
+    two-step approach asks this way for the second click on a far point (002 sec 4.2)."""
 
     header: Header = Header()
     id: str = Field(default_factory=new_id)
     reason: str
     previous_click_id: str = ""
+    timeout_s: float = Field(60.0, gt=0.0)

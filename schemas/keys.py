@@ -83,6 +83,10 @@ class Keys:
     click_status = property(lambda self: self._k("interface", "click", "status"))
     click_request = property(lambda self: self._k("interface", "click", "request"))
     pixel_click = property(lambda self: self._k("interface", "pixel_click"))
+    interface_listen = property(lambda self: self._k("interface", "listen"))
+    interface_state = property(lambda self: self._k("interface", "state"))
+    interface_spot = property(lambda self: self._k("interface", "spot"))
+    interface_faces = property(lambda self: self._k("interface", "faces"))
 
     # -- services, liveliness, heartbeats, actions, queries ---------------------------------------
     def service(self, service: str, *parts: str) -> str:

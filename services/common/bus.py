@@ -123,31 +123,36 @@ class Subscription(Generic[M]):
         self.received = 0
         self.dropped = 0
         self.decode_errors = 0
-        self._queue: collections.deque[tuple[str, str, bytes]] = collections.deque()
+        self._queue: collections.deque[M] = collections.deque()
         self._event = asyncio.Event()
         self._zsub: Any = None
         self._closed = False
         self._sync_cb: Callable[[M], Any] | None = None
         self._task: asyncio.Task | None = None
 
-    # called on the loop thread
+    # called on the loop thread: decode at once, so every bad payload is counted when it arrives
     def _push(self, key: str, enc: str, data: bytes) -> None:
         if self._closed:
             return
         self.bus.counters.msgs_in += 1
-        if isinstance(self.policy, Latest):
-            self._queue.clear()
-            self._queue.append((key, enc, data))
-        else:
-            self._queue.append((key, enc, data))
-            if len(self._queue) > self.policy.maxsize:
-                self._queue.popleft()
-                self.dropped += 1
-                self.bus.counters.dropped += 1
+        msg = self._decode(key, enc, data)
+        if msg is None:
+            return
         if self._sync_cb is not None:
-            self._drain_sync()
-        else:
-            self._event.set()
+            try:
+                self._sync_cb(msg)
+            except Exception:
+                self.bus.counters.handler_errors += 1
+                log.exception("handler for %s failed", self.key)
+            return
+        if isinstance(self.policy, Latest):
+            self._queue.clear()  # superseded by design, not counted as dropped
+        self._queue.append(msg)
+        if isinstance(self.policy, Fifo) and len(self._queue) > self.policy.maxsize:
+            self._queue.popleft()
+            self.dropped += 1
+            self.bus.counters.dropped += 1
+        self._event.set()
 
     def _decode(self, key: str, enc: str, data: bytes) -> M | None:
         try:
@@ -161,22 +166,10 @@ class Subscription(Generic[M]):
         self.latest_key = key
         return msg
 
-    def _drain_sync(self) -> None:
-        while self._queue:
-            msg = self._decode(*self._queue.popleft())
-            if msg is not None:
-                try:
-                    self._sync_cb(msg)  # type: ignore[misc]
-                except Exception:
-                    self.bus.counters.handler_errors += 1
-                    log.exception("handler for %s failed", self.key)
-
     def get_nowait(self) -> M | None:
-        """The next queued message, or None if none is queued (decoding as needed)."""
-        while self._queue:
-            msg = self._decode(*self._queue.popleft())
-            if msg is not None:
-                return msg
+        """The next queued message, or None if none is queued."""
+        if self._queue:
+            return self._queue.popleft()
         self._event.clear()
         return None
 

@@ -1,0 +1,352 @@
+"""The interface service: laser-pointer clicks, clicks from any client, faces.
+
+Clicks from any client arrive on ``interface/click/in`` (FIFO), are validated
+(`geometry.validate_click`) and answered on ``interface/click/status``; accepted ones are
+republished on ``interface/click`` with the two-step approach flag (002 sec 4.2).
+
+Laser clicks (002 sec 4.1): while listening (a `ClickRequest`, a `ListenCmd`, or
+``listen_at_start``), the omni image is watched by the temporal spot detector; a confirmed spot
+gives a ray, the stereo head is turned to it, the spot is found in both stereo images and
+triangulated, and the result is published like any click, with ``source = "laser"``. Cameras are
+subscribed only while watching or looking for faces, so an idle interface costs no renders.
+
+Faces (002 sec 4.5, 003 sec IV-B): the query ``interface/query/face_near`` turns the head toward
+the point, runs the Viola-Jones cascade on both stereo images, triangulates the faces and
+answers whether one lies within the cylinder of radius t_f around the point.
+
+    python -m services.interface --set listen_at_start=true
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import numpy as np
+
+from schemas.click import Click, ClickRequest, ClickStatus
+from schemas.common import Header
+from schemas.hw import Image, Odometry, PanTiltCmd, PanTiltState
+from schemas.interface import (
+    FaceNearReply,
+    FaceNearRequest,
+    FaceObservation,
+    Faces,
+    InterfaceState,
+    ListenCmd,
+    SpotObservation,
+)
+
+from services.common.bus import Fifo, Latest
+from services.common.robot import RobotDescription
+from services.common.service import Service
+from services.interface.config import InterfaceServiceConfig
+from services.interface.faces import FaceDetector, face_near, faces_3d
+from services.interface.geometry import CameraIntrinsics, aim_pan_tilt, approach_decision, pair_centre, validate_click
+from services.interface.spot import SpotDetector
+from services.interface.stereo import locate_spot, plan_look
+
+
+def _intrinsics(img: Image) -> CameraIntrinsics:
+    k = img.intrinsics
+    return CameraIntrinsics(k.fx, k.fy, k.cx, k.cy, img.width, img.height)
+
+
+def _vec(v) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+class InterfaceService(Service):
+    """Laser pointer, clicks from clients, faces."""
+
+    name = "interface"
+    Config = InterfaceServiceConfig
+
+    async def setup(self) -> None:
+        cfg: InterfaceServiceConfig = self.config
+        self.algo = cfg.algorithms
+        self.robot = RobotDescription.default()
+        k, bus = self.keys, self.bus
+        self.pub_click = bus.publisher(k.click, Click)
+        self.pub_status = bus.publisher(k.click_status, ClickStatus)
+        self.pub_state = bus.publisher(k.interface_state, InterfaceState)
+        self.pub_spot = bus.publisher(k.interface_spot, SpotObservation)
+        self.pub_faces = bus.publisher(k.interface_faces, Faces)
+        self.pub_pantilt = bus.publisher(k.pantilt_cmd, PanTiltCmd)
+        self.pantilt = bus.subscribe(k.pantilt_state, PanTiltState, Latest())
+        self.odom = bus.subscribe(k.base_odom, Odometry, Latest())
+        bus.subscribe(k.click_in, Click, Fifo(64), self._on_client_click)
+        bus.subscribe(k.click_request, ClickRequest, Fifo(16), self._on_request)
+        bus.subscribe(k.interface_listen, ListenCmd, Fifo(16), self._on_listen)
+        bus.serve(k.query("interface", "face_near"), FaceNearRequest, FaceNearReply, self._face_near)
+        self.detector = SpotDetector(self.algo.spot)
+        self.faces = FaceDetector(self.algo.face)
+        self.mode = "idle"
+        self.listen_until: float | None = None  # robot time; inf = until told
+        self.request_id = ""
+        self.published = 0
+        self.rejected = 0
+        self.last_reason = ""
+        self._head_lock = asyncio.Lock()
+        self._wake = asyncio.Event()
+        if cfg.listen_at_start:
+            self._start_listening(float("inf"), "", "listen_at_start")
+        self.spawn(self._laser_loop(), name="laser")
+        self.spawn(self._state_loop(), name="state")
+
+    # -- state --------------------------------------------------------------------------------
+    def _set_mode(self, mode: str) -> None:
+        if mode != self.mode:
+            self.mode = mode
+            self._publish_state()
+
+    def _publish_state(self) -> None:
+        self.pub_state.put(InterfaceState(
+            header=self.header(), mode=self.mode, listening=self.listen_until is not None, request_id=self.request_id,
+            clicks_published=self.published, clicks_rejected=self.rejected, last_reason=self.last_reason))
+
+    async def _state_loop(self) -> None:
+        while True:
+            self._publish_state()
+            await asyncio.sleep(1.0)  # wall: a status rate, not robot timing
+
+    def _start_listening(self, until: float, request_id: str, why: str) -> None:
+        self.listen_until = until
+        self.request_id = request_id
+        self.detector.reset()
+        self.log.info("watching for the laser spot (%s)", why)
+        self._wake.set()
+        self._publish_state()
+
+    def _stop_listening(self, why: str) -> None:
+        if self.listen_until is not None:
+            self.log.info("stopped watching for the laser spot (%s)", why)
+        self.listen_until = None
+        self.request_id = ""
+        self._publish_state()
+
+    def _on_request(self, req: ClickRequest) -> None:
+        self._start_listening(self.now() + req.timeout_s, req.id, f"click requested: {req.reason}")
+
+    def _on_listen(self, cmd: ListenCmd) -> None:
+        if cmd.on:
+            until = self.now() + cmd.timeout_s if cmd.timeout_s > 0 else float("inf")
+            self._start_listening(until, "", cmd.reason or "listen command")
+        else:
+            self._stop_listening(cmd.reason or "listen command")
+
+    # -- clicks from any client ----------------------------------------------------------------
+    def _answer(self, click_id: str, reason: str | None) -> None:
+        self.pub_status.put(ClickStatus(header=self.header(), id=click_id, accepted=reason is None, reason=reason or ""))
+        if reason is not None:
+            self.rejected += 1
+            self.last_reason = reason
+            self.log.warning("click %s rejected: %s", click_id, reason)
+
+    def _accept(self, click: Click) -> None:
+        """Validate and publish a click (from a client or the laser); always answer its status."""
+        reason = validate_click(click.point_m, click.header.frame, self.algo.click)
+        if reason is not None:
+            self._answer(click.id, reason)
+            return
+        decision = approach_decision(np.asarray(click.point_m, float), self.algo.approach)
+        out = click.model_copy(update={
+            "header": Header(stamp_s=click.header.stamp_s or self.now(), frame="base"),
+            "second_click_needed": bool(decision.second_click_needed),
+            "request_id": click.request_id or self.request_id,
+        })
+        self.pub_click.put(out)
+        self.published += 1
+        self._answer(click.id, None)
+        self.log.info("click %s from %s at (%.3f, %.3f, %.3f) m%s", click.id, click.source, *click.point_m,
+                      " (far: second click needed)" if out.second_click_needed else "")
+
+    def _on_client_click(self, click: Click) -> None:
+        self._accept(click)
+
+    # -- the laser pointer (002 sec 4.1) ---------------------------------------------------------
+    def _listening(self) -> bool:
+        if self.listen_until is None:
+            return False
+        if self.now() > self.listen_until:
+            self._stop_listening("the click request timed out")
+            return False
+        return True
+
+    def _base_moving(self) -> bool:
+        o = self.odom.latest
+        return o is not None and (abs(o.linear_mps) > 0.01 or abs(o.angular_radps) > 0.02)
+
+    async def _laser_loop(self) -> None:
+        cfg: InterfaceServiceConfig = self.config
+        while True:
+            if not self._listening():
+                self._set_mode("idle")
+                self._wake.clear()
+                try:
+                    await asyncio.wait_for(self._wake.wait(), 1.0)
+                except asyncio.TimeoutError:
+                    pass
+                continue
+            self._set_mode("watching")
+            omni = self.bus.subscribe(self.keys.camera_image(cfg.omni_camera), Image, Latest())
+            try:
+                detection, img = await self._watch(omni)
+            finally:
+                omni.close()  # no subscriber: the sim stops rendering the omni camera
+            if detection is None:
+                continue
+            click = await self._triangulate(detection, img)
+            if click is not None:
+                self._accept(click)
+                if self.listen_until != float("inf"):
+                    self._stop_listening("click received")
+            self.detector.reset()
+
+    async def _watch(self, omni) -> tuple[object | None, Image | None]:
+        """Feed omni frames to the spot detector until a spot is confirmed (or we stop)."""
+        while self._listening():
+            try:
+                img = await omni.get(timeout=2.0)
+            except asyncio.TimeoutError:
+                self.log.warning("no omni image for 2 s (is the sim running?)")
+                continue
+            if self._base_moving():
+                self.detector.reset()  # the background model is only valid while the robot stands
+                continue
+            rgb = img.to_array()
+            det = await asyncio.to_thread(self.detector.update, rgb, img.header.stamp_s)
+            if det is not None and det.new:
+                return det, img
+        return None, None
+
+    async def _aim_head(self, pan: float, tilt: float) -> bool:
+        cfg: InterfaceServiceConfig = self.config
+        self.pub_pantilt.put(PanTiltCmd(header=self.header(), pan_rad=pan, tilt_rad=tilt))
+        try:
+            await self.pantilt.wait_for(
+                lambda s: abs(s.pan_rad - pan) < cfg.head_tolerance_rad and abs(s.tilt_rad - tilt) < cfg.head_tolerance_rad and not s.moving,
+                cfg.head_settle_timeout_s)
+            return True
+        except asyncio.TimeoutError:
+            self.log.warning("the stereo head did not reach pan %.3f tilt %.3f rad", pan, tilt)
+            return False
+
+    async def _stereo_pair(self, after_s: float, timeout_s: float) -> tuple[Image, Image] | None:
+        """Left and right images rendered at the same sim time, no older than ``after_s``.
+
+        The hand jitters the spot, so only a pair of one instant can be triangulated. Subscribing
+        here (and closing on return) is what makes the sim render the stereo cameras at all.
+        """
+        cfg: InterfaceServiceConfig = self.config
+        lefts: dict[float, Image] = {}
+        rights: dict[float, Image] = {}
+        got = asyncio.Event()
+
+        def store(into: dict[float, Image]):
+            def cb(img: Image) -> None:
+                if img.header.stamp_s >= after_s:
+                    into[img.header.stamp_s] = img
+                    got.set()
+            return cb
+
+        subs = [self.bus.subscribe(self.keys.camera_image(cfg.stereo_cameras[0]), Image, Fifo(8), store(lefts)),
+                self.bus.subscribe(self.keys.camera_image(cfg.stereo_cameras[1]), Image, Fifo(8), store(rights))]
+        try:
+            t_end = time.monotonic() + timeout_s
+            while True:
+                common = set(lefts) & set(rights)
+                if common:
+                    t = max(common)
+                    return lefts[t], rights[t]
+                remaining = t_end - time.monotonic()
+                if remaining <= 0:
+                    return None
+                got.clear()
+                try:
+                    await asyncio.wait_for(got.wait(), remaining)
+                except asyncio.TimeoutError:
+                    return None
+        finally:
+            for sub in subs:
+                sub.close()
+
+    async def _triangulate(self, det, omni: Image) -> Click | None:
+        cfg: InterfaceServiceConfig = self.config
+        h = self.robot.head
+        k_omni = _intrinsics(omni)
+        look = plan_look(det.u_px, det.v_px, k_omni, omni.T_camera_in_base, pair_centre(self.robot.stereo_in_base),
+                         self.algo.stereo, pan_limits_rad=(h.pan_min_rad, h.pan_max_rad),
+                         tilt_limits_rad=(h.tilt_min_rad, h.tilt_max_rad))
+        self.pub_spot.put(SpotObservation(header=self.header(), camera=cfg.omni_camera, u_px=det.u_px, v_px=det.v_px,
+                                          area_px=det.area_px, confidence=det.confidence,
+                                          ray_origin_m=_vec(look.ray_origin_base), ray_direction=_vec(look.ray_direction_base)))
+        self.log.info("spot at omni pixel (%.1f, %.1f): turning the stereo pair to pan %.3f tilt %.3f rad",
+                      det.u_px, det.v_px, look.head.pan_rad, look.head.tilt_rad)
+        async with self._head_lock:
+            self._set_mode("aiming")
+            if not await self._aim_head(look.head.pan_rad, look.head.tilt_rad):
+                self.last_reason = "the stereo head could not point at the spot"
+                return None
+            self._set_mode("triangulating")
+            for attempt in range(cfg.stereo_attempts):
+                pair = await self._stereo_pair(self.now(), cfg.stereo_timeout_s)
+                if pair is None:
+                    self.log.warning("no synchronised stereo pair within %.1f s", cfg.stereo_timeout_s)
+                    continue
+                li, ri = pair
+                found = await asyncio.to_thread(
+                    locate_spot, li.to_array(), ri.to_array(), _intrinsics(li), li.T_camera_in_base, _intrinsics(ri),
+                    ri.T_camera_in_base, self.algo.spot, self.algo.stereo, (look.ray_origin_base, look.ray_direction_base))
+                if found is None:
+                    continue
+                tri = found.triangulation
+                return Click(header=Header(stamp_s=li.header.stamp_s, frame="base"), point_m=_vec(tri.point_base),
+                             source="laser", uncertainty_m=float(tri.uncertainty_m), request_id=self.request_id)
+        self.last_reason = "the spot was seen by the omni camera but not found in both stereo images"
+        self.log.warning("%s", self.last_reason)
+        return None
+
+    # -- faces (002 sec 4.5, 003 sec IV-B) --------------------------------------------------------
+    async def _face_near(self, req: FaceNearRequest) -> FaceNearReply:
+        cfg: InterfaceServiceConfig = self.config
+        radius = req.radius_m or self.algo.face.radius_t_f_m
+        point = np.asarray(req.point_m, float)
+        h = self.robot.head
+        found_faces = []
+        async with self._head_lock:
+            previous = self.mode
+            self._set_mode("looking_for_faces")
+            try:
+                for z in cfg.face_search_heights_m:
+                    target = np.array([point[0], point[1], z])
+                    sol = aim_pan_tilt(target, pair_centre(self.robot.stereo_in_base), self.algo.stereo,
+                                       (h.pan_min_rad, h.pan_max_rad), (h.tilt_min_rad, h.tilt_max_rad))
+                    if not await self._aim_head(sol.pan_rad, sol.tilt_rad):
+                        continue
+                    pair = await self._stereo_pair(self.now(), cfg.stereo_timeout_s)
+                    if pair is None:
+                        continue
+                    li, ri = pair
+                    l_rgb, r_rgb = li.to_array(), ri.to_array()
+                    boxes_l = await asyncio.to_thread(self.faces.detect, l_rgb)
+                    boxes_r = await asyncio.to_thread(self.faces.detect, r_rgb)
+                    found_faces = faces_3d(boxes_l, boxes_r, _intrinsics(li), li.T_camera_in_base, _intrinsics(ri),
+                                           ri.T_camera_in_base, self.algo.face, self.algo.stereo)
+                    if found_faces:
+                        break
+            finally:
+                self._set_mode(previous if previous != "looking_for_faces" else "idle")
+        obs = [FaceObservation(position_m=_vec(f.position_base), uncertainty_m=float(f.uncertainty_m),
+                               box_left_px=(f.left.x_px, f.left.y_px, f.left.w_px, f.left.h_px),
+                               box_right_px=(f.right.x_px, f.right.y_px, f.right.w_px, f.right.h_px)) for f in found_faces]
+        self.pub_faces.put(Faces(header=self.header("base"), faces=obs))
+        near = face_near(point, found_faces, radius)
+        if near is None:
+            why = "no face found" if not found_faces else f"no face within {radius:.2f} m of the point"
+            return FaceNearReply(found=False, faces=obs, reason=why)
+        return FaceNearReply(found=True, face_m=_vec(near.face.position_base), horizontal_distance_m=float(near.horizontal_distance_m),
+                             faces=obs, reason="")
+
+    async def teardown(self) -> None:
+        self.listen_until = None

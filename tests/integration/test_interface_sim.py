@@ -1,0 +1,100 @@
+"""The interface on the simulated robot: laser clicks triangulated against the sim's truth, no
+click without the laser, faces found on the seated person and not on the empty chair."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+
+import numpy as np
+import pytest
+
+from schemas.click import Click
+from schemas.common import Ack
+from schemas.interface import FaceNearReply, FaceNearRequest, ListenCmd
+from schemas.sim import Clock, LaserPointerCmd, ResetRequest, Truth
+from services.common.bus import Fifo, Latest
+from tests.harness import ServiceUnderTest
+
+SIM_ENV = dict(env={"MUJOCO_GL": "egl"}, start_timeout_s=60)
+
+
+@contextlib.asynccontextmanager
+async def stack(router, namespace, scenario: str, speed="max"):
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": speed, "scenario": scenario}, **SIM_ENV), \
+            ServiceUnderTest("interface", router, namespace):
+        yield bus
+
+
+def world_to_base(truth: Truth, p_world) -> np.ndarray:
+    r = truth.robot
+    d = np.asarray(p_world[:2]) - (r.x_m, r.y_m)
+    c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], p_world[2]])
+
+
+async def laser_click(bus, target_world, timeout: float = 30.0) -> tuple[Click, np.ndarray]:
+    """Shine the simulated laser at a world point; return the click and the true spot in base."""
+    clicks = bus.subscribe(bus.keys.click, Click, Fifo(8))
+    truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Fifo(64))
+    try:
+        bus.publish(bus.keys.interface_listen, ListenCmd(on=True, timeout_s=0.0, reason="test"))
+        bus.publish(bus.keys.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(target_world)))
+        click = await clicks.get(timeout=timeout)
+        # the truth of the spot at the instant of the stereo pair the click was made from
+        history = []
+        while (t := truth.get_nowait()) is not None:
+            history.append(t)
+        if not history:
+            history.append(await truth.get(timeout=5))
+        best = min(history, key=lambda t: abs(t.header.stamp_s - click.header.stamp_s))
+        assert best.laser_spot_world_m is not None
+        return click, world_to_base(best, best.laser_spot_world_m)
+    finally:
+        bus.publish(bus.keys.sim_laser_pointer, LaserPointerCmd(on=False))
+        bus.publish(bus.keys.interface_listen, ListenCmd(on=False))
+        clicks.close()
+        truth.close()
+
+
+async def test_laser_click_on_the_phone_table_and_floor(router, namespace):
+    errors = []
+    async with stack(router, namespace, "phone_on_table", speed=1.0) as bus:
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        world = await truth.get(timeout=20)
+        phone = next(o for o in world.objects if o.category == "cellphone")
+        targets = [phone.pose.position_m, (1.3, 0.4, 0.0), (2.2, -0.3, 0.0)]
+        for target in targets:
+            click, spot_base = await laser_click(bus, target)
+            err = float(np.linalg.norm(np.asarray(click.point_m) - spot_base))
+            errors.append(err)
+            assert click.source == "laser" and click.header.frame == "base"
+            assert err < 0.05, f"laser click {click.point_m} vs true spot {spot_base}: {err * 100:.1f} cm"
+    assert float(np.median(errors)) <= 0.03, f"p50 error {np.median(errors) * 100:.1f} cm (target 3 cm)"
+
+
+async def test_no_click_in_60_s_without_the_laser(router, namespace):
+    async with stack(router, namespace, "phone_on_table") as bus:
+        clicks = bus.subscribe(bus.keys.click, Click, Fifo(8))
+        clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
+        t0 = (await clock.get(timeout=20)).sim_time_s
+        bus.publish(bus.keys.interface_listen, ListenCmd(on=True, reason="test"))
+        await clock.wait_for(lambda c: c.sim_time_s >= t0 + 60.0, 240)
+        assert clicks.get_nowait() is None, "a click appeared with no laser pointer on"
+
+
+@pytest.mark.parametrize("scenario,person", [("person_and_wall", True), ("empty_chair", False)])
+async def test_face_near_the_chair(router, namespace, scenario, person):
+    async with stack(router, namespace, scenario) as bus:
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        await truth.get(timeout=20)
+        chair_base = (2.2, 0.0, 0.45)  # both scenarios put the chair 2.2 m ahead of the robot
+        reply = await bus.query(bus.keys.query("interface", "face_near"), FaceNearRequest(point_m=chair_base), FaceNearReply, timeout=60)
+        if person:
+            assert reply.found, reply.reason
+            assert reply.horizontal_distance_m < 0.5
+            assert 0.9 < reply.face_m[2] < 1.6, f"a seated person's face height, got {reply.face_m}"
+        else:
+            assert not reply.found and not reply.faces, reply
