@@ -17,10 +17,11 @@ class Clock(Message):
 
 
 class ResetRequest(Message):
-    """Load a scenario (a name under services/sim/scenarios/ or a path) with a seed."""
+    """Load a scenario (a name under services/sim/scenarios/ or a path); ``seed`` overrides the
+    scenario's own."""
 
     scenario: str
-    seed: int = 0
+    seed: int | None = None
 
 
 class LaserPointerCmd(Message):

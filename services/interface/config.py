@@ -198,7 +198,9 @@ class InterfaceServiceConfig(BaseModel):
     listen_at_start: bool = Field(
         False, description="watch for the laser from start-up; off: only after a ClickRequest or ListenCmd, so an "
         "idle interface costs no camera renders")
-    head_tolerance_rad: float = Field(0.01, gt=0.0, description="pan/tilt error at which the head has arrived")
+    head_tolerance_rad: float = Field(
+        0.03, gt=0.0, description="pan/tilt error at which the head has arrived (the servo sags ~0.01 rad under gravity; "
+        "the images carry the pose they were taken from, so a small error costs nothing)")
     head_settle_timeout_s: float = Field(5.0, gt=0.0, description="wall seconds to wait for the head")
     stereo_timeout_s: float = Field(5.0, gt=0.0, description="wall seconds to wait for a synchronised stereo pair")
     stereo_attempts: int = Field(3, ge=1, description="stereo pairs tried before a laser click is given up")

@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.set_defaults(fn=_snapshot)
     s = ss.add_parser("reset", help="load a scenario")
     s.add_argument("scenario")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=None, help="overrides the scenario's seed")
     s.set_defaults(fn=_reset)
     s = ss.add_parser("pointer", help="aim the simulated user's laser pointer at a world point, or 'off'")
     s.add_argument("xyz", nargs="+", help="X Y Z in world (m), or off")

@@ -102,7 +102,7 @@ class SimService(Service):
         bus.subscribe(k.base_cmd_vel, BaseCmdVel, Latest(), self._guard(lambda m: self.world.set_base_cmd(m.linear_mps, m.angular_radps)))
         bus.subscribe(k.zenither_cmd, ZenitherCmd, Latest(), self._guard(lambda m: self.world.set_zenither_target(m.height_m)))
         bus.subscribe(k.tilt_cmd, TiltCmd, Latest(), self._guard(lambda m: self.world.set_tilt(m.angle_rad, m.speed_radps)))
-        bus.subscribe(k.arm_cmd, ArmCmd, Latest(), self._guard(lambda m: self.world.set_arm_targets(m.positions_rad)))
+        bus.subscribe(k.arm_cmd, ArmCmd, Latest(), self._guard(lambda m: self.world.set_arm_targets(m.positions_rad, m.max_speed_radps)))
         bus.subscribe(k.gripper_cmd, GripperCmd, Latest(), self._guard(lambda m: self.world.set_gripper(m.aperture_m, m.effort_n)))
         bus.subscribe(k.pantilt_cmd, PanTiltCmd, Latest(), self._guard(lambda m: self.world.set_pantilt(m.pan_rad, m.tilt_rad)))
         bus.subscribe(k.estop, EStop, Fifo(16), self._guard(self._on_estop))
@@ -144,21 +144,20 @@ class SimService(Service):
         self._publish_estop()
 
     def _on_pointer(self, msg: LaserPointerCmd) -> None:
-        if msg.jitter_m is not None:
-            self.log.info("laser pointer jitter override is not supported by the engine; using the scenario's")
-        self.world.set_laser_pointer(msg.on, msg.target_world_m if msg.on else None)
+        self.world.set_laser_pointer(msg.on, msg.target_world_m if msg.on else None, jitter_m=msg.jitter_m)
 
     async def _on_reset(self, req: ResetRequest) -> Ack:
         try:
             scenario = load_scenario(req.scenario)
         except (OSError, ValueError) as exc:
             raise RequestError(f"cannot load scenario {req.scenario!r}: {exc}") from None
-        self.world.reset(scenario, seed=req.seed)
+        self.world.reset(scenario, seed=req.seed)  # None: the scenario's own seed
         self._schedules()
         self._wall0 = time.monotonic()
         self._sim0 = self.world.time_s
-        self.log.info("reset to scenario %s seed %d", scenario.name, req.seed)
-        return Ack(ok=True, reason=f"loaded {scenario.name} (seed {req.seed})")
+        seed = self.world.scenario.seed
+        self.log.info("reset to scenario %s seed %d", scenario.name, seed)
+        return Ack(ok=True, reason=f"loaded {scenario.name} (seed {seed})")
 
     async def _on_snapshot(self, req: SnapshotRequest) -> SnapshotReply:
         from services.sim.snapshot import write_snapshots

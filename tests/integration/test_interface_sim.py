@@ -65,7 +65,8 @@ async def test_laser_click_on_the_phone_table_and_floor(router, namespace):
         truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
         world = await truth.get(timeout=20)
         phone = next(o for o in world.objects if o.category == "cellphone")
-        targets = [phone.pose.position_m, (1.3, 0.4, 0.0), (2.2, -0.3, 0.0)]
+        # floor points the stereo head sees past the table (farther ones hide behind its top)
+        targets = [phone.pose.position_m, (1.3, 0.4, 0.0), (1.0, -0.5, 0.0)]
         for target in targets:
             click, spot_base = await laser_click(bus, target)
             err = float(np.linalg.norm(np.asarray(click.point_m) - spot_base))

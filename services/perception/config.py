@@ -1,0 +1,316 @@
+"""Typed configuration of the perception algorithms; the defaults are the papers' values.
+
+Every threshold, resolution and size the perception code uses lives here, with the paper
+section it comes from. Where a paper gives no number, the field says so ("not in the paper")
+and states why the default was chosen, so nobody mistakes a choice for a requirement.
+
+    python -c "from services.perception.config import PerceptionConfig; print(PerceptionConfig().model_dump_json(indent=2))"
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+# --------------------------------------------------------------------------- scans
+
+
+class LaserConfig(_Frozen):
+    """The Hokuyo UTM-30LX of 001 sec 3.2 (the 2008 robot used a URG at 10 Hz, 002 sec 4.2.1)."""
+
+    angular_resolution_deg: float = Field(0.25, gt=0, description="001 sec 3.2: 0.25 deg")
+    line_rate_hz: float = Field(20.0, gt=0, description="001 sec 3.2: planar scans at 20 Hz")
+    range_min_m: float = Field(0.1, ge=0, description="UTM-30LX datasheet: 0.1 m")
+    range_max_m: float = Field(30.0, gt=0, description="UTM-30LX datasheet: 30 m")
+    servo_resolution_deg: float = Field(0.3, gt=0, description="001 sec 3.2: servo encoders 0.3 deg")
+    servo_max_speed_deg_s: float = Field(
+        300.0, gt=0, description="Dynamixel RX-28 no-load speed (~0.167 s/60 deg); bounds the plan"
+    )
+
+    @classmethod
+    def from_robot(cls, laser_spec) -> "LaserConfig":
+        """The laser as the robot description has it (services.common.robot.LaserSpec)."""
+        return cls(
+            angular_resolution_deg=laser_spec.resolution_deg,
+            line_rate_hz=laser_spec.line_rate_hz,
+            range_min_m=laser_spec.range_min_m,
+            range_max_m=laser_spec.range_max_m,
+            servo_resolution_deg=laser_spec.tilt_encoder_resolution_deg,
+            servo_max_speed_deg_s=math.degrees(laser_spec.tilt_max_speed_radps),
+        )
+
+
+class ScanPreset(_Frozen):
+    """One of the papers' 3D scans as data (001 sec 3.2, 4.6.2; 002 sec 4.2.1).
+
+    `rows` is the number of range-image rows (one per tilt step after averaging), `cols_paper`
+    the paper's stated width. `lines_per_row` is how many 20 Hz laser lines the robot spent per
+    row: it is what makes the grasp scan take 24 s (200 rows x 2.4 lines / 20 Hz) and the
+    edge scan 8 s (133 x 1.2 / 20 Hz). With `average` the lines of a row are averaged; without,
+    one line per row is kept (the extra 0.2 line is servo settling).
+    """
+
+    name: str
+    kind: str = Field("tilt", pattern="^(tilt|zenither)$")
+    vfov_deg: float = Field(0.0, ge=0)
+    hfov_deg: float = Field(..., gt=0, le=270)
+    rows: int = Field(..., gt=0)
+    cols_paper: int = Field(0, ge=0)
+    lines_per_row: float = Field(1.0, ge=1.0)
+    average: bool = False
+    tilt_center_deg: float = Field(0.0, description="middle of the tilt sweep; + = laser pitched down")
+    carriage_height_m: float | None = Field(None, description="fixed carriage height, if the preset sets one")
+    carriage_start_m: float = 0.0
+    carriage_end_m: float = 0.0
+    duration_paper_s: float | None = None
+
+
+GRASP_SCAN = ScanPreset(
+    name="grasp",
+    vfov_deg=80.0,
+    hfov_deg=60.0,
+    rows=200,
+    cols_paper=320,
+    lines_per_row=2.4,
+    average=True,
+    tilt_center_deg=30.0,
+    duration_paper_s=24.0,
+)
+"""001 sec 3.2: 320x200 points, 80 deg VFOV, 60 deg HFOV, averaged lines, 24 s. The tilt centre
+(30 deg down) is not in the paper: the laser sits 20 cm above the surface (001 sec 4.1.1) and
+the VOI is 0.3-0.6 m ahead, so a sweep from -10 to 70 deg covers it and the surface edge."""
+
+EDGE_SCAN = ScanPreset(
+    name="edge",
+    vfov_deg=80.0,
+    hfov_deg=40.0,
+    rows=133,
+    cols_paper=320,
+    lines_per_row=1.2,
+    average=False,
+    tilt_center_deg=30.0,
+    duration_paper_s=8.0,
+)
+"""001 sec 3.2: 320x133 points, 80 x 40 deg, no averaging, 8 s (Medium Navigation)."""
+
+SAFETY_SCAN = ScanPreset(
+    name="safety",
+    vfov_deg=0.0,
+    hfov_deg=240.0,
+    rows=1,
+    lines_per_row=1.0,
+    average=False,
+    tilt_center_deg=20.0,
+    carriage_height_m=0.9,
+    duration_paper_s=None,
+)
+"""001 sec 4.6.2: carriage at ~0.9 m, laser tilted down, one line per 20 Hz cycle. The 20 deg
+tilt is not in the paper: the plane then cuts table-top heights close to the body (0.735 m at
+0.45 m ahead of the laser, 0.86 m at 0.1 m) and meets the floor ~2.5 m ahead."""
+
+ZENITHER_SWEEP_2008 = ScanPreset(
+    name="zenither_sweep",
+    kind="zenither",
+    vfov_deg=0.0,
+    hfov_deg=240.0,
+    rows=655,
+    lines_per_row=1.0,
+    average=False,
+    tilt_center_deg=0.0,
+    carriage_start_m=0.02,
+    carriage_end_m=0.92,
+)
+"""002 sec 4.2.1: laser level, zenither moved from 2 cm to 92 cm; 655 height samples (Eq. 2)."""
+
+SCAN_PRESETS: dict[str, ScanPreset] = {
+    p.name: p for p in (GRASP_SCAN, EDGE_SCAN, SAFETY_SCAN, ZENITHER_SWEEP_2008)
+}
+
+
+# --------------------------------------------------------------------------- 2009 pipeline
+
+
+class VoiConfig(_Frozen):
+    """Volume of interest around the user-selected location (001 sec 4.2).
+
+    001 sec 4.4.3 equates 1/4 of the VOI cross-section with 400 cm^2, so the cross-section is
+    1600 cm^2: 40 x 40 cm. The height is not in the paper; +-20 cm keeps the surface in the VOI
+    for a click on an object up to 20 cm tall (the laser is 20 cm above the surface, 4.1.1).
+    """
+
+    half_x_m: float = Field(0.20, gt=0)
+    half_y_m: float = Field(0.20, gt=0)
+    half_z_m: float = Field(0.20, gt=0)
+
+
+class SurfaceConfig(_Frozen):
+    """001 sec 4.2.1: z histogram with 2.5 mm bins; surface top = first bin above bin_max < n_max/5."""
+
+    bin_m: float = Field(0.0025, gt=0)
+    drop_fraction: float = Field(0.2, gt=0, lt=1, description="n_max/5")
+    min_points: int = Field(50, ge=1, description="not in the paper: refuse a histogram of noise")
+
+
+class SegmentationConfig(_Frozen):
+    """001 sec 4.2.2: 1 x 1 x 0.25 cm occupancy grid, 26-connectivity, 1 cm < length < 50 cm."""
+
+    cell_xy_m: float = Field(0.01, gt=0)
+    cell_z_m: float = Field(0.0025, gt=0)
+    min_length_m: float = Field(0.01, ge=0)
+    max_length_m: float = Field(0.50, gt=0)
+
+
+class CoarseNavConfig(_Frozen):
+    """001 sec 4.3.1: VOI of the robot's width and height up to the click; stop 0.5 m short."""
+
+    robot_width_m: float = Field(0.50, gt=0, description="stand-in until services.common.robot exists")
+    robot_height_m: float = Field(1.70, gt=0, description="002 sec 3: top of the stereo pair 1.70 m")
+    ground_clearance_m: float = Field(0.02, ge=0, description="ground plane removal; 001 4.6.2's 2 cm")
+    stop_distance_m: float = Field(0.50, ge=0)
+    obstacle_cell_m: float = Field(0.05, gt=0, description="not in the paper: corridor grid")
+    obstacle_min_points: int = Field(5, ge=1, description="not in the paper: returns per obstacle cell")
+
+
+class MediumNavConfig(_Frozen):
+    """001 sec 4.3.2: surface band [z_top-0.02, z_top], 1 deg bins, 5 cm push, goal 40 cm."""
+
+    band_m: float = Field(0.02, gt=0)
+    grid_m: float = Field(
+        0.01, gt=0, description="not in the paper: 1 cm, the resolution of its other grids"
+    )
+    angular_bin_deg: float = Field(1.0, gt=0)
+    push_threshold_m: float = Field(0.05, gt=0)
+    push_step_m: float = Field(0.005, gt=0, description="not in the paper: potential-field step")
+    push_max_iterations: int = Field(100, gt=0)
+    goal_distance_m: float = Field(0.40, gt=0)
+    voi: VoiConfig = VoiConfig(half_x_m=0.35, half_y_m=0.35, half_z_m=0.20)
+
+
+class FineNavConfig(_Frozen):
+    """001 sec 4.3.3: the manipulator 17 cm from p_close, oriented towards it."""
+
+    manipulator_distance_m: float = Field(0.17, gt=0)
+
+
+class GraspConfig(_Frozen):
+    """001 sec 4.4.2-4.4.3 and 4.5."""
+
+    image_cell_m: float = Field(0.01, gt=0, description="4.4.2: 1 cm top-down binary image")
+    gripper_opening_m: float = Field(0.12, gt=0, description="4.4.2: 12 cm between the fingers")
+    raised_band_m: float = Field(0.005, gt=0, description="4.4.2: points < 5 mm below the max height")
+    flat_band_m: float = Field(0.10, gt=0, description="4.4.3: [z_top-0.1, z_top+0.1]")
+    flat_grid_m: float = Field(
+        0.02, gt=0, description="not in the paper: 2 cm cells fill at the grasp scan's density"
+    )
+    flat_fraction: float = Field(0.25, gt=0, lt=1, description="4.4.3: occupied > 1/4")
+    sweep_width_m: float = Field(0.20, gt=0, description="4.4.3: width of the open gripper")
+    sweep_extra_length_m: float = Field(0.10, ge=0, description="4.4.3: + half the gripper width")
+    sweep_max_height_m: float = Field(
+        0.80, gt=0, description="manipulator max height above the surface; stand-in until robot.py"
+    )
+    sweep_clearance_m: float = Field(
+        0.02, ge=0, description="not in the paper: ignore the surface's noise band (4.6.2's 2 cm)"
+    )
+    sweep_cell_m: float = Field(0.01, gt=0, description="occupancy grid of the swept volume")
+    sweep_min_points_per_cell: int = Field(
+        2, ge=1, description="not in the paper: a cell with one stray laser return is not occupied"
+    )
+    sweep_min_cells: int = Field(1, ge=1, description="4.4.3: the volume must be empty")
+    place_behind_edge_m: float = Field(0.10, gt=0, description="4.5: 10 cm behind the edge")
+
+
+class SafetyConfig(_Frozen):
+    """001 sec 4.6.2: obstacles > 2 cm above the floor; points below it; tilting back."""
+
+    obstacle_height_m: float = Field(0.02, gt=0)
+    drop_off_depth_m: float = Field(0.02, gt=0, description="not in the paper: symmetric to 2 cm")
+    min_points: int = Field(3, ge=1, description="not in the paper: returns per cell, rejects single noisy ones")
+    cell_m: float = Field(0.05, gt=0, description="not in the paper: grid for the min_points rule")
+    self_radius_m: float = Field(0.20, ge=0, description="not in the paper: returns this close to the laser are the robot")
+    floor_band_m: float = Field(0.50, gt=0, description="points used to fit the floor's pitch")
+    tilt_back_threshold_deg: float = Field(
+        3.0, gt=0, description="not in the paper; 002 sec 3: tips over at ~10 deg"
+    )
+    tilt_fit_rms_m: float = Field(
+        0.03, gt=0, description="not in the paper: a tilt moves the whole floor line; a step does not fit"
+    )
+    max_range_m: float = Field(5.0, gt=0, description="points farther than this are ignored")
+
+
+# --------------------------------------------------------------------------- 003 classifiers
+
+
+class ClassifierConfig(_Frozen):
+    """003 sec IV: table vs wall, wall line, objects near a floor click."""
+
+    floor_click_height_m: float = Field(0.30, gt=0, description="003 IV-A: 30 cm")
+    table_jump_m: float = Field(
+        0.10, gt=0, description="not in the paper: adjacent-line range jump that marks a table"
+    )
+    patch_half_width_m: float = Field(0.15, gt=0, description="not in the paper: square patch")
+    patch_half_height_m: float = Field(0.15, gt=0)
+    object_radius_m: float = Field(0.20, gt=0, description="003 IV-D: t, set by the designer")
+    component_gap_m: float = Field(0.03, gt=0, description="002 sec 4.2.1: consecutive within 3 cm")
+    min_object_size_m: float = Field(0.01, ge=0, description="not in the paper")
+    max_object_size_m: float = Field(0.40, gt=0, description="not in the paper")
+
+
+# --------------------------------------------------------------------------- 2008 pipeline
+
+
+class Sweep2008Config(_Frozen):
+    """002 sec 4.2-4.3: zenither sweep hypotheses, Eq. 1-6, and the 2D-scan object locator."""
+
+    component_gap_m: float = Field(0.03, gt=0, description="002 4.2.1: within 3 cm")
+    fz_clip_m: float = Field(0.5, gt=0, description="Eq. 2 upper bound 0.5 m")
+    click_sigma_m: float = Field(0.20, gt=0, description="Eq. 6: Sigma = 20 I cm (read as sigma)")
+    refine_half_window_m: float = Field(0.05, gt=0, description="second pass over h1* +- 5 cm")
+    min_component_points: int = Field(3, ge=1, description="not in the paper")
+    object_min_size_m: float = Field(0.02, ge=0, description="not in the paper: 'too small'")
+    object_max_size_m: float = Field(0.40, gt=0, description="not in the paper: 'too large'")
+    object_sigma_m: float = Field(0.20, gt=0, description="N(p_l, sigma); sigma not in the paper")
+    fast_speed_m_s: float = Field(0.20, gt=0, description="002 sec 3: zenither 0.2 m/s ascent")
+    slow_speed_m_s: float = Field(0.02, gt=0, description="not in the paper: 10x slower")
+    line_rate_hz: float = Field(10.0, gt=0, description="002 4.2.1: the URG updates at 10 Hz")
+    edge_stop_m: float = Field(0.12, gt=0, description="002 4.3.1: stop 12 cm from the surface")
+
+
+class VisualSegConfig(_Frozen):
+    """002 sec 4.4.2: EM with two Gaussians on 6-D pixel features (after Blobworld)."""
+
+    work_width_px: int = Field(80, ge=16, description="not in the paper: EM on a downsampled image")
+    texture_sigma_px: float = Field(1.5, gt=0, description="Blobworld-style second-moment scale")
+    object_weight: float = Field(0.1, gt=0, lt=0.5, description="small mixture weight (object)")
+    object_variance_scale: float = Field(0.25, gt=0, description="low variance (object), a fraction of the data covariance")
+    background_variance_scale: float = Field(1.0, gt=0, description="high variance (background)")
+    centre_window_fraction: float = Field(
+        0.1, gt=0, le=1, description="not in the paper: window whose mean colour/texture seeds both Gaussians"
+    )
+    em_iterations: int = Field(30, ge=1)
+    em_tolerance: float = Field(1e-4, gt=0)
+    morph_kernel_px: int = Field(5, ge=1, description="open/close kernel, full-resolution pixels")
+    min_area_fraction: float = Field(0.002, ge=0, description="component size threshold")
+
+
+class PerceptionConfig(_Frozen):
+    """All of perception's algorithm settings; the service builds its own from a stack file."""
+
+    laser: LaserConfig = LaserConfig()
+    voi: VoiConfig = VoiConfig()
+    surface: SurfaceConfig = SurfaceConfig()
+    segmentation: SegmentationConfig = SegmentationConfig()
+    coarse: CoarseNavConfig = CoarseNavConfig()
+    medium: MediumNavConfig = MediumNavConfig()
+    fine: FineNavConfig = FineNavConfig()
+    grasp: GraspConfig = GraspConfig()
+    safety: SafetyConfig = SafetyConfig()
+    classifier: ClassifierConfig = ClassifierConfig()
+    sweep2008: Sweep2008Config = Sweep2008Config()
+    visual: VisualSegConfig = VisualSegConfig()
+

@@ -1,0 +1,221 @@
+"""How to grasp, whether to grasp, and where to place (001 sec 4.4.2, 4.4.3, 4.5).
+
+- `grasp_feature` (4.4.2): a 1 cm top-down binary image of the segmented object (a virtual
+  orthographic camera looking down, the gripper's view), its centroid, axes and variances. An
+  object narrower than the 12 cm gripper opening along its minimum-variance axis is grasped at
+  the centroid with the fingers perpendicular to the maximum-variance axis; a wider one at a
+  raised point: among the points less than 5 mm below the highest, the one closest to the
+  manipulator, with the fingers along centroid -> point. The size along the minimum-variance
+  axis is sqrt(12 * that variance) (a uniform bar's width), see `grasp_feature`.
+- `flat_surface_check` (4.4.3): points within +-10 cm of z_top on a 2D grid of the VOI's
+  cross-section; a flat surface occupies more than 1/4 of the cells.
+- `overhead_collision_check` (4.4.3): the cuboid the arm sweeps (20 cm wide, grasp distance
+  + 10 cm long, up to the manipulator's max height) must be empty.
+- `placement_target` (4.5): a location less than 10 cm behind the front edge is moved to 10 cm.
+
+Finger orientation convention: `finger_axis_yaw_rad` is the yaw, in `base`, of the line
+through the two fingers (the closing direction), in [-pi/2, pi/2).
+
+    python -c "from services.perception.grasp import grasp_feature; import numpy as np; print(grasp_feature(np.random.default_rng(0).uniform([0.3,-0.1,0.7],[0.34,0.1,0.72],(500,3)), (0.0, 0.0)))"
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.perception.config import GraspConfig, VoiConfig
+from services.perception.surface import PerceptionError, check_points
+
+
+def _wrap_half_turn(yaw: float) -> float:
+    """An undirected line's yaw in [-pi/2, pi/2)."""
+    return (yaw + math.pi / 2) % math.pi - math.pi / 2
+
+
+@dataclass(frozen=True)
+class GraspFeature:
+    """The overhead grasp's parameters (001 sec 4.4.2): 2D position, 1D orientation."""
+
+    rule: str  # "centroid" or "raised_point"
+    position_base: np.ndarray  # float64[3]: x, y of the grasp; z of the top of the object there
+    finger_axis_yaw_rad: float
+    centroid_xy: np.ndarray  # float64[2], of the binary image
+    major_axis_xy: np.ndarray  # float64[2], unit, direction of maximum variance
+    minor_axis_xy: np.ndarray
+    variance_major_m2: float
+    variance_minor_m2: float
+    width_minor_m: float  # sqrt(12 var_minor + cell^2): the size compared with the gripper
+    extent_minor_m: float  # extreme extent of the image along the minor axis (for reference)
+    image: np.ndarray  # bool[nx, ny], the 1 cm binary image
+    image_origin_xy: np.ndarray  # float64[2], lower corner of cell [0, 0]
+
+
+def grasp_feature(object_points_base: np.ndarray, manipulator_xy: tuple[float, float] | np.ndarray,
+                  config: GraspConfig = GraspConfig()) -> GraspFeature:
+    """Grasp position and finger orientation from a segmented object (001 sec 4.4.2)."""
+    pts = check_points(object_points_base, "object_points_base").astype(np.float64)
+    if len(pts) == 0:
+        raise PerceptionError("no object points to grasp")
+    cell = config.image_cell_m
+    ij = np.floor(pts[:, :2] / cell).astype(np.int64)
+    lo = ij.min(axis=0)
+    ij -= lo
+    shape = ij.max(axis=0) + 1
+    image = np.zeros(tuple(shape), dtype=bool)
+    image[ij[:, 0], ij[:, 1]] = True
+    occ = np.argwhere(image)
+    origin = lo * cell
+    centres = origin + (occ + 0.5) * cell
+    centroid = centres.mean(axis=0)
+    d = centres - centroid
+    cov = d.T @ d / len(d)
+    vals, vecs = np.linalg.eigh(cov)
+    major, minor = vecs[:, 1], vecs[:, 0]
+    proj = d @ minor
+    extent_minor = float(proj.max() - proj.min() + cell)
+    # "size along the direction of minimum variance", from that variance (the paper's feature
+    # list: "if the object's minimum variance is greater than a threshold"): the width of a
+    # uniform bar with this variance, sqrt(12 var). Unlike the extreme extent it is not set by
+    # one stray laser return attached to the object.
+    width_minor = float(math.sqrt(12.0 * max(vals[0], 0.0) + cell * cell))
+
+    if width_minor < config.gripper_opening_m:
+        rule = "centroid"
+        near = np.linalg.norm(pts[:, :2] - centroid, axis=1) <= cell
+        top = float(pts[near, 2].max()) if near.any() else float(pts[:, 2].max())
+        position = np.array([centroid[0], centroid[1], top])
+        yaw = math.atan2(minor[1], minor[0])
+    else:
+        rule = "raised_point"
+        z_max = pts[:, 2].max()
+        cand = pts[pts[:, 2] >= z_max - config.raised_band_m]
+        m = np.asarray(manipulator_xy, dtype=np.float64)
+        best = cand[np.argmin(np.linalg.norm(cand[:, :2] - m, axis=1))]
+        position = best.copy()
+        v = best[:2] - centroid
+        yaw = math.atan2(v[1], v[0]) if np.hypot(*v) > 1e-9 else math.atan2(minor[1], minor[0])
+    return GraspFeature(
+        rule=rule,
+        position_base=position,
+        finger_axis_yaw_rad=_wrap_half_turn(yaw),
+        centroid_xy=centroid,
+        major_axis_xy=major,
+        minor_axis_xy=minor,
+        variance_major_m2=float(vals[1]),
+        variance_minor_m2=float(vals[0]),
+        width_minor_m=width_minor,
+        extent_minor_m=extent_minor,
+        image=image,
+        image_origin_xy=origin,
+    )
+
+
+@dataclass(frozen=True)
+class FlatSurfaceResult:
+    """001 sec 4.4.3: is there a flat surface at the click?"""
+
+    is_flat: bool
+    occupied_fraction: float
+    grid: np.ndarray  # bool[nx, ny] over the VOI cross-section
+
+
+def flat_surface_check(points_base: np.ndarray, click_base: np.ndarray, z_top_m: float,
+                       voi: VoiConfig = VoiConfig(), config: GraspConfig = GraspConfig()) -> FlatSurfaceResult:
+    """Occupancy of the VOI cross-section by points in [z_top-0.1, z_top+0.1] > 1/4 (001 sec 4.4.3)."""
+    pts = check_points(points_base)
+    c = np.asarray(click_base, dtype=np.float64)
+    nx = max(1, int(round(2 * voi.half_x_m / config.flat_grid_m)))
+    ny = max(1, int(round(2 * voi.half_y_m / config.flat_grid_m)))
+    rel = pts[:, :2].astype(np.float64) - (c[:2] - [voi.half_x_m, voi.half_y_m])
+    band = np.abs(pts[:, 2] - z_top_m) <= config.flat_band_m
+    ij = np.floor(rel[band] / config.flat_grid_m).astype(np.int64)
+    inside = (ij[:, 0] >= 0) & (ij[:, 0] < nx) & (ij[:, 1] >= 0) & (ij[:, 1] < ny)
+    grid = np.zeros((nx, ny), dtype=bool)
+    grid[ij[inside, 0], ij[inside, 1]] = True
+    frac = float(grid.mean())
+    return FlatSurfaceResult(frac > config.flat_fraction, frac, grid)
+
+
+@dataclass(frozen=True)
+class OverheadResult:
+    """001 sec 4.4.3 / Fig. 11: the swept cuboid and the points inside it."""
+
+    is_clear: bool
+    colliding_index: np.ndarray  # int64[K], indices into the input cloud
+    occupied_cells: int
+    corners_base: np.ndarray  # float64[8, 3]
+
+
+def sweep_cuboid(grasp_xy: np.ndarray, manipulator_base_xy: np.ndarray, surface_z_m: float,
+                 config: GraspConfig = GraspConfig()) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+    """The swept cuboid: origin, unit length axis, length, z range (001 sec 4.4.3)."""
+    g = np.asarray(grasp_xy, dtype=np.float64)[:2]
+    b = np.asarray(manipulator_base_xy, dtype=np.float64)[:2]
+    v = g - b
+    dist = float(np.hypot(*v))
+    u = v / dist if dist > 1e-9 else np.array([1.0, 0.0])
+    length = dist + config.sweep_extra_length_m
+    z0 = surface_z_m + config.sweep_clearance_m
+    z1 = surface_z_m + config.sweep_max_height_m
+    return b, u, length, z0, z1
+
+
+def overhead_collision_check(points_base: np.ndarray, grasp_xy: np.ndarray, manipulator_base_xy: np.ndarray,
+                             surface_z_m: float, ignore_mask: np.ndarray | None = None,
+                             config: GraspConfig = GraspConfig()) -> OverheadResult:
+    """Is the volume the arm sweeps during an overhead grasp empty? (001 sec 4.4.3, Fig. 11)
+
+    The cuboid runs from the manipulator base through the grasp point and 10 cm beyond, is
+    20 cm wide, and spans from `sweep_clearance_m` above `surface_z_m` (pass z_top, the top of
+    the surface's noise band) to the manipulator's max height. Its points go into a 1 cm
+    occupancy grid; `colliding_index` lists the points of the occupied cells. `ignore_mask`
+    removes the points of the object being grasped.
+    """
+    pts = check_points(points_base)
+    b, u, length, z0, z1 = sweep_cuboid(grasp_xy, manipulator_base_xy, surface_z_m, config)
+    w = np.array([-u[1], u[0]])
+    rel = pts[:, :2].astype(np.float64) - b
+    along = rel @ u
+    across = rel @ w
+    z = pts[:, 2]
+    inside = (along >= 0) & (along <= length) & (np.abs(across) <= config.sweep_width_m / 2) & (z > z0) & (z <= z1)
+    if ignore_mask is not None:
+        inside &= ~np.asarray(ignore_mask, dtype=bool)
+    idx = np.nonzero(inside)[0]
+    cells = np.floor(np.stack([along[idx], across[idx], z[idx]], axis=1) / config.sweep_cell_m).astype(np.int64)
+    n_cells = 0
+    if len(cells):
+        _, inv, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+        occupied = counts >= config.sweep_min_points_per_cell
+        n_cells = int(occupied.sum())
+        idx = idx[occupied[inv.ravel()]]
+    hw = config.sweep_width_m / 2
+    corners = []
+    for zz in (z0, z1):
+        for a, c in ((0.0, -hw), (length, -hw), (length, hw), (0.0, hw)):
+            xy = b + a * u + c * w
+            corners.append([xy[0], xy[1], zz])
+    return OverheadResult(n_cells < config.sweep_min_cells, idx, n_cells, np.array(corners))
+
+
+def placement_target(click_xy: np.ndarray, front_edge_xy: np.ndarray,
+                     config: GraspConfig = GraspConfig()) -> tuple[np.ndarray, bool]:
+    """Move a placement location less than 10 cm behind the front edge to 10 cm (001 sec 4.5).
+
+    Returns (target_xy, moved). "Behind" is measured from the front-edge sample closest to the
+    click, along the approach direction (edge -> click), as Medium Navigation defines it.
+    """
+    c = np.asarray(click_xy, dtype=np.float64)[:2]
+    e = np.asarray(front_edge_xy, dtype=np.float64).reshape(-1, 2)
+    if len(e) == 0:
+        raise PerceptionError("no front-edge samples")
+    p = e[np.argmin(np.linalg.norm(e - c, axis=1))]
+    v = c - p
+    d = float(np.hypot(*v))
+    if d >= config.place_behind_edge_m:
+        return c, False
+    u = v / d if d > 1e-9 else p / max(float(np.hypot(*p)), 1e-9)
+    return p + config.place_behind_edge_m * u, True

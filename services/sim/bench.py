@@ -1,0 +1,91 @@
+"""``elle bench sim``: real-time factor of the engine with the laser streaming, and with a camera.
+
+Measures, on the ``phone_on_table`` scenario (issue 3, Performance):
+
+- ``step_us``: wall time per 2 ms physics step (controller included, no sensors);
+- ``rtf_laser``: sim seconds per wall second with a laser line every 1/40 s (UTM-30LX rate);
+- ``rtf_camera``: the same plus one camera (``--camera``, default omni) at its rate;
+- ``render_ms``: wall time per rendered camera frame; ``laser_line_us`` per laser line.
+
+    MUJOCO_GL=egl python -m services.sim.bench [--seconds 10] [--camera omni] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from services.sim.world import SimWorld  # noqa: E402
+
+
+def _run(w: SimWorld, seconds: float, laser_hz: float, camera: str | None, camera_hz: float) -> tuple[float, int, float, int]:
+    """Advance ``seconds`` of sim time with the given sensor load; returns wall time and counters."""
+    dt = w.m.opt.timestep
+    t_end = w.time_s + seconds
+    next_line = w.time_s + (1.0 / laser_hz if laser_hz > 0 else float("inf"))
+    next_frame = w.time_s + (1.0 / camera_hz if camera else float("inf"))
+    n_lines = n_frames = 0
+    render_s = 0.0
+    t0 = time.perf_counter()
+    while w.time_s < t_end - dt / 2:
+        w.set_base_cmd(0.2, 0.1)
+        nxt = min(t_end, next_line, next_frame)
+        w.step(max(1, round((nxt - w.time_s) / dt)))
+        if w.time_s >= next_line - dt / 2:
+            w.laser_line()
+            n_lines += 1
+            next_line += 1.0 / laser_hz
+        if w.time_s >= next_frame - dt / 2:
+            tr = time.perf_counter()
+            w.render(camera)
+            render_s += time.perf_counter() - tr
+            n_frames += 1
+            next_frame += 1.0 / camera_hz
+    return time.perf_counter() - t0, n_lines, render_s, n_frames
+
+
+def run(argv: list[str]) -> dict:
+    ap = argparse.ArgumentParser(prog="elle bench sim", description="real-time factor of the MuJoCo engine")
+    ap.add_argument("--seconds", type=float, default=10.0, help="sim seconds per measurement")
+    ap.add_argument("--scenario", default="phone_on_table")
+    ap.add_argument("--camera", default="omni")
+    ap.add_argument("--laser-hz", type=float, default=40.0)
+    ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
+    a = ap.parse_args(argv)
+    w = SimWorld(a.scenario)
+    w.step_for(0.5)                                       # settle, build renderers lazily below
+    wall, *_ = _run(w, a.seconds, 0.0, None, 0.0)
+    step_us = wall / (a.seconds / w.m.opt.timestep) * 1e6
+    wall_l, n_lines, _, _ = _run(w, a.seconds, a.laser_hz, None, 0.0)
+    t = time.perf_counter()
+    for _ in range(100):
+        w.laser_line()
+    line_us = (time.perf_counter() - t) / 100 * 1e6
+    w.render(a.camera)                                    # create the renderer outside the timing
+    cam_hz = w.cameras.rates_hz[a.camera]
+    wall_c, _, render_s, n_frames = _run(w, a.seconds, a.laser_hz, a.camera, cam_hz)
+    w.close()
+    return {
+        "scenario": a.scenario,
+        "sim_seconds": a.seconds,
+        "step_us": round(step_us, 1),
+        "laser_line_us": round(line_us, 1),
+        "rtf_laser": round(a.seconds / wall_l, 2),
+        "laser_lines": n_lines,
+        "camera": a.camera,
+        "camera_hz": cam_hz,
+        "rtf_camera": round(a.seconds / wall_c, 2),
+        "render_ms": round(render_s / max(n_frames, 1) * 1e3, 2),
+        "camera_frames": n_frames,
+        "target_rtf_laser": 20.0,
+    }
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(json.dumps(run(sys.argv[1:]), indent=2))

@@ -1,0 +1,138 @@
+"""Offscreen rendering of EL-E's cameras (omni, stereo pair, eye-in-hand) and a chase camera.
+
+``mujoco.Renderer`` under ``MUJOCO_GL=egl`` (software on these machines, so shadows are off in
+the model and frames are rendered only on demand: the service decides when someone subscribes).
+Intrinsics follow from the vertical field of view of the pinhole model; poses are returned in
+the OpenCV optical convention (x right, y down, z forward) in ``base``. Images get additive
+Gaussian pixel noise (FireFly MV-like sensors, 002 sec 3).
+
+    MUJOCO_GL=egl python -m services.sim.cameras     # renders each camera once and times it
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from services.common.robot import RobotDescription
+
+# MuJoCo camera frame (x right, y up, looking along -z) -> OpenCV optical frame.
+_MJ_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
+
+
+class CameraConfig(BaseModel):
+    model_config = ConfigDict(frozen=True)
+    pixel_noise_sigma: float = 2.0     # grey levels, 1 sigma
+    chase_width_px: int = 640
+    chase_height_px: int = 480
+    noise_bank: int = 3                # pre-drawn noise frames (drawing fresh noise costs ~15 ms a frame)
+
+
+@dataclass
+class CameraFrame:
+    rgb: np.ndarray                    # (H, W, 3) uint8
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    T_camera_in_base: np.ndarray       # 4x4, OpenCV optical frame
+    stamp_s: float
+    name: str
+
+
+def intrinsics(width_px: int, height_px: int, fovy_deg: float) -> tuple[float, float, float, float]:
+    """(fx, fy, cx, cy) of MuJoCo's pinhole with square pixels; pixel centres at integers."""
+    fy = (height_px / 2.0) / math.tan(math.radians(fovy_deg) / 2.0)
+    return fy, fy, width_px / 2.0 - 0.5, height_px / 2.0 - 0.5
+
+
+class CameraRig:
+    """Renders named cameras; one ``mujoco.Renderer`` per image size, created lazily."""
+
+    def __init__(self, model: mujoco.MjModel, rd: RobotDescription, cfg: CameraConfig = CameraConfig(), seed: int = 0):
+        self.m, self.cfg = model, cfg
+        h = rd.head
+        hc = rd.hand_camera.camera
+        self.sizes = {
+            "omni": (h.omni.width_px, h.omni.height_px),
+            "omni_left": (h.omni.width_px, h.omni.height_px),
+            "omni_right": (h.omni.width_px, h.omni.height_px),
+            "stereo_left": (h.stereo.width_px, h.stereo.height_px),
+            "stereo_right": (h.stereo.width_px, h.stereo.height_px),
+            "hand": (hc.width_px, hc.height_px),
+            "chase": (cfg.chase_width_px, cfg.chase_height_px),
+        }
+        self.rates_hz = {"omni": h.omni.rate_hz, "omni_left": h.omni.rate_hz, "omni_right": h.omni.rate_hz, "stereo_left": h.stereo.rate_hz, "stereo_right": h.stereo.rate_hz,
+                         "hand": hc.rate_hz, "chase": 5.0}
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._opt = mujoco.MjvOption()
+        self._opt.geomgroup[:] = 0
+        self._opt.geomgroup[:4] = 1          # groups 0-3 (docs/architecture.md)
+        self._opt.sitegroup[:] = 0           # sites are bookkeeping, not things a camera sees
+        self._rng = np.random.default_rng(seed)
+        self._noise: dict[tuple[int, int], np.ndarray] = {}
+        self._base_id = model.body("base").id
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.sizes)
+
+    def _renderer(self, w: int, h: int) -> mujoco.Renderer:
+        r = self._renderers.get((w, h))
+        if r is None:
+            r = mujoco.Renderer(self.m, h, w)
+            self._renderers[(w, h)] = r
+        return r
+
+    def _noise_frame(self, w: int, h: int) -> np.ndarray:
+        bank = self._noise.get((w, h))
+        if bank is None:
+            bank = np.round(self._rng.normal(0.0, self.cfg.pixel_noise_sigma, (self.cfg.noise_bank, h, w, 3))).astype(np.int16)
+            self._noise[(w, h)] = bank
+        k = int(self._rng.integers(bank.shape[0]))
+        dy, dx = int(self._rng.integers(h)), int(self._rng.integers(w))
+        return np.roll(bank[k], (dy, dx), axis=(0, 1))
+
+    def pose_in_base(self, data: mujoco.MjData, name: str) -> np.ndarray:
+        cid = self.m.camera(name).id
+        t_wc = np.eye(4)
+        t_wc[:3, :3] = data.cam_xmat[cid].reshape(3, 3) @ _MJ_TO_OPTICAL
+        t_wc[:3, 3] = data.cam_xpos[cid]
+        t_wb = np.eye(4)
+        t_wb[:3, :3] = data.xmat[self._base_id].reshape(3, 3)
+        t_wb[:3, 3] = data.xpos[self._base_id]
+        return np.linalg.inv(t_wb) @ t_wc
+
+    def render(self, data: mujoco.MjData, name: str, noise: bool = True) -> CameraFrame:
+        w, h = self.sizes[name]
+        r = self._renderer(w, h)
+        r.update_scene(data, camera=name, scene_option=self._opt)
+        rgb = r.render()
+        if noise and self.cfg.pixel_noise_sigma > 0:
+            rgb = np.clip(rgb.astype(np.int16) + self._noise_frame(w, h), 0, 255).astype(np.uint8)
+        fovy = float(self.m.cam_fovy[self.m.camera(name).id])
+        fx, fy, cx, cy = intrinsics(w, h, fovy)
+        return CameraFrame(rgb=rgb, fx=fx, fy=fy, cx=cx, cy=cy, T_camera_in_base=self.pose_in_base(data, name),
+                           stamp_s=float(data.time), name=name)
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+
+
+if __name__ == "__main__":
+    import time
+
+    from services.sim.world import SimWorld
+
+    w = SimWorld("phone_on_table")
+    for n in w.cameras.names:
+        w.render(n)
+        t = time.perf_counter()
+        f = w.render(n)
+        print(f"{n:13s} {f.rgb.shape} {1e3 * (time.perf_counter() - t):6.1f} ms  fx={f.fx:.1f}")

@@ -1,0 +1,89 @@
+"""Object segmentation above the surface (001 sec 4.2.2, Fig. 15)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from services.perception.segmentation import closest_object, segment_objects
+from services.perception.surface import detect_surface, voi_mask
+from services.perception.synthetic import floor_box, object_box, simulate_tilt_scan, table_boxes
+
+
+def _segment(sim, centre):
+    p = sim.points_base
+    m = voi_mask(p, centre)
+    v = p[m]
+    s = detect_surface(v)
+    return v, s, segment_objects(v, s), sim.point_box[m]
+
+
+def test_phone_is_segmented_on_all_12_surfaces(table1_scans):
+    for h, sim in table1_scans:
+        v, _, seg, truth = _segment(sim, (0.40, 0.0, h + 0.02))
+        phone = next(i for i, b in enumerate(sim.boxes) if b.label == "phone")
+        k = closest_object(seg.objects, v, np.array([0.40, 0.0, h + 0.03]))
+        obj = seg.objects[k]
+        assert 0.14 <= obj.length_m <= 0.19, (h, obj.length_m)  # 15 cm phone (+ attached surface noise)
+        assert abs(abs(obj.major_axis_base[1]) - 1.0) < 0.05  # lying along y
+        precision = np.mean(truth[obj.index] == phone)
+        recall = np.sum(truth[obj.index] == phone) / np.sum(truth == phone)
+        # recall < 1: the bottom ~9 mm of the phone's 3 cm front face lie in the surface band
+        assert precision > 0.97 and recall > 0.75, (h, precision, recall)
+
+
+@pytest.mark.parametrize("gap_m, n_objects", [(0.02, 2), (0.01, 1)])
+def test_two_boxes_2cm_apart_are_two_and_1cm_apart_one(gap_m, n_objects):
+    """001 Fig. 15: the 1 cm grid merges objects 1 cm apart."""
+    h = 0.735
+    boxes = [floor_box(), *table_boxes(h, 0.25),
+             object_box((0.40, -gap_m / 2 - 0.03), (0.06, 0.06, 0.06), h, "a"),
+             object_box((0.40, gap_m / 2 + 0.03), (0.06, 0.06, 0.06), h, "b")]
+    sim = simulate_tilt_scan(boxes, carriage_height_m=h + 0.2, seed=7)
+    _, _, seg, _ = _segment(sim, (0.40, 0.0, h + 0.02))
+    big = [o for o in seg.objects if len(o.index) > 100]
+    assert len(big) == n_objects
+
+
+def _cells(cells, z0=0.5):
+    """One point at the centre of each given (i, j, k) cell of the 1 x 1 x 0.25 cm grid."""
+    c = np.asarray(cells, dtype=np.float64)
+    return np.column_stack([(c[:, 0] + 0.5) * 0.01, (c[:, 1] + 0.5) * 0.01, z0 + (c[:, 2] + 0.5) * 0.0025])
+
+
+def _flat_surface(z0=0.5, n=40):
+    g = np.linspace(-0.1, 0.3, n)
+    x, y = np.meshgrid(g, g)
+    return np.column_stack([x.ravel(), y.ravel(), np.full(x.size, z0 - 0.0005)])
+
+
+def test_26_connectivity_joins_corner_neighbours():
+    # two 2 cm long bars that touch only at a cell corner: 26- (not 6-) connected
+    bar1 = [(i, 0, 2) for i in range(3)]
+    bar2 = [(i, 1, 3) for i in range(3, 6)]
+    pts = np.vstack([_flat_surface(), _cells(bar1 + bar2)])
+    s = detect_surface(pts)
+    seg = segment_objects(pts, s)
+    assert seg.n_components == 1 and len(seg.objects) == 1
+    far = [(i, 5, 3) for i in range(3, 6)]  # two empty cells away: separate
+    seg2 = segment_objects(np.vstack([_flat_surface(), _cells(bar1 + far)]), s)
+    assert len(seg2.objects) == 2
+
+
+def test_length_filter_rejects_noise_and_large_objects():
+    speck = [(5, 5, 2)]  # a single cell: 0 cm long, surface noise
+    long_bar = [(i, 20, 4) for i in range(-8, 53)]  # 60 cm: too large to grasp
+    pen = [(i, 10, 3) for i in range(10, 24)]  # 14 cm: kept
+    pts = np.vstack([_flat_surface(), _cells(speck + long_bar + pen)])
+    seg = segment_objects(pts, detect_surface(pts))
+    assert seg.n_components == 3
+    assert len(seg.objects) == 1
+    assert seg.objects[0].length_m == pytest.approx(0.13, abs=0.005)
+    assert sorted(np.round(seg.rejected_lengths_m, 2)) == [0.0, 0.6]
+
+
+def test_points_on_or_below_the_surface_are_not_objects():
+    pts = _flat_surface()
+    s = detect_surface(pts)
+    seg = segment_objects(pts, s)
+    assert seg.n_components == 0 and np.all(seg.labels == -1)
