@@ -1,15 +1,24 @@
-"""Perception messages: point clouds and the 3D-scan action's goal/feedback/result."""
+"""Perception messages: point clouds, the 3D-scan action, and the task-relevant features.
+
+The scan action ``<ns>/perception/action/scan`` takes a `ScanGoal` (one of the papers' presets,
+001 sec 3.2) and returns a `ScanResult` (the cloud in ``base`` and its range image); the service
+keeps the last scans by ``scan_id``. Each feature is a query ``<ns>/perception/query/<feature>``
+taking a `FeatureRequest` (a click, and the scan to use: a cached one or a cloud given inline).
+"""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field
 
 from schemas.codec import Message, NDArray
-from schemas.common import Header
+from schemas.common import Finite, Header, Struct, Vec3
 
 Points3 = Annotated[np.ndarray, NDArray("float32", (None, 3))]
+ScanPresetName = Literal["grasp", "edge", "safety", "zenither_sweep"]
+Vec2 = tuple[Finite, Finite]
 
 
 class PointCloud(Message):
@@ -18,3 +27,161 @@ class PointCloud(Message):
     header: Header = Header(frame="base")
     points_m: Points3
     intensities: Annotated[np.ndarray, NDArray("float32", (None,))] | None = None
+
+
+class ScanGoal(Message):
+    """A 3D scan. ``preset``: grasp (320x200-style, 80 x 60 deg, averaged, 24 s at 20 Hz),
+    edge (80 x 40 deg, 8 s), safety (one line, carriage at 0.9 m, tilted down), zenither_sweep
+    (laser level, carriage 0.02 -> 0.92 m; 002 sec 4.2.1). ``azimuth_rad`` centres the horizontal
+    field of view (0 = straight ahead); the other fields override the preset."""
+
+    preset: ScanPresetName = "grasp"
+    azimuth_rad: Finite = Field(0.0, ge=-2.3, le=2.3)
+    carriage_height_m: Finite | None = Field(None, ge=0.0, le=1.0)
+    tilt_center_deg: Finite | None = Field(None, ge=-60.0, le=90.0)
+    hfov_deg: Finite | None = Field(None, gt=0.0, le=270.0)
+
+
+class ScanFeedback(Message):
+    lines: int
+    expected_lines: int
+    phase: Literal["positioning", "scanning", "assembling"] = "scanning"
+
+
+class ScanResult(Message):
+    """An assembled scan: the cloud in ``base``, its range image (rows = tilt steps or carriage
+    heights, cols = beams in the HFOV; NaN = no return), and what each row was taken at."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    preset: ScanPresetName
+    duration_s: float
+    lines: int
+    cloud: PointCloud
+    range_image_m: Annotated[np.ndarray, NDArray("float32", (None, None))]
+    beam_angles_rad: Annotated[np.ndarray, NDArray("float32", (None,))]
+    row_tilt_rad: Annotated[np.ndarray, NDArray("float64", (None,))]
+    row_carriage_height_m: Annotated[np.ndarray, NDArray("float64", (None,))]
+
+
+class FeatureRequest(Message):
+    """A feature at a click (``base``) on a scan: ``scan_id`` of a cached scan ("" = the latest),
+    or an inline ``cloud``. ``manipulator_xy_m`` defaults to the arm's base from the robot
+    description."""
+
+    click_m: Vec3
+    scan_id: str = ""
+    cloud: PointCloud | None = None
+    manipulator_xy_m: Vec2 | None = None
+
+
+class ObjectInfo(Struct):
+    centroid_m: Vec3
+    major_axis: Vec3
+    length_m: float
+    n_points: int
+    top_m: float
+
+
+class SurfaceReply(Message):
+    """001 sec 4.2.1: z_top from the z histogram of the VOI (2.5 mm bins, n_max/5 rule)."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    height_m: float
+    peak_m: float
+    n_max: int
+    voi_points: int
+    bin_centres_m: Annotated[np.ndarray, NDArray("float64", (None,))]
+    counts: Annotated[np.ndarray, NDArray("int64", (None,))]
+
+
+class ObjectsReply(Message):
+    """001 sec 4.2.2: the objects on the surface (1 x 1 x 0.25 cm grid, 26-connected);
+    ``target`` indexes the one closest to the click (-1: none)."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    surface_height_m: float
+    objects: list[ObjectInfo]
+    target: int = -1
+
+
+class GraspReply(Message):
+    """001 sec 4.4.2-4.4.3: the overhead grasp (position, finger yaw, rule) and its
+    pre-conditions (flat surface, clear overhead cuboid). ``ok`` only if all hold."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    ok: bool
+    reason: str = ""
+    surface_height_m: float
+    flat: bool
+    flat_fraction: float
+    overhead_clear: bool | None = None
+    rule: Literal["centroid", "raised_point"] | None = None
+    grasp_m: Vec3 | None = None
+    finger_yaw_rad: float | None = None
+    target: ObjectInfo | None = None
+    n_objects: int = 0
+
+
+class PlaceReply(Message):
+    """001 sec 4.5: where to place (moved 10 cm behind the front edge when closer)."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    ok: bool
+    reason: str = ""
+    surface_height_m: float
+    target_xy_m: Vec2
+    moved: bool
+    flat: bool
+    overhead_clear: bool
+
+
+class ApproachReply(Message):
+    """001 sec 4.3.2 (Medium Navigation): front edge point, approach direction, goal 40 cm out."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    surface_height_m: float
+    edge_point_xy_m: Vec2
+    direction_xy: Vec2
+    goal_xy_m: Vec2
+    goal_heading_rad: float
+    pushed: bool
+
+
+class FineReply(Message):
+    """001 sec 4.3.3 (Fine Navigation): the manipulator 17 cm from p_close on the object."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    p_close_xy_m: Vec2
+    manipulator_goal_xy_m: Vec2
+    heading_rad: float
+    used_object: bool
+
+
+class CoarseReply(Message):
+    """001 sec 4.3.1 (Coarse Navigation): free distance toward the click."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    free_distance_m: float
+    drive_distance_m: float
+    heading_rad: float
+    obstacle_m: Vec3 | None = None
+
+
+class SafetyReply(Message):
+    """001 sec 4.6.2: obstacles > 2 cm above the floor, drop-offs, tilting back."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    stop: bool
+    obstacle: bool
+    closest_obstacle_m: float
+    drop_off: bool
+    tilt_back: bool

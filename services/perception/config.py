@@ -314,3 +314,16 @@ class PerceptionConfig(_Frozen):
     sweep2008: Sweep2008Config = Sweep2008Config()
     visual: VisualSegConfig = VisualSegConfig()
 
+
+
+class PerceptionServiceConfig(BaseModel):
+    """The perception service: its scan handling, and the algorithms' config."""
+
+    model_config = ConfigDict(extra="forbid")
+    algorithms: PerceptionConfig = PerceptionConfig()
+    cached_scans: int = Field(4, ge=1, description="scans kept for feature queries by scan_id")
+    max_lines: int = Field(4096, gt=0, description="laser lines buffered during one scan")
+    positioning_tilt_speed_radps: float = Field(2.0, gt=0, description="tilt speed while moving to a scan's start")
+    positioning_timeout_s: float = Field(30.0, gt=0, description="wall seconds for carriage and tilt to reach the start")
+    height_tolerance_m: float = Field(0.003, gt=0, description="carriage error at which it has arrived")
+    line_timeout_s: float = Field(5.0, gt=0, description="wall seconds without a laser line before a scan fails")

@@ -160,6 +160,7 @@ def assemble_scan(
     average: bool = False,
     range_min_m: float = 0.1,
     range_max_m: float = 30.0,
+    hfov_center_rad: float = 0.0,
 ) -> Scan:
     """Turn laser lines into a point cloud in `base` and a range image (001 sec 3.2).
 
@@ -186,7 +187,7 @@ def assemble_scan(
         raise ValueError("row_of_line must have one entry per line")
 
     angles = beam_angles(n_beams, angle_min_rad, angle_increment_rad)
-    in_fov = np.abs(angles) <= hfov_rad / 2.0 + 1e-9
+    in_fov = np.abs(angles - hfov_center_rad) <= hfov_rad / 2.0 + 1e-9  # the HFOV, centred on an azimuth
     angles = angles[in_fov]
     ranges = ranges[:, in_fov]
     valid = np.isfinite(ranges) & (ranges >= range_min_m) & (ranges <= range_max_m)
@@ -260,11 +261,19 @@ class LineAccumulator:
         self._height.append(float(carriage_height_m))
         self._row.append(len(self._row) if row is None else int(row))
 
+    def rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(row ids, mean tilt (rad), mean carriage height (m)) of the rows collected so far."""
+        row = np.asarray(self._row)
+        ids = np.unique(row)
+        tilt, height = np.asarray(self._tilt), np.asarray(self._height)
+        return ids, np.array([tilt[row == r].mean() for r in ids]), np.array([height[row == r].mean() for r in ids])
+
     def finish(self, laser_in_base_fn, hfov_rad: float, average: bool = False,
-               range_min_m: float = 0.1, range_max_m: float = 30.0) -> Scan:
-        """Assemble; laser_in_base_fn(carriage_height_m, tilt_rad) -> 4x4 (services.common.robot)."""
+               range_min_m: float = 0.1, range_max_m: float = 30.0, hfov_center_rad: float = 0.0) -> Scan:
+        """Assemble; laser_in_base_fn(carriage_height_m, tilt_rad) -> 4x4 (services.common.robot).
+        ``hfov_center_rad`` centres the horizontal field of view on an azimuth (0 = ahead)."""
         if not self._ranges:
             raise ValueError("no laser lines collected")
         tfs = np.stack([laser_in_base_fn(h, t) for h, t in zip(self._height, self._tilt)])
         return assemble_scan(np.stack(self._ranges), self._angle_min, self._inc, tfs, hfov_rad,
-                             np.asarray(self._row), average, range_min_m, range_max_m)
+                             np.asarray(self._row), average, range_min_m, range_max_m, hfov_center_rad)

@@ -1,0 +1,331 @@
+"""The perception service: 3D scans from the tilting laser, and the papers' features on them.
+
+The scan action (``perception/action/scan``) positions the carriage and the tilt servo over the
+hardware keys, then sweeps the servo at the speed the preset's plan gives (so a scan lasts as long
+as on the robot: the line rate and the tilt speed set it), collects every `LaserScan` line with
+its own tilt and carriage height, and assembles the cloud in ``base`` with the robot
+description's laser mount (`scan.LineAccumulator`). With averaging (the grasp scan), the lines
+that fall in one range-image row are averaged. The last scans are kept by id.
+
+Each feature is a query on a cached scan or an inline cloud (`FeatureRequest`), computed by the
+pure functions of `pipeline`, `navigation_features`, `grasp` and `safety`; a bad request (no
+scan, an empty cloud, NaNs, a click outside the scan) is answered with the reason.
+
+    python -m services.perception
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import math
+import uuid
+
+import numpy as np
+
+from schemas.hw import LaserScan, TiltCmd, TiltState, ZenitherCmd, ZenitherState
+from schemas.perception import (
+    ApproachReply,
+    CoarseReply,
+    FeatureRequest,
+    FineReply,
+    GraspReply,
+    ObjectInfo,
+    ObjectsReply,
+    PlaceReply,
+    PointCloud,
+    SafetyReply,
+    ScanFeedback,
+    ScanGoal,
+    ScanResult,
+    SurfaceReply,
+)
+
+from services.common.actions import ActionFailed, ActionServer, GoalContext
+from services.common.bus import Fifo, Latest, RequestError
+from services.common.robot import RobotDescription
+from services.common.service import Service
+from services.perception import pipeline
+from services.perception.config import (
+    EDGE_SCAN, GRASP_SCAN, SAFETY_SCAN, ZENITHER_SWEEP_2008, LaserConfig, PerceptionServiceConfig, ScanPreset,
+)
+from services.perception.navigation_features import coarse_free_distance
+from services.perception.safety import safety_screen
+from services.perception.scan import LineAccumulator, Scan, plan_tilt_scan
+from services.perception.surface import PerceptionError, crop_voi, detect_surface
+
+PRESETS: dict[str, ScanPreset] = {"grasp": GRASP_SCAN, "edge": EDGE_SCAN, "safety": SAFETY_SCAN, "zenither_sweep": ZENITHER_SWEEP_2008}
+
+
+class CachedScan:
+    def __init__(self, scan_id: str, preset: str, scan: Scan, row_tilt: np.ndarray, row_height: np.ndarray, stamp_s: float):
+        self.scan_id, self.preset, self.scan = scan_id, preset, scan
+        self.row_tilt, self.row_height, self.stamp_s = row_tilt, row_height, stamp_s
+
+
+def _v3(v) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _v2(v) -> tuple[float, float]:
+    return (float(v[0]), float(v[1]))
+
+
+class PerceptionService(Service):
+    """Tilting-laser scans, surfaces, objects and the task-relevant features."""
+
+    name = "perception"
+    Config = PerceptionServiceConfig
+
+    async def setup(self) -> None:
+        cfg: PerceptionServiceConfig = self.config
+        self.algo = cfg.algorithms
+        self.rd = RobotDescription.default()
+        self.laser_cfg = LaserConfig.from_robot(self.rd.laser)
+        k, bus = self.keys, self.bus
+        self.zen = bus.subscribe(k.zenither_state, ZenitherState, Latest())
+        self.tilt = bus.subscribe(k.tilt_state, TiltState, Latest())
+        self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd)
+        self.pub_tilt = bus.publisher(k.tilt_cmd, TiltCmd)
+        self.pub_scan = bus.publisher(k.service("perception", "scan"), ScanResult)
+        self.scans: collections.OrderedDict[str, CachedScan] = collections.OrderedDict()
+        self.scan_server = ActionServer(bus, "perception", "scan", ScanGoal, ScanFeedback, ScanResult, self._scan, now=self.now)
+        features = {
+            "surface": (SurfaceReply, self._surface), "objects": (ObjectsReply, self._objects), "grasp": (GraspReply, self._grasp),
+            "place": (PlaceReply, self._place), "approach": (ApproachReply, self._approach), "fine": (FineReply, self._fine),
+            "coarse": (CoarseReply, self._coarse), "safety": (SafetyReply, self._safety),
+        }
+        self.pub_features = {}
+        for name, (reply, fn) in features.items():
+            self.pub_features[name] = bus.publisher(k.service("perception", name), reply)
+            bus.serve(k.query("perception", name), FeatureRequest, reply, self._feature(name, fn))
+
+    # -- scans ------------------------------------------------------------------------------------
+    async def _wait_state(self, sub, predicate, timeout_s: float, what: str):
+        try:
+            return await sub.wait_for(predicate, timeout_s)
+        except asyncio.TimeoutError:
+            raise ActionFailed(f"{what} within {timeout_s:.0f} s (is the sim or the hardware driver running?)") from None
+
+    async def _position(self, height_m: float | None, tilt_rad: float) -> None:
+        cfg: PerceptionServiceConfig = self.config
+        res = math.radians(self.laser_cfg.servo_resolution_deg)
+        if height_m is not None:
+            self.pub_zen.put(ZenitherCmd(header=self.header(), height_m=height_m))
+        self.pub_tilt.put(TiltCmd(header=self.header(), angle_rad=tilt_rad, speed_radps=cfg.positioning_tilt_speed_radps))
+        if height_m is not None:
+            await self._wait_state(self.zen, lambda z: abs(z.height_m - height_m) < cfg.height_tolerance_m and not z.moving,
+                                   cfg.positioning_timeout_s, f"the carriage did not reach {height_m:.3f} m")
+        await self._wait_state(self.tilt, lambda t: abs(t.angle_rad - tilt_rad) <= res and not t.moving,
+                               cfg.positioning_timeout_s, f"the tilt servo did not reach {math.degrees(tilt_rad):.1f} deg")
+
+    async def _scan(self, goal: ScanGoal, ctx: GoalContext[ScanFeedback]) -> ScanResult:
+        cfg: PerceptionServiceConfig = self.config
+        preset = PRESETS[goal.preset]
+        updates = {}
+        if goal.tilt_center_deg is not None:
+            updates["tilt_center_deg"] = goal.tilt_center_deg
+        if goal.hfov_deg is not None:
+            updates["hfov_deg"] = goal.hfov_deg
+        preset = preset.model_copy(update=updates)
+        t0 = self.now()
+        ctx.feedback(ScanFeedback(lines=0, expected_lines=0, phase="positioning"))
+        lines = self.bus.subscribe(self.keys.laser_scan, LaserScan, Fifo(cfg.max_lines))
+        try:
+            if preset.kind == "zenither":
+                acc, expected = await self._zenither_sweep(preset, goal, lines, ctx)
+            else:
+                acc, expected = await self._tilt_scan(preset, goal, lines, ctx)
+        finally:
+            lines.close()
+            self.pub_tilt.put(TiltCmd(header=self.header(), angle_rad=0.0, speed_radps=cfg.positioning_tilt_speed_radps))
+        ctx.feedback(ScanFeedback(lines=len(acc), expected_lines=expected, phase="assembling"))
+        try:
+            scan = acc.finish(self.rd.laser_in_base, math.radians(preset.hfov_deg), preset.average and preset.kind == "tilt",
+                              self.rd.laser.range_min_m, self.rd.laser.range_max_m, goal.azimuth_rad)
+        except ValueError as exc:
+            raise ActionFailed(f"cannot assemble the scan: {exc}") from None
+        _, row_tilt, row_height = acc.rows()
+        scan_id = uuid.uuid4().hex[:10]
+        self.scans[scan_id] = CachedScan(scan_id, goal.preset, scan, row_tilt, row_height, self.now())
+        while len(self.scans) > cfg.cached_scans:
+            self.scans.popitem(last=False)
+        result = ScanResult(
+            header=self.header("base"), scan_id=scan_id, preset=goal.preset, duration_s=self.now() - t0, lines=len(acc),
+            cloud=PointCloud(header=self.header("base"), points_m=scan.points_base), range_image_m=scan.range_image_m,
+            beam_angles_rad=scan.beam_angles_rad, row_tilt_rad=row_tilt, row_carriage_height_m=row_height)
+        self.log.info("scan %s (%s): %d lines -> %d points in %.1f s", scan_id, goal.preset, len(acc), len(scan.points_base), result.duration_s)
+        if self.pub_scan.matching:
+            self.pub_scan.put(result)
+        return result
+
+    async def _tilt_scan(self, preset: ScanPreset, goal: ScanGoal, lines, ctx) -> tuple[LineAccumulator, int]:
+        """Sweep the tilt servo from the plan's start to its end at the plan's speed (001 sec 3.2)."""
+        rd = self.rd
+        plan = plan_tilt_scan(preset, self.laser_cfg, (rd.laser.tilt_min_rad, rd.laser.tilt_max_rad))
+        height = goal.carriage_height_m if goal.carriage_height_m is not None else preset.carriage_height_m
+        await self._position(height, plan.start_tilt_rad)
+        acc = LineAccumulator()
+        if plan.rows == 1:  # a single tilted-down line (the safety screen)
+            t_start = self.now()
+            while len(acc) < max(1, int(round(preset.lines_per_row))):
+                line = await self._next_line(lines, t_start)
+                acc.add(line.ranges_m, line.angle_min_rad, line.angle_increment_rad, line.tilt_rad, line.carriage_height_m, 0)
+            return acc, len(acc)
+        t_start = self.now()
+        self.pub_tilt.put(TiltCmd(header=self.header(), angle_rad=plan.end_tilt_rad, speed_radps=max(plan.speed_rad_s, 1e-3)))
+        res = math.radians(self.laser_cfg.servo_resolution_deg)
+        while True:
+            line = await self._next_line(lines, t_start)
+            if line.tilt_rad < plan.start_tilt_rad - res:
+                continue
+            acc.add(line.ranges_m, line.angle_min_rad, line.angle_increment_rad, line.tilt_rad, line.carriage_height_m,
+                    plan.row_of_tilt(line.tilt_rad))
+            if len(acc) % 40 == 0:
+                ctx.feedback(ScanFeedback(lines=len(acc), expected_lines=plan.n_lines))
+            if line.tilt_rad >= plan.end_tilt_rad - res / 2:
+                break
+        return acc, plan.n_lines
+
+    async def _zenither_sweep(self, preset: ScanPreset, goal: ScanGoal, lines, ctx) -> tuple[LineAccumulator, int]:
+        """Laser level, carriage moved from start to end (002 sec 4.2.1): one row per line."""
+        await self._position(preset.carriage_start_m, 0.0)
+        expected = int(abs(preset.carriage_end_m - preset.carriage_start_m) / self.rd.zenither.up_speed_mps * self.laser_cfg.line_rate_hz)
+        t_start = self.now()
+        self.pub_zen.put(ZenitherCmd(header=self.header(), height_m=preset.carriage_end_m))
+        acc = LineAccumulator()
+        last_h = -1.0
+        while True:
+            line = await self._next_line(lines, t_start)
+            if line.carriage_height_m > last_h + 1e-4:  # skip lines taken while the carriage paused
+                acc.add(line.ranges_m, line.angle_min_rad, line.angle_increment_rad, line.tilt_rad, line.carriage_height_m)
+                last_h = line.carriage_height_m
+            if len(acc) % 40 == 0:
+                ctx.feedback(ScanFeedback(lines=len(acc), expected_lines=expected))
+            if line.carriage_height_m >= preset.carriage_end_m - self.config.height_tolerance_m:
+                break
+        return acc, expected
+
+    async def _next_line(self, lines, t_start_s: float) -> LaserScan:
+        """The next laser line taken after ``t_start_s``."""
+        while True:
+            try:
+                line = await lines.get(timeout=self.config.line_timeout_s)
+            except asyncio.TimeoutError:
+                raise ActionFailed(f"no laser line for {self.config.line_timeout_s:.0f} s (is the laser streaming?)") from None
+            if line.header.stamp_s >= t_start_s:
+                return line
+
+    # -- features ---------------------------------------------------------------------------------
+    def _cloud_for(self, req: FeatureRequest) -> tuple[str, np.ndarray]:
+        if req.cloud is not None:
+            if req.cloud.header.frame not in ("base", ""):
+                raise RequestError(f"the cloud must be in base, not {req.cloud.header.frame!r}")
+            return "inline", np.asarray(req.cloud.points_m)
+        if req.scan_id:
+            if req.scan_id not in self.scans:
+                raise RequestError(f"no cached scan {req.scan_id!r} (kept: {', '.join(self.scans)})")
+            c = self.scans[req.scan_id]
+        elif not self.scans:
+            raise RequestError("no scan yet: run the scan action first, or send a cloud with the request")
+        else:
+            c = next(reversed(self.scans.values()))
+        return c.scan_id, c.scan.points_base
+
+    def _manipulator_xy(self, req: FeatureRequest) -> np.ndarray:
+        if req.manipulator_xy_m is not None:
+            return np.asarray(req.manipulator_xy_m, float)
+        h = self.zen.latest.height_m if self.zen.latest is not None else self.rd.zenither.min_height_m
+        return self.rd.arm_base_in_base(h)[:2, 3]
+
+    def _viewpoint_xy(self) -> np.ndarray:
+        h = self.zen.latest.height_m if self.zen.latest is not None else self.rd.zenither.min_height_m
+        return self.rd.laser_in_base(h, 0.0)[:2, 3]
+
+    def _feature(self, name: str, fn):
+        async def handler(req: FeatureRequest):
+            scan_id, points = self._cloud_for(req)
+            click = np.asarray(req.click_m, float)
+            try:
+                reply = await asyncio.to_thread(fn, scan_id, points, click, req)
+            except PerceptionError as exc:
+                raise RequestError(str(exc)) from None
+            if self.pub_features[name].matching:
+                self.pub_features[name].put(reply)
+            return reply
+
+        return handler
+
+    @staticmethod
+    def _info(obj, points: np.ndarray) -> ObjectInfo:
+        pts = points[obj.index]
+        return ObjectInfo(centroid_m=_v3(obj.centroid_base), major_axis=_v3(obj.major_axis_base), length_m=float(obj.length_m),
+                          n_points=int(len(obj.index)), top_m=float(pts[:, 2].max()) if len(pts) else float("nan"))
+
+    def _surface(self, scan_id, points, click, req) -> SurfaceReply:
+        _, voi = crop_voi(points, click, self.algo.voi, self.algo.surface.min_points)
+        s = detect_surface(voi, self.algo.surface)
+        return SurfaceReply(header=self.header("base"), scan_id=scan_id, height_m=s.height_m, peak_m=s.peak_m, n_max=int(s.n_max),
+                            voi_points=int(len(voi)), bin_centres_m=s.bin_centres_m, counts=np.asarray(s.counts, np.int64))
+
+    def _objects(self, scan_id, points, click, req) -> ObjectsReply:
+        sc = pipeline.scene(points, click, self.algo)
+        objs = [self._info(o, sc.voi_points) for o in sc.segmentation.objects]
+        return ObjectsReply(header=self.header("base"), scan_id=scan_id, surface_height_m=sc.surface.height_m, objects=objs,
+                            target=-1 if sc.target is None else int(sc.target))
+
+    def _grasp(self, scan_id, points, click, req) -> GraspReply:
+        plan = pipeline.plan_grasp(points, click, self._manipulator_xy(req), self.algo)
+        f, sc = plan.feature, plan.scene
+        reasons = []
+        if not plan.flat.is_flat:
+            reasons.append(f"not a flat surface around the click (occupied {plan.flat.occupied_fraction:.0%} <= 25%)")
+        if f is None:
+            reasons.append("no object segmented near the click")
+        elif plan.overhead is not None and not plan.overhead.is_clear:
+            reasons.append("something is in the way above the grasp (overhead check)")
+        target = None if sc.target is None else self._info(sc.segmentation.objects[sc.target], sc.voi_points)
+        return GraspReply(
+            header=self.header("base"), scan_id=scan_id, ok=plan.ok, reason="; ".join(reasons), surface_height_m=sc.surface.height_m,
+            flat=plan.flat.is_flat, flat_fraction=float(plan.flat.occupied_fraction),
+            overhead_clear=None if plan.overhead is None else bool(plan.overhead.is_clear), rule=f.rule if f else None,
+            grasp_m=_v3(f.position_base) if f else None, finger_yaw_rad=float(f.finger_axis_yaw_rad) if f else None,
+            target=target, n_objects=len(sc.segmentation.objects))
+
+    def _place(self, scan_id, points, click, req) -> PlaceReply:
+        plan = pipeline.plan_place(points, click, self._manipulator_xy(req), self.algo, self._viewpoint_xy())
+        reasons = []
+        if not plan.flat.is_flat:
+            reasons.append("not a flat surface around the click")
+        if not plan.overhead.is_clear:
+            reasons.append("something is in the way above the placement point")
+        return PlaceReply(header=self.header("base"), scan_id=scan_id, ok=plan.ok, reason="; ".join(reasons),
+                          surface_height_m=plan.surface.height_m, target_xy_m=_v2(plan.target_xy), moved=bool(plan.moved),
+                          flat=plan.flat.is_flat, overhead_clear=bool(plan.overhead.is_clear))
+
+    def _approach(self, scan_id, points, click, req) -> ApproachReply:
+        s, a = pipeline.medium_navigation(points, click, self.algo, self._viewpoint_xy())
+        return ApproachReply(header=self.header("base"), scan_id=scan_id, surface_height_m=s.height_m,
+                             edge_point_xy_m=_v2(a.edge_point_xy), direction_xy=_v2(a.direction_xy), goal_xy_m=_v2(a.goal_xy),
+                             goal_heading_rad=float(a.goal_heading_rad), pushed=bool(a.pushed))
+
+    def _fine(self, scan_id, points, click, req) -> FineReply:
+        _, f = pipeline.fine_navigation(points, click, self._manipulator_xy(req), self.algo)
+        return FineReply(header=self.header("base"), scan_id=scan_id, p_close_xy_m=_v2(f.p_close_xy),
+                         manipulator_goal_xy_m=_v2(f.manipulator_goal_xy), heading_rad=float(f.heading_rad), used_object=bool(f.used_object))
+
+    def _coarse(self, scan_id, points, click, req) -> CoarseReply:
+        c = coarse_free_distance(points, click, (0.0, 0.0), self.algo.coarse)
+        return CoarseReply(header=self.header("base"), scan_id=scan_id, free_distance_m=float(c.free_distance_m),
+                           drive_distance_m=float(c.drive_distance_m), heading_rad=float(c.heading_rad),
+                           obstacle_m=None if c.obstacle_base is None else _v3(c.obstacle_base))
+
+    def _safety(self, scan_id, points, click, req) -> SafetyReply:
+        h = self.zen.latest.height_m if self.zen.latest is not None else SAFETY_SCAN.carriage_height_m
+        laser_xyz = self.rd.laser_in_base(h, 0.0)[:3, 3]
+        r = safety_screen(points, 0.0, (0.0, 0.0), self.algo.safety, laser_xyz)
+        return SafetyReply(header=self.header("base"), scan_id=scan_id, stop=bool(r.stop), obstacle=bool(r.obstacle),
+                           closest_obstacle_m=float(r.closest_obstacle_m), drop_off=bool(r.drop_off), tilt_back=bool(r.tilt_back))
+
+    async def teardown(self) -> None:
+        await self.scan_server.cancel_all()

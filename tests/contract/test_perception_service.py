@@ -1,0 +1,69 @@
+"""The perception service on a loopback bus with the sim: the scan action drives the zenither
+and tilt servo and assembles a cloud; feature queries answer on it; bad requests get reasons."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from schemas.perception import (
+    FeatureRequest, GraspReply, ObjectsReply, PointCloud, ScanFeedback, ScanGoal, ScanResult, SurfaceReply,
+)
+from services.common.actions import ActionClient
+from services.common.bus import QueryError
+from tests.harness import ServiceUnderTest, bad_payload_sweep
+
+SIM = dict(env={"MUJOCO_GL": "egl"}, start_timeout_s=60)
+PHONE_CLICK = (1.62, 0.03, 0.72)  # the phone on rect_table_1 in phone_on_table
+
+
+async def test_grasp_scan_and_features(router, namespace):
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": "max"}, **SIM), \
+            ServiceUnderTest("perception", router, namespace):
+        q = bus.keys.query
+        with pytest.raises(QueryError, match="no scan yet"):
+            await bus.query(q("perception", "surface"), FeatureRequest(click_m=PHONE_CLICK), SurfaceReply, timeout=5)
+        client = ActionClient(bus, "perception", "scan", ScanGoal, ScanFeedback, ScanResult)
+        goal = ScanGoal(preset="grasp", carriage_height_m=0.915, azimuth_rad=math.atan2(PHONE_CLICK[1], PHONE_CLICK[0]))
+        handle = await client.send(goal, timeout_s=120)
+        res = await handle.result()
+        assert res.state == "succeeded", res.reason
+        scan = res.result
+        assert scan.range_image_m.shape[0] == 200, "the grasp scan has 200 rows (001 sec 3.2)"
+        assert len(scan.cloud.points_m) > 10_000
+        # the duration follows the hardware: rows x lines per row / line rate (40 Hz in the sim)
+        assert 10.0 < scan.duration_s < 20.0
+        assert not handle.feedback.empty()
+        surf = await bus.query(q("perception", "surface"), FeatureRequest(click_m=PHONE_CLICK, scan_id=scan.scan_id), SurfaceReply, timeout=10)
+        assert abs(surf.height_m - 0.715) < 0.0071, f"table 0.715 m, measured {surf.height_m:.4f} m"
+        objs = await bus.query(q("perception", "objects"), FeatureRequest(click_m=PHONE_CLICK), ObjectsReply, timeout=10)
+        assert objs.target >= 0 and objs.objects
+        grasp = await bus.query(q("perception", "grasp"), FeatureRequest(click_m=PHONE_CLICK), GraspReply, timeout=10)
+        assert grasp.flat and grasp.grasp_m is not None
+        assert abs(grasp.grasp_m[0] - 1.627) < 0.06 and abs(grasp.grasp_m[1] - 0.029) < 0.06, grasp.grasp_m
+        # a click on the wall-less floor far from the scan is refused with a reason
+        with pytest.raises(QueryError):
+            await bus.query(q("perception", "surface"), FeatureRequest(click_m=(0.5, 3.0, 0.0)), SurfaceReply, timeout=10)
+
+
+async def test_bad_requests_and_payloads(router, namespace):
+    async with router.bus(namespace) as bus, ServiceUnderTest("perception", router, namespace) as svc:
+        q = bus.keys.query("perception", "surface")
+        empty = PointCloud(points_m=np.zeros((0, 3), np.float32))
+        with pytest.raises(QueryError):
+            await bus.query(q, FeatureRequest(click_m=(1, 0, 0.7), cloud=empty), SurfaceReply, timeout=5)
+        nan = PointCloud(points_m=np.full((100, 3), np.nan, np.float32))
+        with pytest.raises(QueryError):
+            await bus.query(q, FeatureRequest(click_m=(1, 0, 0.7), cloud=nan), SurfaceReply, timeout=5)
+        with pytest.raises(QueryError, match="no cached scan"):
+            await bus.query(q, FeatureRequest(click_m=(1, 0, 0.7), scan_id="nope"), SurfaceReply, timeout=5)
+        rng = np.random.default_rng(0)
+        table = np.column_stack([rng.uniform(0.8, 1.2, 5000), rng.uniform(-0.2, 0.2, 5000), rng.normal(0.735, 0.003, 5000)])
+        ok = await bus.query(q, FeatureRequest(click_m=(1.0, 0.0, 0.74), cloud=PointCloud(points_m=table.astype(np.float32))), SurfaceReply, timeout=5)
+        assert 0.0 <= ok.height_m - 0.735 < 0.01  # the n_max/5 rule reads ~2 sigma above the mean (001 sec 4.2.1)
+        k = bus.keys
+        report = await bad_payload_sweep(bus, svc, [k.zenither_state, k.tilt_state])
+        assert report["decode_errors"] >= report["sent"]
