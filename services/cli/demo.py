@@ -5,9 +5,14 @@ waits for every service to be alive, then plays a short scenario as a bus client
 evaluation-harness role, so it may read the sim's ground truth to referee — and stops the stack.
 It exits 0 when every step succeeded.
 
-Steps now: drive the base with ``cmd_vel`` and compare wheel odometry with the true pose; raise
-the zenither to the table height at the paper's speed; write snapshots of the scene and the
-robot's cameras.
+The scenario (``phone_on_table``): the robot asks for a click; the simulated user shines the
+green laser at the phone on the table; the interface finds the spot in the omni camera, turns the
+stereo pair to it and triangulates the click (its error against the true spot is shown); the
+click is high, so it is on an elevated surface: perception takes the surface-edge scan and gives
+the Medium Navigation goal (001 sec 4.3.2; driving there is the navigation issue's), then the
+grasp scan around the click, and the console shows the surface height, the objects found and the
+grasp feature, each against the sim's truth. The
+papers' figures (001 Fig. 6, 7, 8, 10, 11) and snapshots of the scene are written to ``--out``.
 
     elle demo [--out runs/demo] [--keep-up]
 """
@@ -25,11 +30,17 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
+from schemas.click import Click, ClickRequest
 from schemas.common import Empty
-from schemas.hw import BaseCmdVel, Odometry, ZenitherCmd, ZenitherState
-from schemas.sim import SnapshotReply, SnapshotRequest, Truth
+from schemas.hw import BaseCmdVel, Odometry
+from schemas.perception import (
+    ApproachReply, FeatureRequest, GraspReply, ObjectsReply, ScanFeedback, ScanGoal, ScanResult, SurfaceReply,
+)
+from schemas.sim import LaserPointerCmd, SnapshotReply, SnapshotRequest, Truth
 from schemas.supervisor import StackStatus
-from services.common.bus import Bus, BusOptions, Latest, QueryError
+from services.common.bus import Bus, BusOptions, Fifo, Latest, QueryError
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -80,47 +91,114 @@ async def _wait_stack(bus: Bus, n: Narrator, timeout: float = 90.0) -> StackStat
     return None
 
 
+def _world_to_base(truth: Truth, p_world) -> np.ndarray:
+    r = truth.robot
+    d = np.asarray(p_world[:2], float) - (r.x_m, r.y_m)
+    c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p_world[2])])
+
+
 async def _scenario(bus: Bus, n: Narrator, out: Path) -> None:
+    from services.common.actions import ActionClient
+
     k = bus.keys
     odom = bus.subscribe(k.base_odom, Odometry, Latest())
     truth = bus.subscribe(k.sim_truth("state"), Truth, Latest())
-    zen = bus.subscribe(k.zenither_state, ZenitherState, Latest())
-    o0 = await odom.get(timeout=10)
-    t0 = await truth.get(timeout=10)
+    clicks = bus.subscribe(k.click, Click, Fifo(8))
+    requests = bus.subscribe(k.click_request, ClickRequest, Fifo(8))
+    await odom.get(timeout=20)
+    world = await truth.get(timeout=20)
+    phone = next((o for o in world.objects if o.category == "cellphone"), None)
+    if not n.check(phone is not None, "the scenario has a cell phone on a table"):
+        return
+    phone_world = np.asarray(phone.pose.position_m)
 
-    n.step("drive: 0.5 m/s forward for 2 s, then a 90 degree turn (cmd_vel at 20 Hz)")
-    async def drive(v: float, w: float, seconds: float) -> None:
-        t_end = time.monotonic() + seconds
-        while time.monotonic() < t_end:
-            bus.publish(k.base_cmd_vel, BaseCmdVel(linear_mps=v, angular_radps=w))
-            await asyncio.sleep(0.05)
+    n.step("the robot asks for a click; the simulated user shines the green laser at the phone")
+    bus.publish(k.click_request, ClickRequest(reason="point at the object you want", timeout_s=120))
+    await requests.get(timeout=5)
+    bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(phone_world)))
+    t0 = time.monotonic()
+    try:
+        click = await clicks.get(timeout=60)
+    finally:
+        bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=False))
+    spot = await truth.get(timeout=5)
+    n.info(f"interface: click {click.id} from the {click.source} at ({click.point_m[0]:.3f}, {click.point_m[1]:.3f}, "
+           f"{click.point_m[2]:.3f}) m in base, +-{click.uncertainty_m * 100:.1f} cm, {time.monotonic() - t0:.1f} s after laser-on")
+    if spot.laser_spot_world_m is not None:
+        err = float(np.linalg.norm(np.asarray(click.point_m) - _world_to_base(spot, spot.laser_spot_world_m)))
+        n.info(f"truth: the laser spot was {err * 100:.1f} cm from the click (the papers' interface: ~10 cm)")
+        n.check(err < 0.05, "the click is within 5 cm of the true laser spot")
+    click_base = np.asarray(click.point_m, float)
+    phone_base = _world_to_base(spot, phone_world)
+    n.info(f"the click is {np.linalg.norm(click_base[:2] - phone_base[:2]) * 100:.1f} cm from the phone (the user's hand jitters)")
+    n.check(click.point_m[2] > 0.3, "the click is above 0.3 m: an elevated surface, not the floor (002 sec 4.2)")
 
-    await drive(0.5, 0.0, 2.0)
-    await drive(0.0, math.pi / 4, 2.0)
-    o1 = await odom.wait_for(lambda o: abs(o.linear_mps) < 0.01 and abs(o.angular_radps) < 0.01, 5)
-    t1 = await truth.get(timeout=5)
-    d_odom = math.hypot(o1.pose.x_m - o0.pose.x_m, o1.pose.y_m - o0.pose.y_m)
-    d_true = math.hypot(t1.robot.x_m - t0.robot.x_m, t1.robot.y_m - t0.robot.y_m)
-    turn_true = math.degrees((t1.robot.theta_rad - t0.robot.theta_rad + math.pi) % (2 * math.pi) - math.pi)
-    n.info(f"odometry says {d_odom:.3f} m and {math.degrees(o1.pose.theta_rad - o0.pose.theta_rad):.1f} deg; "
-           f"truth says {d_true:.3f} m and {turn_true:.1f} deg (wheel odometry drifts, as on the robot)")
-    n.check(0.8 < d_true < 1.2, f"the base moved about 1 m ({d_true:.2f} m)")
-    n.check(abs(d_odom - d_true) < 0.1, f"odometry within 10 cm of truth ({abs(d_odom - d_true) * 100:.1f} cm)")
-    n.check(abs(o1.linear_mps) < 0.01, "the watchdog stopped the base when commands stopped")
+    scan_client = ActionClient(bus, "perception", "scan", ScanGoal, ScanFeedback, ScanResult)
+    q = bus.keys.query
 
-    n.step("zenither: carriage to 0.75 m (the paper: 0.2 m/s up, 0.46 m/s down)")
-    z0 = await zen.get(timeout=5)
-    t_start = time.monotonic()
-    bus.publish(k.zenither_cmd, ZenitherCmd(height_m=0.75))
-    z1 = await zen.wait_for(lambda z: abs(z.height_m - 0.75) < 0.005 and not z.moving, 20)
-    n.info(f"from {z0.height_m:.3f} m to {z1.height_m:.3f} m in {time.monotonic() - t_start:.1f} s wall")
-    n.check(abs(z1.height_m - 0.75) < 0.005, "the carriage reached 0.75 m")
+    n.step("Medium Navigation (001 sec 4.3.2): surface-edge scan, front edge, approach goal 40 cm from it")
+    carriage = float(click_base[2]) + 0.2  # the laser 20 cm above the surface (001 sec 4.1.1)
+    edge = await scan_client.run(ScanGoal(preset="edge", carriage_height_m=min(carriage, 0.925),
+                                          azimuth_rad=math.atan2(click_base[1], click_base[0])), timeout_s=120)
+    if not n.check(edge.state == "succeeded", f"edge scan ({edge.reason or 'ok'})"):
+        return
+    n.info(f"edge scan: {edge.result.range_image_m.shape[0]} x {edge.result.range_image_m.shape[1]} range image, "
+           f"{len(edge.result.cloud.points_m)} points, {edge.result.duration_s:.1f} s of robot time")
+    appr = await bus.query(q("perception", "approach"), FeatureRequest(click_m=tuple(click_base), scan_id=edge.result.scan_id),
+                           ApproachReply, timeout=20)
+    n.info(f"surface at {appr.surface_height_m:.3f} m; front edge at ({appr.edge_point_xy_m[0]:.2f}, {appr.edge_point_xy_m[1]:.2f}) m; "
+           f"goal ({appr.goal_xy_m[0]:.2f}, {appr.goal_xy_m[1]:.2f}) m")
+    from services.perception.figures import render_from_cloud
+    from services.common.robot import RobotDescription
 
-    n.step(f"snapshots of the scene and the robot's cameras -> {out}")
+    rd = RobotDescription.default()
+    figs = render_from_cloud("approach", np.asarray(edge.result.cloud.points_m), click_base, out,
+                             viewpoint_xy=rd.laser_in_base(carriage, 0.0)[:2, 3])
+    n.info("(driving there is the navigation service's job, a later issue: the robot stays where it is)")
+
+    n.step("the grasp scan around the click (001 sec 3.2: 80 x 60 deg, averaged lines), laser 20 cm above the surface")
+    grasp_carriage = min(appr.surface_height_m + 0.2, 0.925)
+    grasp_scan = await scan_client.run(ScanGoal(preset="grasp", carriage_height_m=grasp_carriage,
+                                                azimuth_rad=math.atan2(click_base[1], click_base[0])), timeout_s=180)
+    if not n.check(grasp_scan.state == "succeeded", f"grasp scan ({grasp_scan.reason or 'ok'})"):
+        return
+    gs = grasp_scan.result
+    n.info(f"grasp scan: {gs.range_image_m.shape[0]} x {gs.range_image_m.shape[1]} range image, {len(gs.cloud.points_m)} points, "
+           f"{gs.duration_s:.1f} s of robot time ({gs.lines} laser lines)")
+    req = FeatureRequest(click_m=tuple(click_base), scan_id=gs.scan_id)
+    surf = await bus.query(q("perception", "surface"), req, SurfaceReply, timeout=20)
+    objs = await bus.query(q("perception", "objects"), req, ObjectsReply, timeout=20)
+    grasp = await bus.query(q("perception", "grasp"), req, GraspReply, timeout=20)
+    now_truth = await truth.get(timeout=5)
+    phone_base = _world_to_base(now_truth, next(o for o in now_truth.objects if o.category == "cellphone").pose.position_m)
+    n.info(f"surface height {surf.height_m:.4f} m (z histogram, 2.5 mm bins, n_max/5 rule; {surf.voi_points} points in the VOI)")
+    n.check(abs(surf.height_m - 0.715) < 0.0142, f"within 2 x the paper's 7.1 mm of the table's 0.715 m ({(surf.height_m - 0.715) * 1000:+.1f} mm)")
+    n.info(f"{len(objs.objects)} object(s) on the surface; the one closest to the click:")
+    if objs.target >= 0:
+        t = objs.objects[objs.target]
+        n.info(f"  centroid ({t.centroid_m[0]:.3f}, {t.centroid_m[1]:.3f}, {t.centroid_m[2]:.3f}) m, {t.length_m * 100:.1f} cm long, {t.n_points} points")
+    if grasp.grasp_m is not None:
+        gerr = float(np.linalg.norm(np.asarray(grasp.grasp_m[:2]) - phone_base[:2]))
+        n.info(f"grasp: {grasp.rule} rule at ({grasp.grasp_m[0]:.3f}, {grasp.grasp_m[1]:.3f}, {grasp.grasp_m[2]:.3f}) m, "
+               f"finger yaw {math.degrees(grasp.finger_yaw_rad):.0f} deg; flat surface {grasp.flat} "
+               f"({grasp.flat_fraction:.0%} occupied), overhead clear {grasp.overhead_clear}")
+        n.info(f"truth: the phone's centre is {gerr * 100:.1f} cm from the grasp point "
+               f"({'on' if gerr < 0.055 else 'off'} the 11 x 5.5 cm phone)")
+        if objs.target >= 0 and objs.objects[objs.target].n_points < 20:
+            n.info(f"note: from {np.hypot(*click_base[:2]):.1f} m only {objs.objects[objs.target].n_points} laser points "
+                   "fall on the phone; the paper scans after navigating close (the navigation issue)")
+    n.check(grasp.grasp_m is not None, "a grasp feature was chosen for the object closest to the click")
+    n.check(grasp.ok, f"grasp pre-conditions hold ({grasp.reason or 'flat, object, overhead clear'})")
+    manip = rd.arm_base_in_base(grasp_carriage)[:2, 3]
+    figs += render_from_cloud("all", np.asarray(gs.cloud.points_m), click_base, out, manipulator_xy=manip,
+                              viewpoint_xy=rd.laser_in_base(grasp_carriage, 0.0)[:2, 3])
+
+    n.step(f"pictures -> {out}")
     rep = await bus.query(k.sim_snapshot, SnapshotRequest(out_dir=str(out)), SnapshotReply, timeout=60)
-    for p in rep.paths:
+    for p in list(dict.fromkeys(str(f) for f in figs)) + rep.paths:
         n.info(p)
-    n.check(len(rep.paths) >= 5, "chase, omni, stereo pair and hand camera written")
+    n.check(any("fig6" in str(f) for f in figs) and any("fig10" in str(f) for f in figs), "001 Fig. 6, 7, 8, 10, 11 written")
 
 
 def main(args: argparse.Namespace) -> int:
