@@ -1,0 +1,152 @@
+"""``elle bench interface [--json]``: laser clicks against the sim's truth.
+
+The sim (``person_and_wall``: floor, a low table, a wall, a seated person) and the interface run
+on a private loopback router. The simulated user aims the laser at >= 30 seeded random points on
+the floor, the table top and the wall, 1-4 m from the robot; for each, the interface is told to
+listen, and the click it publishes is compared with where the spot truly was at the instant of
+the stereo pair (3D error in ``base``). Misses count against the detection rate. Then the
+laser stays off for ``--quiet-s`` of sim time with the interface listening: every click in that
+window is a false click. Latency is wall time from laser-on to the click.
+
+    elle bench interface --json            # 30 points
+    elle bench interface --points 60 --seed 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import time
+
+import numpy as np
+
+from schemas.click import Click
+from schemas.interface import ListenCmd
+from schemas.sim import Clock, LaserPointerCmd, Truth
+
+from services.common.bus import Fifo, Latest
+from services.common.local_stack import local_stack
+from services.interface.accuracy import Trial, summarize
+
+TARGET_P50_M = 0.03
+PAPER_MEAN_M = 0.10  # 001 sec 4.1, citing Kemp et al 2008
+
+
+def targets(n: int, seed: int) -> list[tuple[str, tuple[float, float, float]]]:
+    """Seeded random aim points in ``world`` of person_and_wall, 1-4 m from the robot at the origin."""
+    rng = np.random.default_rng(seed)
+    out: list[tuple[str, tuple[float, float, float]]] = []
+    kinds = ["floor", "table", "wall"]
+    while len(out) < n:
+        kind = kinds[len(out) % 3]
+        if kind == "floor":
+            x, y = rng.uniform(1.0, 3.5), rng.uniform(-1.0, 1.2)
+            if abs(y) < 0.5 and 1.8 < x < 2.7:  # the seated person and the chair
+                continue
+            p = (x, y, 0.0)
+        elif kind == "table":  # rect_table_2 (0.40 m) centred at (1.2, -1.3)
+            p = (1.2 + rng.uniform(-0.3, 0.3), -1.3 + rng.uniform(-0.25, 0.25), 0.40)
+        else:  # the wall along y = 1.5 (its face toward the robot)
+            p = (rng.uniform(0.6, 3.0), 1.5, rng.uniform(0.3, 1.7))
+        if 1.0 <= math.hypot(p[0], p[1]) <= 4.0:
+            out.append((kind, p))
+    return out
+
+
+def _to_base(t: Truth, p) -> np.ndarray:
+    r = t.robot
+    d = np.asarray(p[:2], float) - (r.x_m, r.y_m)
+    c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p[2])])
+
+
+async def _measure(args: argparse.Namespace) -> dict:
+    trials: list[Trial] = []
+    per_kind: dict[str, list[float]] = {"floor": [], "table": [], "wall": []}
+    misses: dict[str, int] = {"floor": 0, "table": 0, "wall": 0}
+    async with local_stack({"sim": {"scenario": "person_and_wall", "speed": 1.0}, "interface": {}}) as bus:
+        k = bus.keys
+        truth = bus.subscribe(k.sim_truth("state"), Truth, Fifo(256))
+        clicks = bus.subscribe(k.click, Click, Fifo(16))
+        clock = bus.subscribe(k.sim_clock, Clock, Latest())
+        await clock.get(timeout=30)
+        for i, (kind, target) in enumerate(targets(args.points, args.seed)):
+            while truth.get_nowait() is not None:
+                pass
+            while clicks.get_nowait() is not None:
+                pass
+            bus.publish(k.interface_listen, ListenCmd(on=True, reason="bench"))
+            t0 = time.monotonic()
+            bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=target))
+            try:
+                click = await clicks.get(timeout=args.timeout_s)
+                latency = time.monotonic() - t0
+            except asyncio.TimeoutError:
+                click = None
+            bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=False))
+            bus.publish(k.interface_listen, ListenCmd(on=False))
+            history = []
+            while (t := truth.get_nowait()) is not None:
+                history.append(t)
+            if click is None or not history:
+                misses[kind] += 1
+                trials.append(Trial(target, None))
+                print(f"  {i + 1:3d} {kind:5s} {np.round(target, 2)}: no click", flush=True) if args.verbose else None
+                continue
+            best = min((t for t in history if t.laser_spot_world_m is not None), key=lambda t: abs(t.header.stamp_s - click.header.stamp_s), default=None)
+            if best is None:
+                misses[kind] += 1
+                trials.append(Trial(target, None))
+                continue
+            spot = _to_base(best, best.laser_spot_world_m)
+            trials.append(Trial(spot, click.point_m, latency))
+            err = float(np.linalg.norm(np.asarray(click.point_m) - spot))
+            per_kind[kind].append(err)
+            if args.verbose:
+                print(f"  {i + 1:3d} {kind:5s} {np.round(target, 2)}: error {err * 100:.1f} cm, {latency:.1f} s", flush=True)
+            await asyncio.sleep(0.3)  # let the head's last pair leave before the next aim
+        # quiet window: listening, no laser; any click is a false click
+        while clicks.get_nowait() is not None:
+            pass
+        t_start = (await clock.get(timeout=5)).sim_time_s
+        bus.publish(k.interface_listen, ListenCmd(on=True, reason="bench quiet window"))
+        await clock.wait_for(lambda c: c.sim_time_s >= t_start + args.quiet_s, args.quiet_s * 10 + 30)
+        false_clicks = 0
+        while clicks.get_nowait() is not None:
+            false_clicks += 1
+    out = summarize(trials, false_clicks)
+    out.update({
+        "targets": {"error_p50_m_max": TARGET_P50_M, "paper_mean_error_m": PAPER_MEAN_M},
+        "meets_target": bool(out["error_p50_m"] is not None and out["error_p50_m"] <= TARGET_P50_M),
+        "by_surface": {kind: {"detected": len(v), "misses": misses[kind],
+                              "error_p50_m": float(np.median(v)) if v else None} for kind, v in per_kind.items()},
+        "quiet_window_s": args.quiet_s,
+        "scenario": "person_and_wall",
+        "seed": args.seed,
+    })
+    return out
+
+
+def run(argv: list[str]) -> dict:
+    p = argparse.ArgumentParser(prog="elle bench interface")
+    p.add_argument("--points", type=int, default=30)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--timeout-s", type=float, default=15.0, help="wall seconds to wait for each click")
+    p.add_argument("--quiet-s", type=float, default=60.0, help="sim seconds with the laser off, for false clicks")
+    p.add_argument("--verbose", action="store_true")
+    return asyncio.run(_measure(p.parse_args(argv)))
+
+
+def report(r: dict) -> str:
+    def cm(v):
+        return "-" if v is None else f"{v * 100:.1f} cm"
+
+    lines = [f"laser clicks on person_and_wall: {r['detected']}/{r['trials']} detected ({r['detection_rate']:.0%}), "
+             f"{r['false_clicks']} false clicks in {r['quiet_window_s']:.0f} s without the laser",
+             f"3D error p50 {cm(r['error_p50_m'])}, p90 {cm(r['error_p90_m'])}, mean {cm(r['error_mean_m'])} "
+             f"(target p50 <= {TARGET_P50_M * 100:.0f} cm; the paper's interface ~{PAPER_MEAN_M * 100:.0f} cm)",
+             f"latency laser-on -> click p50 {r['latency_p50_s'] or float('nan'):.2f} s, p90 {r['latency_p90_s'] or float('nan'):.2f} s"]
+    for kind, v in r["by_surface"].items():
+        lines.append(f"  {kind:5s}: {v['detected']} detected, {v['misses']} missed, p50 {cm(v['error_p50_m'])}")
+    return "\n".join(lines)
