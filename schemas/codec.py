@@ -100,14 +100,18 @@ class NDArray:
         self._check_shape(arr.shape)
         return arr
 
-    def serialize(self, arr: np.ndarray) -> dict:
+    def serialize(self, arr: np.ndarray, info: Any = None) -> dict:
+        """``{dtype, shape, data}``. For msgpack (python mode) ``data`` is a zero-copy view of the
+        array's memory, which msgpack packs as bin; for JSON it is bytes (base64 by the model)."""
         arr = np.ascontiguousarray(arr)
-        return {"dtype": arr.dtype.str, "shape": list(arr.shape), "data": arr.tobytes()}
+        json_mode = info is not None and getattr(info, "mode", "python") == "json"
+        data = arr.tobytes() if json_mode else memoryview(arr.reshape(-1).view(np.uint8))
+        return {"dtype": arr.dtype.str, "shape": list(arr.shape), "data": data}
 
     def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> core_schema.CoreSchema:
         return core_schema.no_info_plain_validator_function(
             self.validate,
-            serialization=core_schema.plain_serializer_function_ser_schema(self.serialize),
+            serialization=core_schema.plain_serializer_function_ser_schema(self.serialize, info_arg=True),
         )
 
     def __get_pydantic_json_schema__(self, schema: Any, handler: Any) -> dict:

@@ -76,6 +76,19 @@ async def _echo_main(endpoint: str, ns: str) -> None:
 
         for name in PAYLOADS:
             raw.declare_subscriber(f"{ns}/bench/raw/ping/{name}", zenoh.handlers.Callback(raw_echo(name), indirect=False))
+        loop = asyncio.get_running_loop()
+        async_pubs = {name: raw.declare_publisher(f"{ns}/bench/rawasync/pong/{name}") for name in PAYLOADS}
+
+        def async_echo(name: str):
+            pub = async_pubs[name]
+
+            def cb(sample: Any) -> None:  # the Bus's own architecture, without the Bus: hand over, then put
+                loop.call_soon_threadsafe(pub.put, sample.payload.to_bytes())
+
+            return cb
+
+        for name in PAYLOADS:
+            raw.declare_subscriber(f"{ns}/bench/rawasync/ping/{name}", zenoh.handlers.Callback(async_echo(name), indirect=False))
         for name in PAYLOADS:
             model = PointCloud if name == "cloud64k" else Blob
             pub = bus.publisher(f"{ns}/bench/bus/pong/{name}", model)
@@ -101,6 +114,31 @@ class _RawPinger:
         self.pub.put(payload)
         if not self.event.wait(timeout):
             raise TimeoutError("raw echo did not answer")
+        return time.perf_counter() - t
+
+
+class _AsyncRawPinger:
+    """zenoh-python in an asyncio program, as the DESIGN asks of every service: the callback copies
+    the payload out and hands it to the loop; no typing, no codec."""
+
+    def __init__(self, session: Any, ns: str, name: str):
+        self.loop = asyncio.get_running_loop()
+        self.pub = session.declare_publisher(f"{ns}/bench/rawasync/ping/{name}")
+        self.fut: asyncio.Future | None = None
+        self.sub = session.declare_subscriber(f"{ns}/bench/rawasync/pong/{name}", zenoh.handlers.Callback(self._on, indirect=False))
+
+    def _set(self, data: bytes) -> None:
+        if self.fut is not None and not self.fut.done():
+            self.fut.set_result(data)
+
+    def _on(self, sample: Any) -> None:
+        self.loop.call_soon_threadsafe(self._set, sample.payload.to_bytes())
+
+    async def rtt(self, payload: bytes, timeout: float = 5.0) -> float:
+        self.fut = self.loop.create_future()
+        t = time.perf_counter()
+        self.pub.put(payload)
+        await asyncio.wait_for(self.fut, timeout)
         return time.perf_counter() - t
 
 
@@ -130,7 +168,7 @@ async def _measure(args: argparse.Namespace) -> dict:
             counts = {"64B": 2000, "64KB": 1000, "1MB": 200, "cloud64k": 200}
             if args.quick:
                 counts = {k: max(20, v // 10) for k, v in counts.items()}
-            bus_p50, bus_p99, raw_p50, raw_p99 = {}, {}, {}, {}
+            bus_p50, bus_p99, raw_p50, raw_p99, thr_p50, thr_p99 = {}, {}, {}, {}, {}, {}
             for name, size in PAYLOADS.items():
                 if size is None:
                     msg: Message = _cloud()
@@ -141,25 +179,30 @@ async def _measure(args: argparse.Namespace) -> dict:
                     msg = Blob(data=raw_payload)
                     model = Blob
                 pinger = _RawPinger(bus.session, ns, name)
+                apinger = _AsyncRawPinger(bus.session, ns, name)
                 pub = bus.publisher(f"{ns}/bench/bus/ping/{name}", model)
                 sub = bus.subscribe(f"{ns}/bench/bus/pong/{name}", model, Fifo(4))
-                # warm up until both paths answer
-                for _ in range(20):
+                for _ in range(20):  # warm up until every path answers
                     try:
                         await asyncio.to_thread(pinger.rtt, raw_payload, 0.5)
+                        await apinger.rtt(raw_payload, 0.5)
                         await _bus_rtt(pub, sub, msg)
                     except (TimeoutError, asyncio.TimeoutError):
                         continue
+                thr_t: list[float] = []
                 raw_t: list[float] = []
                 bus_t: list[float] = []
                 block = max(10, counts[name] // 10)
-                while len(bus_t) < counts[name]:
+                while len(bus_t) < counts[name]:  # alternate blocks: noise hits all three alike
                     for _ in range(block):
-                        raw_t.append(pinger.rtt(raw_payload))  # blocking on purpose: raw zenoh-python, no loop
+                        thr_t.append(pinger.rtt(raw_payload))  # blocking on purpose: no loop at all
+                    for _ in range(block):
+                        raw_t.append(await apinger.rtt(raw_payload))
                     for _ in range(block):
                         bus_t.append(await _bus_rtt(pub, sub, msg))
                 bus_p50[name], bus_p99[name] = _pct(bus_t, 50), _pct(bus_t, 99)
                 raw_p50[name], raw_p99[name] = _pct(raw_t, 50), _pct(raw_t, 99)
+                thr_p50[name], thr_p99[name] = _pct(thr_t, 50), _pct(thr_t, 99)
                 sub.close()
     finally:
         echo.kill()
@@ -179,7 +222,10 @@ async def _measure(args: argparse.Namespace) -> dict:
         "bus_rtt_p99_us": bus_p99,
         "raw_rtt_p50_us": raw_p50,
         "raw_rtt_p99_us": raw_p99,
+        "raw_thread_rtt_p50_us": thr_p50,
+        "raw_thread_rtt_p99_us": thr_p99,
         "rtt_ratio_p50": ratio,
+        "rtt_ratio_vs_thread_p50": {k: bus_p50[k] / thr_p50[k] for k in PAYLOADS},
         "cloud_codec_ms": codec_ms,
         "targets": {"rtt_ratio_max": TARGET_RTT_RATIO, "cloud_codec_ms_max": TARGET_CODEC_MS},
         "meets_targets": bool(all(r <= TARGET_RTT_RATIO for r in ratio.values()) and codec_ms <= TARGET_CODEC_MS),
@@ -195,11 +241,12 @@ def run(argv: list[str]) -> dict:
 
 
 def report(r: dict) -> str:
-    lines = ["Bus vs raw zenoh-python round trip over a loopback router (p50 / p99, microseconds)",
-             f"{'payload':<10} {'bus p50':>10} {'raw p50':>10} {'ratio':>7} {'bus p99':>10} {'raw p99':>10}"]
+    lines = ["Bus vs raw zenoh-python round trip over a loopback router (microseconds)",
+             f"{'payload':<10} {'bus p50':>9} {'raw p50':>9} {'ratio':>6} {'thread p50':>11} {'ratio':>6} {'bus p99':>9} {'raw p99':>9}"]
     for k in PAYLOADS:
-        lines.append(f"{k:<10} {r['bus_rtt_p50_us'][k]:>10.0f} {r['raw_rtt_p50_us'][k]:>10.0f} {r['rtt_ratio_p50'][k]:>7.2f}"
-                     f" {r['bus_rtt_p99_us'][k]:>10.0f} {r['raw_rtt_p99_us'][k]:>10.0f}")
+        lines.append(f"{k:<10} {r['bus_rtt_p50_us'][k]:>9.0f} {r['raw_rtt_p50_us'][k]:>9.0f} {r['rtt_ratio_p50'][k]:>6.2f}"
+                     f" {r['raw_thread_rtt_p50_us'][k]:>11.0f} {r['rtt_ratio_vs_thread_p50'][k]:>6.2f}"
+                     f" {r['bus_rtt_p99_us'][k]:>9.0f} {r['raw_rtt_p99_us'][k]:>9.0f}")
     lines.append(f"cloud64k encode+decode: {r['cloud_codec_ms']:.3f} ms (target <= {TARGET_CODEC_MS} ms)")
     lines.append(f"targets met: {r['meets_targets']} (ratio <= {TARGET_RTT_RATIO})")
     return "\n".join(lines)

@@ -124,7 +124,7 @@ class Subscription(Generic[M]):
         self.dropped = 0
         self.decode_errors = 0
         self._queue: collections.deque[M] = collections.deque()
-        self._event = asyncio.Event()
+        self._waiters: collections.deque[asyncio.Future] = collections.deque()
         self._zsub: Any = None
         self._closed = False
         self._sync_cb: Callable[[M], Any] | None = None
@@ -145,6 +145,11 @@ class Subscription(Generic[M]):
                 self.bus.counters.handler_errors += 1
                 log.exception("handler for %s failed", self.key)
             return
+        while self._waiters:  # someone is waiting, so the queue is empty: hand it over directly
+            fut = self._waiters.popleft()
+            if not fut.done():
+                fut.set_result(msg)
+                return
         if isinstance(self.policy, Latest):
             self._queue.clear()  # superseded by design, not counted as dropped
         self._queue.append(msg)
@@ -152,7 +157,6 @@ class Subscription(Generic[M]):
             self._queue.popleft()
             self.dropped += 1
             self.bus.counters.dropped += 1
-        self._event.set()
 
     def _decode(self, key: str, enc: str, data: bytes) -> M | None:
         try:
@@ -170,22 +174,31 @@ class Subscription(Generic[M]):
         """The next queued message, or None if none is queued."""
         if self._queue:
             return self._queue.popleft()
-        self._event.clear()
         return None
 
     async def get(self, timeout: float | None = None) -> M:
-        """Wait for the next message; raises `asyncio.TimeoutError` after ``timeout`` seconds."""
+        """Wait for the next message; raises `asyncio.TimeoutError` after ``timeout`` seconds.
 
-        async def _next() -> M:
-            while True:
-                msg = self.get_nowait()
-                if msg is not None:
-                    return msg
-                await self._event.wait()
-
-        if timeout is None:
-            return await _next()
-        return await asyncio.wait_for(_next(), timeout)
+        A bare future and a timer, not ``asyncio.wait_for``: the message is handed to the waiter
+        in the same loop iteration that decoded it (wait_for would add a task and two hops).
+        """
+        if self._queue:
+            return self._queue.popleft()
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future = loop.create_future()
+        self._waiters.append(fut)
+        timer = None
+        if timeout is not None:
+            timer = loop.call_later(timeout, lambda: fut.done() or fut.set_exception(asyncio.TimeoutError()))
+        try:
+            return await fut
+        finally:
+            if timer is not None:
+                timer.cancel()
+            if not fut.done():
+                fut.cancel()
+            if fut in self._waiters:  # timed out or cancelled: still queued (a served waiter was popped)
+                self._waiters.remove(fut)
 
     async def wait_for(self, predicate: Callable[[M], bool], timeout: float) -> M:
         """Wait until a message satisfies ``predicate``."""

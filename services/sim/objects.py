@@ -138,6 +138,9 @@ _CATALOG: tuple[ObjectSpec, ...] = (
     ObjectSpec(name="clear_cup", mass_kg=0.08, material=_T, rgba=(0.8, 0.9, 1.0, 0.3), parts=_vessel(0.08, 0.095, 0.004, 0.004, 12)),
     ObjectSpec(name="clear_bottle", mass_kg=0.25, material=_T, rgba=(0.8, 0.9, 1.0, 0.3), parts=(_cyl(0.065, 0.20),)),
     ObjectSpec(name="cellphone_shiny", mass_kg=0.10, material=_S, rgba=(0.5, 0.5, 0.55, 1), parts=(_box(0.105, 0.05, 0.015),)),
+    # --- distractor for the laser-pointer interface (issue 5): a static laser-green object ---
+    ObjectSpec(name="green_toy_block", mass_kg=0.05, material=_D, rgba=(0.2, 1.0, 0.2, 1), parts=(_box(0.06, 0.06, 0.06),),
+               note="a saturated green block: as green as the laser spot, but it does not appear"),
 )
 
 OBJECTS: dict[str, ObjectSpec] = {o.name: o for o in _CATALOG}

@@ -76,14 +76,22 @@ async def test_laser_click_on_the_phone_table_and_floor(router, namespace):
     assert float(np.median(errors)) <= 0.03, f"p50 error {np.median(errors) * 100:.1f} cm (target 3 cm)"
 
 
-async def test_no_click_in_60_s_without_the_laser(router, namespace):
-    async with stack(router, namespace, "phone_on_table") as bus:
+async def test_no_click_in_60_s_without_the_laser_nor_from_a_green_object(router, namespace):
+    """60 s of sim time listening, no laser, a laser-green toy block in the omni view: no click.
+    Then the laser on the phone still gives one (the block does not confuse the detector)."""
+    async with stack(router, namespace, "green_distractor") as bus:
         clicks = bus.subscribe(bus.keys.click, Click, Fifo(8))
         clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        world = await truth.get(timeout=20)
+        assert any(o.category == "green_toy_block" for o in world.objects)
         t0 = (await clock.get(timeout=20)).sim_time_s
         bus.publish(bus.keys.interface_listen, ListenCmd(on=True, reason="test"))
         await clock.wait_for(lambda c: c.sim_time_s >= t0 + 60.0, 240)
         assert clicks.get_nowait() is None, "a click appeared with no laser pointer on"
+        phone = next(o for o in world.objects if o.category == "cellphone")
+        click, spot_base = await laser_click(bus, phone.pose.position_m)
+        assert np.linalg.norm(np.asarray(click.point_m) - spot_base) < 0.05
 
 
 @pytest.mark.parametrize("scenario,person", [("person_and_wall", True), ("empty_chair", False)])
