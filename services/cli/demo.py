@@ -9,9 +9,10 @@ The scenario (``phone_on_table``): the robot asks for a click; the simulated use
 green laser at the phone on the table; the interface finds the spot in the omni camera, turns the
 stereo pair to it and triangulates the click (its error against the true spot is shown); the
 click is high, so it is on an elevated surface: perception takes the surface-edge scan and gives
-the Medium Navigation goal (001 sec 4.3.2; driving there is the navigation issue's), then the
-grasp scan around the click, and the console shows the surface height, the objects found and the
-grasp feature, each against the sim's truth. The
+the Coarse and Medium Navigation features (001 sec 4.3.1-4.3.2); the demo drives the Coarse
+Navigation distance by wheel odometry (a stand-in for the navigation service, a later issue),
+perception takes the grasp scan around the click, and the console shows the surface height, the
+objects found and the grasp feature, each against the sim's truth. The
 papers' figures (001 Fig. 6, 7, 8, 10, 11) and snapshots of the scene are written to ``--out``.
 
     elle demo [--out runs/demo] [--keep-up]
@@ -36,7 +37,7 @@ from schemas.click import Click, ClickRequest
 from schemas.common import Empty
 from schemas.hw import BaseCmdVel, Odometry
 from schemas.perception import (
-    ApproachReply, FeatureRequest, GraspReply, ObjectsReply, ScanFeedback, ScanGoal, ScanResult, SurfaceReply,
+    ApproachReply, CoarseReply, FeatureRequest, GraspReply, ObjectsReply, ScanFeedback, ScanGoal, ScanResult, SurfaceReply,
 )
 from schemas.sim import LaserPointerCmd, SnapshotReply, SnapshotRequest, Truth
 from schemas.supervisor import StackStatus
@@ -98,6 +99,42 @@ def _world_to_base(truth: Truth, p_world) -> np.ndarray:
     return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p_world[2])])
 
 
+def _odom_delta(o0: Odometry, o1: Odometry, p_base0) -> np.ndarray:
+    """A point fixed in the world, given in base at odometry o0, expressed in base at o1."""
+    th0, th1 = o0.pose.theta_rad, o1.pose.theta_rad
+    wx = o0.pose.x_m + math.cos(th0) * p_base0[0] - math.sin(th0) * p_base0[1]
+    wy = o0.pose.y_m + math.sin(th0) * p_base0[0] + math.cos(th0) * p_base0[1]
+    dx, dy = wx - o1.pose.x_m, wy - o1.pose.y_m
+    return np.array([math.cos(th1) * dx + math.sin(th1) * dy, -math.sin(th1) * dx + math.cos(th1) * dy, p_base0[2]])
+
+
+async def _drive_by_odometry(bus: Bus, odom, heading_rad: float, distance_m: float) -> float:
+    """Turn by ``heading_rad`` then drive ``distance_m`` straight, closing the loop on wheel
+    odometry with ``cmd_vel`` at the odometry rate. A stand-in for the navigation service (a
+    later issue), so the grasp scan is taken from where Coarse Navigation stops. Returns the
+    distance odometry says was driven."""
+    k = bus.keys
+    o0 = await odom.get(timeout=5)
+    target = o0.pose.theta_rad + heading_rad
+    while True:
+        o = await odom.get(timeout=5)
+        err = (target - o.pose.theta_rad + math.pi) % (2 * math.pi) - math.pi
+        if abs(err) < 0.01:
+            break
+        bus.publish(k.base_cmd_vel, BaseCmdVel(angular_radps=float(np.clip(2.0 * err, -0.6, 0.6))))
+    start = await odom.get(timeout=5)
+    while True:
+        o = await odom.get(timeout=5)
+        done = math.hypot(o.pose.x_m - start.pose.x_m, o.pose.y_m - start.pose.y_m)
+        if done >= distance_m - 0.005:
+            break
+        bus.publish(k.base_cmd_vel, BaseCmdVel(linear_mps=float(np.clip(1.5 * (distance_m - done), 0.05, 0.5))))
+    bus.publish(k.base_cmd_vel, BaseCmdVel())
+    await odom.wait_for(lambda o: abs(o.linear_mps) < 0.005 and abs(o.angular_radps) < 0.005, 5)
+    o = await odom.get(timeout=5)
+    return math.hypot(o.pose.x_m - start.pose.x_m, o.pose.y_m - start.pose.y_m)
+
+
 async def _scenario(bus: Bus, n: Narrator, out: Path) -> None:
     from services.common.actions import ActionClient
 
@@ -137,28 +174,36 @@ async def _scenario(bus: Bus, n: Narrator, out: Path) -> None:
     scan_client = ActionClient(bus, "perception", "scan", ScanGoal, ScanFeedback, ScanResult)
     q = bus.keys.query
 
-    n.step("Medium Navigation (001 sec 4.3.2): surface-edge scan, front edge, approach goal 40 cm from it")
-    carriage = float(click_base[2]) + 0.2  # the laser 20 cm above the surface (001 sec 4.1.1)
-    edge = await scan_client.run(ScanGoal(preset="edge", carriage_height_m=min(carriage, 0.925),
+    n.step("Coarse and Medium Navigation (001 sec 4.3.1-4.3.2): the surface-edge scan")
+    carriage = min(float(click_base[2]) + 0.2, 0.925)  # the laser 20 cm above the click (001 sec 4.1.1)
+    edge = await scan_client.run(ScanGoal(preset="edge", carriage_height_m=carriage,
                                           azimuth_rad=math.atan2(click_base[1], click_base[0])), timeout_s=120)
     if not n.check(edge.state == "succeeded", f"edge scan ({edge.reason or 'ok'})"):
         return
     n.info(f"edge scan: {edge.result.range_image_m.shape[0]} x {edge.result.range_image_m.shape[1]} range image, "
            f"{len(edge.result.cloud.points_m)} points, {edge.result.duration_s:.1f} s of robot time")
-    appr = await bus.query(q("perception", "approach"), FeatureRequest(click_m=tuple(click_base), scan_id=edge.result.scan_id),
-                           ApproachReply, timeout=20)
-    n.info(f"surface at {appr.surface_height_m:.3f} m; front edge at ({appr.edge_point_xy_m[0]:.2f}, {appr.edge_point_xy_m[1]:.2f}) m; "
-           f"goal ({appr.goal_xy_m[0]:.2f}, {appr.goal_xy_m[1]:.2f}) m")
-    from services.perception.figures import render_from_cloud
+    on_edge = FeatureRequest(click_m=tuple(click_base), scan_id=edge.result.scan_id)
+    appr = await bus.query(q("perception", "approach"), on_edge, ApproachReply, timeout=20)
+    n.info(f"Medium Navigation: surface at {appr.surface_height_m:.3f} m; front edge at ({appr.edge_point_xy_m[0]:.2f}, "
+           f"{appr.edge_point_xy_m[1]:.2f}) m; approach goal ({appr.goal_xy_m[0]:.2f}, {appr.goal_xy_m[1]:.2f}) m (Fig. 8)")
     from services.common.robot import RobotDescription
+    from services.perception.figures import render_from_cloud
 
     rd = RobotDescription.default()
     figs = render_from_cloud("approach", np.asarray(edge.result.cloud.points_m), click_base, out,
                              viewpoint_xy=rd.laser_in_base(carriage, 0.0)[:2, 3])
-    n.info("(driving there is the navigation service's job, a later issue: the robot stays where it is)")
+    coarse = await bus.query(q("perception", "coarse"), on_edge, CoarseReply, timeout=20)
+    n.info(f"Coarse Navigation: {coarse.free_distance_m:.2f} m free toward the click; drive {coarse.drive_distance_m:.2f} m "
+           f"(stop 0.5 m short of the obstacle), heading {math.degrees(coarse.heading_rad):.1f} deg")
+    o_before = await odom.get(timeout=5)
+    driven = await _drive_by_odometry(bus, odom, coarse.heading_rad, coarse.drive_distance_m)
+    o_after = await odom.get(timeout=5)
+    click_base = _odom_delta(o_before, o_after, click_base)
+    n.info(f"drove {driven:.2f} m by wheel odometry (a stand-in for the navigation service); the click is now at "
+           f"({click_base[0]:.3f}, {click_base[1]:.3f}, {click_base[2]:.3f}) m in base")
 
     n.step("the grasp scan around the click (001 sec 3.2: 80 x 60 deg, averaged lines), laser 20 cm above the surface")
-    grasp_carriage = min(appr.surface_height_m + 0.2, 0.925)
+    grasp_carriage = min(appr.surface_height_m + 0.2, 0.925)  # 001 sec 4.1.1
     grasp_scan = await scan_client.run(ScanGoal(preset="grasp", carriage_height_m=grasp_carriage,
                                                 azimuth_rad=math.atan2(click_base[1], click_base[0])), timeout_s=180)
     if not n.check(grasp_scan.state == "succeeded", f"grasp scan ({grasp_scan.reason or 'ok'})"):
@@ -183,11 +228,8 @@ async def _scenario(bus: Bus, n: Narrator, out: Path) -> None:
         n.info(f"grasp: {grasp.rule} rule at ({grasp.grasp_m[0]:.3f}, {grasp.grasp_m[1]:.3f}, {grasp.grasp_m[2]:.3f}) m, "
                f"finger yaw {math.degrees(grasp.finger_yaw_rad):.0f} deg; flat surface {grasp.flat} "
                f"({grasp.flat_fraction:.0%} occupied), overhead clear {grasp.overhead_clear}")
-        n.info(f"truth: the phone's centre is {gerr * 100:.1f} cm from the grasp point "
-               f"({'on' if gerr < 0.055 else 'off'} the 11 x 5.5 cm phone)")
-        if objs.target >= 0 and objs.objects[objs.target].n_points < 20:
-            n.info(f"note: from {np.hypot(*click_base[:2]):.1f} m only {objs.objects[objs.target].n_points} laser points "
-                   "fall on the phone; the paper scans after navigating close (the navigation issue)")
+        n.info(f"truth: the phone's centre is {gerr * 100:.1f} cm from the grasp point")
+        n.check(gerr < 0.03, "the grasp point is on the phone (within 3 cm of its centre)")
     n.check(grasp.grasp_m is not None, "a grasp feature was chosen for the object closest to the click")
     n.check(grasp.ok, f"grasp pre-conditions hold ({grasp.reason or 'flat, object, overhead clear'})")
     manip = rd.arm_base_in_base(grasp_carriage)[:2, 3]

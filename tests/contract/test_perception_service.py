@@ -12,16 +12,17 @@ from schemas.perception import (
     FeatureRequest, GraspReply, ObjectsReply, PointCloud, ScanFeedback, ScanGoal, ScanResult, SurfaceReply,
 )
 from services.common.actions import ActionClient
-from services.common.bus import QueryError
+from schemas.sim import Truth
+from services.common.bus import Latest, QueryError
 from tests.harness import ServiceUnderTest, bad_payload_sweep
 
 SIM = dict(env={"MUJOCO_GL": "egl"}, start_timeout_s=60)
-PHONE_CLICK = (1.62, 0.03, 0.72)  # the phone on rect_table_1 in phone_on_table
+PHONE_CLICK = (0.70, 0.05, 0.72)  # near the phone on rect_table_1 in phone_near_table (robot at x = 0.9 m)
 
 
 async def test_grasp_scan_and_features(router, namespace):
     async with router.bus(namespace) as bus, \
-            ServiceUnderTest("sim", router, namespace, config={"speed": "max"}, **SIM), \
+            ServiceUnderTest("sim", router, namespace, config={"speed": "max", "scenario": "phone_near_table"}, **SIM), \
             ServiceUnderTest("perception", router, namespace):
         q = bus.keys.query
         with pytest.raises(QueryError, match="no scan yet"):
@@ -35,15 +36,23 @@ async def test_grasp_scan_and_features(router, namespace):
         assert scan.range_image_m.shape[0] == 200, "the grasp scan has 200 rows (001 sec 3.2)"
         assert len(scan.cloud.points_m) > 10_000
         # the duration follows the hardware: rows x lines per row / line rate (40 Hz in the sim)
-        assert 10.0 < scan.duration_s < 20.0
+        assert 10.0 < scan.duration_s < 20.0, scan.duration_s
         assert not handle.feedback.empty()
         surf = await bus.query(q("perception", "surface"), FeatureRequest(click_m=PHONE_CLICK, scan_id=scan.scan_id), SurfaceReply, timeout=10)
-        assert abs(surf.height_m - 0.715) < 0.0071, f"table 0.715 m, measured {surf.height_m:.4f} m"
+        # one surface, one scan: within twice the paper's 7.1 mm *mean* error (the 12-surface mean
+        # itself is checked in tests/unit/perception/test_sim_accuracy.py)
+        assert abs(surf.height_m - 0.715) < 2 * 0.0071, f"table 0.715 m, measured {surf.height_m:.4f} m"
         objs = await bus.query(q("perception", "objects"), FeatureRequest(click_m=PHONE_CLICK), ObjectsReply, timeout=10)
         assert objs.target >= 0 and objs.objects
         grasp = await bus.query(q("perception", "grasp"), FeatureRequest(click_m=PHONE_CLICK), GraspReply, timeout=10)
         assert grasp.flat and grasp.grasp_m is not None
-        assert abs(grasp.grasp_m[0] - 1.627) < 0.06 and abs(grasp.grasp_m[1] - 0.029) < 0.06, grasp.grasp_m
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        world = await truth.get(timeout=5)
+        phone = next(o for o in world.objects if o.category == "cellphone").pose.position_m
+        phone_base = (phone[0] - world.robot.x_m, phone[1] - world.robot.y_m)  # the robot faces +x, unmoved
+        err = float(np.hypot(grasp.grasp_m[0] - phone_base[0], grasp.grasp_m[1] - phone_base[1]))
+        assert err < 0.03, f"grasp at {grasp.grasp_m}, phone centre at {phone_base}: {err * 100:.1f} cm"
+        assert grasp.ok, grasp.reason
         # a click on the wall-less floor far from the scan is refused with a reason
         with pytest.raises(QueryError):
             await bus.query(q("perception", "surface"), FeatureRequest(click_m=(0.5, 3.0, 0.0)), SurfaceReply, timeout=10)

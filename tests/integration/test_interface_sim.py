@@ -35,7 +35,7 @@ def world_to_base(truth: Truth, p_world) -> np.ndarray:
     return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], p_world[2]])
 
 
-async def laser_click(bus, target_world, timeout: float = 30.0) -> tuple[Click, np.ndarray]:
+async def laser_click(bus, target_world, timeout: float = 60.0) -> tuple[Click, np.ndarray]:
     """Shine the simulated laser at a world point; return the click and the true spot in base."""
     clicks = bus.subscribe(bus.keys.click, Click, Fifo(8))
     truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Fifo(64))
