@@ -87,6 +87,10 @@ class Person(_M):
     y_m: float
     yaw_deg: float = 0.0
     face_seed: int = 0
+    # The pointer is held up near the eye to sight along it (a seated adult's eye is ~1.15 m
+    # high): from lap height (0.8 m) a table top is seen so grazingly that 0.3 deg of hand jitter
+    # moves the spot ~10 cm along the table.
+    hand_height_m: float = 1.1
 
 
 class Chair(_M):

@@ -401,7 +401,7 @@ class SimWorld:
         if p is None:
             return np.array(self.scenario.user_hand_m, float)
         yaw = math.radians(p.yaw_deg)
-        lx, ly, lz = 0.29, 0.25, 0.80
+        lx, ly, lz = 0.29, 0.25, p.hand_height_m
         return np.array([p.x_m + math.cos(yaw) * lx - math.sin(yaw) * ly, p.y_m + math.sin(yaw) * lx + math.cos(yaw) * ly, lz])
 
     def set_laser_pointer(self, on: bool, target_world_xyz=None, jitter_m: float | None = None) -> None:
