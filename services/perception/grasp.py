@@ -201,6 +201,25 @@ def overhead_collision_check(points_base: np.ndarray, grasp_xy: np.ndarray, mani
     return OverheadResult(n_cells < config.sweep_min_cells, idx, n_cells, np.array(corners))
 
 
+def footprint_mask(points_base: np.ndarray, feature: GraspFeature, config: GraspConfig = GraspConfig(),
+                   dilate_cells: int = 1) -> np.ndarray:
+    """bool[M]: points whose (x, y) fall in the object's 1 cm top-down image (dilated by a cell).
+
+    The overhead check must not count the object being grasped as an obstacle (001 sec 4.4.3);
+    its segmented points are not all of its returns: range noise puts some of them above the
+    object, outside the connected component. Whatever lies over the object's footprint is the
+    object as far as the descending gripper is concerned.
+    """
+    import scipy.ndimage as ndi
+
+    img = ndi.binary_dilation(feature.image, iterations=dilate_cells) if dilate_cells else feature.image
+    ij = np.floor((np.asarray(points_base, np.float64)[:, :2] - feature.image_origin_xy) / config.image_cell_m).astype(np.int64)
+    ok = (ij[:, 0] >= 0) & (ij[:, 0] < img.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < img.shape[1])
+    out = np.zeros(len(ij), dtype=bool)
+    out[ok] = img[ij[ok, 0], ij[ok, 1]]
+    return out
+
+
 def placement_target(click_xy: np.ndarray, front_edge_xy: np.ndarray,
                      config: GraspConfig = GraspConfig()) -> tuple[np.ndarray, bool]:
     """Move a placement location less than 10 cm behind the front edge to 10 cm (001 sec 4.5).

@@ -17,7 +17,7 @@ import numpy as np
 
 from services.perception.config import PerceptionConfig
 from services.perception.grasp import (FlatSurfaceResult, GraspFeature, OverheadResult, flat_surface_check,
-                                       grasp_feature, overhead_collision_check, placement_target)
+                                       footprint_mask, grasp_feature, overhead_collision_check, placement_target)
 from services.perception.navigation_features import ApproachResult, FineResult, approach_direction, fine_navigation_target
 from services.perception.segmentation import SegmentationResult, closest_object, segment_objects
 from services.perception.surface import PerceptionError, SurfaceResult, crop_voi, detect_surface
@@ -97,7 +97,10 @@ def plan_grasp(points_base: np.ndarray, click_base: np.ndarray, manipulator_xy,
     over = None
     if feat is not None:
         pts = points_base if overhead_points_base is None else overhead_points_base
-        ignore = sc.target_mask() if overhead_points_base is None else None
+        # the object is not an obstacle: its segmented points, and whatever lies over its footprint
+        ignore = footprint_mask(pts, feat, cfg.grasp)
+        if overhead_points_base is None:
+            ignore |= sc.target_mask()
         over = overhead_collision_check(pts, feat.position_base[:2], np.asarray(manipulator_xy, dtype=np.float64),
                                         sc.surface.height_m, ignore, cfg.grasp)
     return GraspPlan(sc, flat, feat, over)
