@@ -14,7 +14,7 @@ def _scene(rng, with_obstacle: bool) -> np.ndarray:
     table = np.column_stack([rng.uniform(0.2, 0.8, 30000), rng.uniform(-0.3, 0.3, 30000), rng.normal(h, 0.002, 30000)])
     gx, gy = np.meshgrid(np.arange(0.50, 0.61, 0.005), np.arange(-0.025, 0.026, 0.005))
     box = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h + 0.015)])      # a phone-sized box top
-    strays = np.array([[0.55, 0.0, h + 0.045], [0.551, 0.001, h + 0.046]])          # noisy returns above it
+    strays = np.array([[0.553, 0.003, h + 0.0455], [0.555, 0.004, h + 0.0458], [0.556, 0.005, h + 0.0459]])  # noise above it
     parts = [table, box, strays]
     if with_obstacle:  # a 5 cm cube in the arm's path, between the robot and the object
         ox, oy, oz = np.meshgrid(np.arange(0.30, 0.35, 0.005), np.arange(-0.025, 0.026, 0.005), np.arange(h + 0.03, h + 0.08, 0.005))
