@@ -9,6 +9,8 @@ Print the resolved defaults with ``python -m services.interface.config``.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
@@ -204,6 +206,11 @@ class InterfaceServiceConfig(BaseModel):
     head_settle_timeout_s: float = Field(5.0, gt=0.0, description="wall seconds to wait for the head")
     stereo_timeout_s: float = Field(5.0, gt=0.0, description="wall seconds to wait for a synchronised stereo pair")
     stereo_attempts: int = Field(3, ge=1, description="stereo pairs tried before a laser click is given up")
+    pixel_scan_preset: Literal["grasp", "edge"] = Field("edge", description="perception scan taken for a pixel click (its HFOV centred on the ray)")
+    pixel_scan_carriage_height_m: float = Field(
+        0.925, ge=0.0, le=0.925, description="laser height for that scan: the top of the zenither, above every table "
+        "of 001 Table 1, so the ray's surface (floor or table top) is seen from above")
+    pixel_scan_timeout_s: float = Field(120.0, gt=0.0, description="wall seconds for that scan")
     face_search_heights_m: tuple[float, ...] = Field(
         (1.15, 1.55), description="heights above the point at which the head looks for a face: a seated, then a "
         "standing person's face")

@@ -20,11 +20,12 @@ answers whether one lies within the cylinder of radius t_f around the point.
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 
 import numpy as np
 
-from schemas.click import Click, ClickRequest, ClickStatus
+from schemas.click import Click, ClickRequest, ClickStatus, PixelClick
 from schemas.common import Header
 from schemas.hw import Image, Odometry, PanTiltCmd, PanTiltState
 from schemas.interface import (
@@ -37,12 +38,16 @@ from schemas.interface import (
     SpotObservation,
 )
 
+from schemas.perception import ScanFeedback, ScanGoal, ScanResult
+from services.common.actions import ActionClient
 from services.common.bus import Fifo, Latest
 from services.common.robot import RobotDescription
 from services.common.service import Service
 from services.interface.config import InterfaceServiceConfig
 from services.interface.faces import FaceDetector, face_near, faces_3d
-from services.interface.geometry import CameraIntrinsics, aim_pan_tilt, approach_decision, pair_centre, validate_click
+from services.interface.geometry import (
+    CameraIntrinsics, aim_pan_tilt, approach_decision, pair_centre, pixel_click_to_point, pixel_rays, validate_click,
+)
 from services.interface.spot import SpotDetector
 from services.interface.stereo import locate_spot, plan_look
 
@@ -76,6 +81,8 @@ class InterfaceService(Service):
         self.pantilt = bus.subscribe(k.pantilt_state, PanTiltState, Latest())
         self.odom = bus.subscribe(k.base_odom, Odometry, Latest())
         bus.subscribe(k.click_in, Click, Fifo(64), self._on_client_click)
+        bus.subscribe(k.pixel_click, PixelClick, Fifo(16), self._on_pixel_click)
+        self.scan_client = ActionClient(bus, "perception", "scan", ScanGoal, ScanFeedback, ScanResult)
         bus.subscribe(k.click_request, ClickRequest, Fifo(16), self._on_request)
         bus.subscribe(k.interface_listen, ListenCmd, Fifo(16), self._on_listen)
         bus.serve(k.query("interface", "face_near"), FaceNearRequest, FaceNearReply, self._face_near)
@@ -163,6 +170,42 @@ class InterfaceService(Service):
 
     def _on_client_click(self, click: Click) -> None:
         self._accept(click)
+
+    # -- pixel clicks: the touch-screen interface (001 sec 4.1, Choi et al 2008) ------------------
+    async def _on_pixel_click(self, pc: PixelClick) -> None:
+        """A camera pixel -> its ray in base -> a perception scan around the ray's azimuth -> the
+        nearest range return along the ray (`geometry.pixel_click_to_point`) -> a click."""
+        cfg: InterfaceServiceConfig = self.config
+        if not self.scan_client.server_alive:
+            self._answer(pc.id, "pixel clicks need a range scan, and the perception service is not running")
+            return
+        cam = self.bus.subscribe(self.keys.camera_image(pc.camera), Image, Latest())
+        try:
+            img = await cam.get(timeout=cfg.stereo_timeout_s)
+        except asyncio.TimeoutError:
+            self._answer(pc.id, f"no image from camera {pc.camera!r}: is it a camera of this robot?")
+            return
+        finally:
+            cam.close()
+        k = _intrinsics(img)
+        if not (0 <= pc.u < img.width and 0 <= pc.v < img.height):
+            self._answer(pc.id, f"pixel ({pc.u:.0f}, {pc.v:.0f}) is outside the {img.width}x{img.height} image of {pc.camera}")
+            return
+        origin, d = pixel_rays(np.array([pc.u, pc.v]), k, img.T_camera_in_base)
+        azimuth = float(np.clip(math.atan2(d[0, 1], d[0, 0]), -2.3, 2.3))
+        self.log.info("pixel click %s on %s (%.0f, %.0f): scanning around azimuth %.1f deg", pc.id, pc.camera, pc.u, pc.v,
+                      math.degrees(azimuth))
+        res = await self.scan_client.run(ScanGoal(preset=cfg.pixel_scan_preset, azimuth_rad=azimuth,
+                                                    carriage_height_m=cfg.pixel_scan_carriage_height_m), timeout_s=cfg.pixel_scan_timeout_s)
+        if res.state != "succeeded" or res.result is None:
+            self._answer(pc.id, f"the range scan for the pixel click failed: {res.reason}")
+            return
+        hit = pixel_click_to_point(pc.u, pc.v, k, img.T_camera_in_base, np.asarray(res.result.cloud.points_m), self.algo.click)
+        if hit is None:
+            self._answer(pc.id, "no range return along that pixel's ray (too far, or nothing the laser sees)")
+            return
+        self._accept(Click(header=Header(stamp_s=img.header.stamp_s, frame="base"), id=pc.id, point_m=_vec(hit.point_base),
+                           source="pixel", uncertainty_m=float(hit.range_m * self.algo.click.pixel_cone_rad)))
 
     # -- the laser pointer (002 sec 4.1) ---------------------------------------------------------
     def _listening(self) -> bool:

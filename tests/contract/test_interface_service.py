@@ -75,9 +75,21 @@ async def test_idle_interface_requests_no_camera(router, namespace):
 async def test_bad_payloads(router, namespace):
     async with router.bus(namespace) as bus, ServiceUnderTest("interface", router, namespace) as svc:
         k = bus.keys
-        report = await bad_payload_sweep(bus, svc, [k.click_in, k.click_request, k.interface_listen, k.pantilt_state, k.base_odom])
+        report = await bad_payload_sweep(bus, svc, [k.click_in, k.pixel_click, k.click_request, k.interface_listen,
+                                                    k.pantilt_state, k.base_odom])
         assert report["decode_errors"] >= report["sent"]
         statuses = bus.subscribe(k.click_status, ClickStatus, Fifo(8))
         assert (await click_and_status(bus, Click(point_m=(1.0, 0.0, 0.0)), statuses)).accepted
         hb = await heartbeat(bus, "interface")
         assert hb.errors == 0
+
+
+async def test_pixel_click_without_perception_is_refused_with_a_reason(router, namespace):
+    from schemas.click import PixelClick
+
+    async with router.bus(namespace) as bus, ServiceUnderTest("interface", router, namespace):
+        statuses = bus.subscribe(bus.keys.click_status, ClickStatus, Fifo(8))
+        pc = PixelClick(camera="omni", u=320, v=240)
+        bus.publish(bus.keys.pixel_click, pc)
+        st = await statuses.wait_for(lambda s: s.id == pc.id, 10)
+        assert not st.accepted and "perception" in st.reason

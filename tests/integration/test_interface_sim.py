@@ -107,3 +107,33 @@ async def test_face_near_the_chair(router, namespace, scenario, person):
             assert 0.9 < reply.face_m[2] < 1.6, f"a seated person's face height, got {reply.face_m}"
         else:
             assert not reply.found and not reply.faces, reply
+
+
+async def test_pixel_clicks_land_on_the_right_surface(router, namespace):
+    """A click on an omni pixel becomes the nearest range return along its ray (the touch-screen
+    interface): a pixel on the table top gives a point at the table's height, a floor pixel one
+    on the floor."""
+    from schemas.click import ClickStatus, PixelClick
+    from schemas.hw import Image
+    from services.interface.geometry import CameraIntrinsics, project_points
+
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": "max"}, **SIM_ENV), \
+            ServiceUnderTest("perception", router, namespace), \
+            ServiceUnderTest("interface", router, namespace):
+        statuses = bus.subscribe(bus.keys.click_status, ClickStatus, Fifo(8))
+        clicks = bus.subscribe(bus.keys.click, Click, Fifo(8))
+        omni = bus.subscribe(bus.keys.camera_image("omni"), Image, Latest())
+        img = await omni.get(timeout=30)
+        omni.close()
+        k = CameraIntrinsics(img.intrinsics.fx, img.intrinsics.fy, img.intrinsics.cx, img.intrinsics.cy, img.width, img.height)
+        for target, surface_z in (((1.7, -0.2, 0.715), 0.715), ((1.0, 0.5, 0.0), 0.0)):
+            uv, _ = project_points(np.array(target), k, img.T_camera_in_base)
+            pc = PixelClick(camera="omni", u=float(uv[0, 0]), v=float(uv[0, 1]))
+            bus.publish(bus.keys.pixel_click, pc)
+            st = await statuses.wait_for(lambda s: s.id == pc.id, 120)
+            assert st.accepted, st.reason
+            click = await clicks.get(timeout=5)
+            assert click.source == "pixel" and click.id == pc.id
+            assert abs(click.point_m[2] - surface_z) < 0.03, f"pixel on z={surface_z} landed at {click.point_m}"
+            assert np.hypot(click.point_m[0] - target[0], click.point_m[1] - target[1]) < 0.08
