@@ -179,7 +179,12 @@ class InterfaceService(Service):
         if not self.scan_client.server_alive:
             self._answer(pc.id, "pixel clicks need a range scan, and the perception service is not running")
             return
-        cam = self.bus.subscribe(self.keys.camera_image(pc.camera), Image, Latest())
+        try:
+            key = self.keys.camera_image(pc.camera)
+        except ValueError as exc:
+            self._answer(pc.id, str(exc))
+            return
+        cam = self.bus.subscribe(key, Image, Latest())
         try:
             img = await cam.get(timeout=cfg.stereo_timeout_s)
         except asyncio.TimeoutError:
