@@ -185,3 +185,27 @@ class SafetyReply(Message):
     closest_obstacle_m: float
     drop_off: bool
     tilt_back: bool
+
+
+class ClassifyReply(Message):
+    """003 sec IV-A: table or wall, from the rectangle of range readings around the click in a
+    zenither sweep (the largest difference between adjacent horizontal lines over a threshold)."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    surface: Literal["table", "wall"]
+    max_jump_m: float
+    jump_row: int
+
+
+class WallLineReply(Message):
+    """003 sec IV-A (Reachout_And_Touch): the least-squares wall line near the click."""
+
+    header: Header = Header(frame="base")
+    scan_id: str
+    point_xy_m: Vec2
+    normal_xy: Vec2
+    distance_m: float
+    facing_yaw_rad: float
+    rms_m: float
+    n_points: int

@@ -327,3 +327,5 @@ class PerceptionServiceConfig(BaseModel):
     positioning_timeout_s: float = Field(30.0, gt=0, description="wall seconds for carriage and tilt to reach the start")
     height_tolerance_m: float = Field(0.003, gt=0, description="carriage error at which it has arrived")
     line_timeout_s: float = Field(5.0, gt=0, description="wall seconds without a laser line before a scan fails")
+    wall_radius_m: float = Field(0.5, gt=0, description="not in 003: returns this close (horizontally) to the click fit the wall line")
+    wall_half_height_m: float = Field(0.3, gt=0, description="not in 003: ... and this close in height")

@@ -26,6 +26,7 @@ import numpy as np
 from schemas.hw import LaserScan, TiltCmd, TiltState, ZenitherCmd, ZenitherState
 from schemas.perception import (
     ApproachReply,
+    ClassifyReply,
     CoarseReply,
     FeatureRequest,
     FineReply,
@@ -39,6 +40,7 @@ from schemas.perception import (
     ScanGoal,
     ScanResult,
     SurfaceReply,
+    WallLineReply,
 )
 
 from services.common.actions import ActionFailed, ActionServer, GoalContext
@@ -49,6 +51,7 @@ from services.perception import pipeline
 from services.perception.config import (
     EDGE_SCAN, GRASP_SCAN, SAFETY_SCAN, ZENITHER_SWEEP_2008, LaserConfig, PerceptionServiceConfig, ScanPreset,
 )
+from services.perception.classifiers import classify_table_wall, fit_wall_line, range_patch
 from services.perception.navigation_features import coarse_free_distance
 from services.perception.safety import safety_screen
 from services.perception.scan import LineAccumulator, Scan, plan_tilt_scan
@@ -94,6 +97,7 @@ class PerceptionService(Service):
             "surface": (SurfaceReply, self._surface), "objects": (ObjectsReply, self._objects), "grasp": (GraspReply, self._grasp),
             "place": (PlaceReply, self._place), "approach": (ApproachReply, self._approach), "fine": (FineReply, self._fine),
             "coarse": (CoarseReply, self._coarse), "safety": (SafetyReply, self._safety),
+            "classify": (ClassifyReply, self._classify), "wall_line": (WallLineReply, self._wall_line),
         }
         self.pub_features = {}
         for name, (reply, fn) in features.items():
@@ -217,6 +221,15 @@ class PerceptionService(Service):
                 return line
 
     # -- features ---------------------------------------------------------------------------------
+    def _cached(self, req: FeatureRequest) -> CachedScan:
+        if req.scan_id:
+            if req.scan_id not in self.scans:
+                raise RequestError(f"no cached scan {req.scan_id!r} (kept: {', '.join(self.scans)})")
+            return self.scans[req.scan_id]
+        if not self.scans:
+            raise RequestError("no scan yet: run the scan action first")
+        return next(reversed(self.scans.values()))
+
     def _cloud_for(self, req: FeatureRequest) -> tuple[str, np.ndarray]:
         if req.cloud is not None:
             if req.cloud.header.frame not in ("base", ""):
@@ -326,6 +339,25 @@ class PerceptionService(Service):
         r = safety_screen(points, 0.0, (0.0, 0.0), self.algo.safety, laser_xyz)
         return SafetyReply(header=self.header("base"), scan_id=scan_id, stop=bool(r.stop), obstacle=bool(r.obstacle),
                            closest_obstacle_m=float(r.closest_obstacle_m), drop_off=bool(r.drop_off), tilt_back=bool(r.tilt_back))
+
+    def _classify(self, scan_id, points, click, req) -> ClassifyReply:
+        c = self._cached(req)
+        if c.preset != "zenither_sweep":
+            raise PerceptionError(f"table vs wall needs a zenither_sweep scan (003 IV-A), scan {c.scan_id} is a {c.preset} scan")
+        laser_xy = self.rd.laser_in_base(float(c.row_height[0]), 0.0)[:2, 3]
+        patch = range_patch(c.scan.range_image_m, c.row_height, c.scan.beam_angles_rad, click, self.algo.classifier, laser_xy)
+        r = classify_table_wall(patch, self.algo.classifier)
+        return ClassifyReply(header=self.header("base"), scan_id=c.scan_id, surface="table" if r.is_table else "wall",
+                             max_jump_m=float(r.max_jump_m), jump_row=int(r.jump_row))
+
+    def _wall_line(self, scan_id, points, click, req) -> WallLineReply:
+        cfg: PerceptionServiceConfig = self.config
+        near = (np.hypot(points[:, 0] - click[0], points[:, 1] - click[1]) <= cfg.wall_radius_m) & \
+            (np.abs(points[:, 2] - click[2]) <= cfg.wall_half_height_m)
+        w = fit_wall_line(points[near, :2], (0.0, 0.0))
+        return WallLineReply(header=self.header("base"), scan_id=scan_id, point_xy_m=_v2(w.point_xy), normal_xy=_v2(w.normal_xy),
+                             distance_m=float(w.distance_m), facing_yaw_rad=float(w.facing_yaw_rad), rms_m=float(w.rms_m),
+                             n_points=int(near.sum()))
 
     async def teardown(self) -> None:
         await self.scan_server.cancel_all()

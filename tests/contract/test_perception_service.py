@@ -78,3 +78,26 @@ async def test_bad_requests_and_payloads(router, namespace):
         k = bus.keys
         report = await bad_payload_sweep(bus, svc, [k.zenither_state, k.tilt_state])
         assert report["decode_errors"] >= report["sent"]
+
+
+async def test_zenither_sweep_table_vs_wall_and_wall_line(router, namespace):
+    """003 IV-A on a 2008 zenither sweep of person_and_wall: a click on the wall is a wall, one
+    on the low table a table; the wall line lies 1.5 m away with its normal toward the robot."""
+    from schemas.perception import ClassifyReply, WallLineReply
+
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": "max", "scenario": "person_and_wall"}, **SIM), \
+            ServiceUnderTest("perception", router, namespace):
+        client = ActionClient(bus, "perception", "scan", ScanGoal, ScanFeedback, ScanResult)
+        res = await client.run(ScanGoal(preset="zenither_sweep"), timeout_s=120)
+        assert res.state == "succeeded", res.reason
+        sweep = res.result
+        assert sweep.row_carriage_height_m[0] < 0.05 and sweep.row_carriage_height_m[-1] > 0.85
+        q = bus.keys.query("perception", "classify")
+        wall = await bus.query(q, FeatureRequest(click_m=(1.5, 1.5, 0.9)), ClassifyReply, timeout=10)
+        table = await bus.query(q, FeatureRequest(click_m=(1.2, -1.3, 0.40)), ClassifyReply, timeout=10)
+        assert wall.surface == "wall", wall
+        assert table.surface == "table", table
+        line = await bus.query(bus.keys.query("perception", "wall_line"), FeatureRequest(click_m=(1.5, 1.5, 0.9)),
+                               WallLineReply, timeout=10)
+        assert abs(line.distance_m - 1.5) < 0.05 and line.normal_xy[1] < -0.95, line
