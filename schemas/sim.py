@@ -3,6 +3,9 @@ only: no service may subscribe to it (tests/unit/test_no_truth.py enforces it)."
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 from pydantic import Field
 
 from schemas.codec import Message
@@ -59,6 +62,13 @@ class Truth(Message):
     objects: list[ObjectTruth] = []
     gripper_contacts: list[ContactTruth] = []
     laser_spot_world_m: Vec3 | None = None
+
+    def world_to_base(self, p_world) -> np.ndarray:
+        """A world point (m) in the robot's ``base`` frame at this instant (truth, not odometry)."""
+        r = self.robot
+        d = np.asarray(p_world[:2], float) - (r.x_m, r.y_m)
+        c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p_world[2])])
 
 
 class SnapshotRequest(Message):

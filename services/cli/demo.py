@@ -25,7 +25,6 @@ import asyncio
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -42,14 +41,9 @@ from schemas.perception import (
 from schemas.sim import LaserPointerCmd, SnapshotReply, SnapshotRequest, Truth
 from schemas.supervisor import StackStatus
 from services.common.bus import Bus, BusOptions, Fifo, Latest, QueryError
+from services.common.local_stack import free_port
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Narrator:
@@ -90,13 +84,6 @@ async def _wait_stack(bus: Bus, n: Narrator, timeout: float = 90.0) -> StackStat
         await asyncio.sleep(0.25)
     n.check(False, f"stack up within {timeout:.0f} s (last status: {last})")
     return None
-
-
-def _world_to_base(truth: Truth, p_world) -> np.ndarray:
-    r = truth.robot
-    d = np.asarray(p_world[:2], float) - (r.x_m, r.y_m)
-    c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
-    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p_world[2])])
 
 
 def _odom_delta(o0: Odometry, o1: Odometry, p_base0) -> np.ndarray:
@@ -163,11 +150,11 @@ async def _scenario(bus: Bus, n: Narrator, out: Path) -> None:
     n.info(f"interface: click {click.id} from the {click.source} at ({click.point_m[0]:.3f}, {click.point_m[1]:.3f}, "
            f"{click.point_m[2]:.3f}) m in base, +-{click.uncertainty_m * 100:.1f} cm, {time.monotonic() - t0:.1f} s after laser-on")
     if spot.laser_spot_world_m is not None:
-        err = float(np.linalg.norm(np.asarray(click.point_m) - _world_to_base(spot, spot.laser_spot_world_m)))
+        err = float(np.linalg.norm(np.asarray(click.point_m) - spot.world_to_base(spot.laser_spot_world_m)))
         n.info(f"truth: the laser spot was {err * 100:.1f} cm from the click (the papers' interface: ~10 cm)")
         n.check(err < 0.05, "the click is within 5 cm of the true laser spot")
     click_base = np.asarray(click.point_m, float)
-    phone_base = _world_to_base(spot, phone_world)
+    phone_base = spot.world_to_base(phone_world)
     n.info(f"the click is {np.linalg.norm(click_base[:2] - phone_base[:2]) * 100:.1f} cm from the phone (the user's hand jitters)")
     n.check(click.point_m[2] > 0.3, "the click is above 0.3 m: an elevated surface, not the floor (002 sec 4.2)")
 
@@ -216,7 +203,7 @@ async def _scenario(bus: Bus, n: Narrator, out: Path) -> None:
     objs = await bus.query(q("perception", "objects"), req, ObjectsReply, timeout=20)
     grasp = await bus.query(q("perception", "grasp"), req, GraspReply, timeout=20)
     now_truth = await truth.get(timeout=5)
-    phone_base = _world_to_base(now_truth, next(o for o in now_truth.objects if o.category == "cellphone").pose.position_m)
+    phone_base = now_truth.world_to_base(next(o for o in now_truth.objects if o.category == "cellphone").pose.position_m)
     n.info(f"surface height {surf.height_m:.4f} m (z histogram, 2.5 mm bins, n_max/5 rule; {surf.voi_points} points in the VOI)")
     n.check(abs(surf.height_m - 0.715) < 0.0142, f"within 2 x the paper's 7.1 mm of the table's 0.715 m ({(surf.height_m - 0.715) * 1000:+.1f} mm)")
     n.info(f"{len(objs.objects)} object(s) on the surface; the one closest to the click:")
@@ -247,7 +234,7 @@ async def _scenario(bus: Bus, n: Narrator, out: Path) -> None:
 
 def main(args: argparse.Namespace) -> int:
     n = Narrator()
-    port = _free_port()
+    port = free_port()
     ns = f"demo{os.getpid()}"
     out = Path(args.out)
     if not out.is_absolute():

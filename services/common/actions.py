@@ -46,6 +46,11 @@ F = TypeVar("F", bound=BaseModel)
 R = TypeVar("R", bound=BaseModel)
 
 
+def _envelopes(goal_type: type, feedback_type: type, result_type: type) -> tuple[type, type, type]:
+    """The three parametrised envelopes of one action (server and client build the same)."""
+    return GoalRequest[goal_type], Feedback[feedback_type], Result[result_type]  # type: ignore[valid-type]
+
+
 class ActionFailed(Exception):
     """Raise in an action handler to fail the goal with a reason a person can read; ``result``
     may carry partial data."""
@@ -89,9 +94,7 @@ class ActionServer(Generic[G, F, R]):
         self.handler = handler
         self.concurrent, self.preempt = concurrent, preempt
         self._now = now or (lambda: 0.0)
-        self.GoalReq = GoalRequest[goal_type]  # type: ignore[valid-type]
-        self.FeedbackMsg = Feedback[feedback_type]  # type: ignore[valid-type]
-        self.ResultMsg = Result[result_type]  # type: ignore[valid-type]
+        self.GoalReq, self.FeedbackMsg, self.ResultMsg = _envelopes(goal_type, feedback_type, result_type)
         self.running: dict[str, asyncio.Task] = {}
         k = bus.keys
         self._status_pub = bus.publisher(k.action(service, name, "status"), ActionStatus)
@@ -209,9 +212,7 @@ class ActionClient(Generic[G, F, R]):
         result_type: type[R],
     ):
         self.bus, self.service, self.name = bus, service, name
-        self.GoalReq = GoalRequest[goal_type]  # type: ignore[valid-type]
-        self.FeedbackMsg = Feedback[feedback_type]  # type: ignore[valid-type]
-        self.ResultMsg = Result[result_type]  # type: ignore[valid-type]
+        self.GoalReq, self.FeedbackMsg, self.ResultMsg = _envelopes(goal_type, feedback_type, result_type)
         self._handles: dict[str, GoalHandle] = {}
         self.server_alive = False
         bus.watch_liveliness(bus.keys.live(service), self._on_liveliness)

@@ -32,6 +32,7 @@ from schemas.common import Header
 from schemas.perception import PointCloud
 
 from services.common.bus import Bus, BusOptions, Fifo
+from services.common.local_stack import free_port
 
 PAYLOADS = {"64B": 64, "64KB": 64 * 1024, "1MB": 1024 * 1024, "cloud64k": None}
 TARGET_RTT_RATIO = 1.3
@@ -48,14 +49,6 @@ class Blob(Message):
 def _cloud(n: int = 65536) -> PointCloud:
     rng = np.random.default_rng(0)
     return PointCloud(points_m=rng.random((n, 3), dtype=np.float32))
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 # -- the echo peer (subprocess) --------------------------------------------------------------------
@@ -154,7 +147,7 @@ def _pct(xs: list[float], q: float) -> float:
 
 
 async def _measure(args: argparse.Namespace) -> dict:
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     ns = f"bench{os.getpid()}"
     router = zenoh.open(BusOptions(mode="router", connect=[], listen=[endpoint]).zenoh_config())

@@ -54,13 +54,6 @@ def targets(n: int, seed: int) -> list[tuple[str, tuple[float, float, float]]]:
     return out
 
 
-def _to_base(t: Truth, p) -> np.ndarray:
-    r = t.robot
-    d = np.asarray(p[:2], float) - (r.x_m, r.y_m)
-    c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
-    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p[2])])
-
-
 async def _measure(args: argparse.Namespace) -> dict:
     trials: list[Trial] = []
     per_kind: dict[str, list[float]] = {"floor": [], "table": [], "wall": []}
@@ -99,7 +92,7 @@ async def _measure(args: argparse.Namespace) -> dict:
                 misses[kind] += 1
                 trials.append(Trial(target, None))
                 continue
-            spot = _to_base(best, best.laser_spot_world_m)
+            spot = best.world_to_base(best.laser_spot_world_m)
             trials.append(Trial(spot, click.point_m, latency))
             err = float(np.linalg.norm(np.asarray(click.point_m) - spot))
             per_kind[kind].append(err)

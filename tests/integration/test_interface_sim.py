@@ -28,13 +28,6 @@ async def stack(router, namespace, scenario: str, speed="max"):
         yield bus
 
 
-def world_to_base(truth: Truth, p_world) -> np.ndarray:
-    r = truth.robot
-    d = np.asarray(p_world[:2]) - (r.x_m, r.y_m)
-    c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
-    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], p_world[2]])
-
-
 async def laser_click(bus, target_world, timeout: float = 60.0) -> tuple[Click, np.ndarray]:
     """Shine the simulated laser at a world point; return the click and the true spot in base."""
     clicks = bus.subscribe(bus.keys.click, Click, Fifo(8))
@@ -51,7 +44,7 @@ async def laser_click(bus, target_world, timeout: float = 60.0) -> tuple[Click, 
             history.append(await truth.get(timeout=5))
         best = min(history, key=lambda t: abs(t.header.stamp_s - click.header.stamp_s))
         assert best.laser_spot_world_m is not None
-        return click, world_to_base(best, best.laser_spot_world_m)
+        return click, best.world_to_base(best.laser_spot_world_m)
     finally:
         bus.publish(bus.keys.sim_laser_pointer, LaserPointerCmd(on=False))
         bus.publish(bus.keys.interface_listen, ListenCmd(on=False))
