@@ -148,6 +148,8 @@ class ServiceUnderTest:
         out = self.read_output()
         if self._log_path:
             self._log_path.unlink(missing_ok=True)
+        if exc[0] is not None:  # the test failed: show what the service said (pytest prints it)
+            print(f"\n----- {self.module} output (last 60 lines) -----\n" + "\n".join(out.splitlines()[-60:]))
         if self.expect_clean_exit and exc[0] is None:
             assert code == 0, f"{self.module} exited with {code}:\n{out[-4000:]}"
             assert self.stop_duration_s is not None and self.stop_duration_s <= self.stop_within_s, (

@@ -138,9 +138,17 @@ class ClickConfig(_Cfg):
         description="a range return this much nearer than the click along its line of sight "
         "means the click is behind a surface.")
     pixel_cone_rad: float = Field(
-        0.01, gt=0.0,
+        0.03, gt=0.0,
         description="half-angle of the cone around a clicked pixel's ray in which range "
-        "returns are candidates (~0.6 deg, a few laser steps of 0.25 deg).")
+        "returns are candidates (~1.7 deg): a table top seen from 1-2 m is hit at a grazing angle, "
+        "where the scan's rows lie ~10-15 cm apart; a 0.6 deg cone missed them and landed on the "
+        "floor behind the table.")
+    pixel_method: Literal["nearest", "plane"] = Field(
+        "plane", description="'nearest': the nearest return in the cone (the touch-screen rule); 'plane': the ray "
+        "intersected with the plane of the first surface's returns in the cone (measured: the nearest return is "
+        "~12 cm short of the true point on a table top 1.7 m away, the plane within a few cm)")
+    pixel_depth_window_m: float = Field(
+        0.2, gt=0.0, description="returns within this range of the nearest one belong to the first surface")
 
 
 class FaceConfig(_Cfg):

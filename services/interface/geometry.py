@@ -500,10 +500,50 @@ def pixel_click_to_point(u_px: float, v_px: float, k: CameraIntrinsics, t_base_c
     if not (-0.5 <= u_px <= k.width_px - 0.5 and -0.5 <= v_px <= k.height_px - 0.5):
         return None
     o, d = pixel_rays(np.array([u_px, v_px]), k, t_base_cam)
+    if cfg.pixel_method == "plane":
+        return surface_hit_along_ray(o, d[0], points_base, cfg.pixel_cone_rad, cfg.pixel_depth_window_m)
     hit = nearest_return_along_ray(o, d[0], points_base, cfg.pixel_cone_rad)
     if hit is None:
         return None
     return PixelHit(hit[0], hit[1], hit[2])
+
+
+def surface_hit_along_ray(origin_base: np.ndarray, direction_base: np.ndarray, points_base: np.ndarray,
+                          cone_rad: float, depth_window_m: float) -> PixelHit | None:
+    """Where a ray meets the first surface of a scan: the plane through the nearest returns.
+
+    The paper's rule is the nearest range return along the ray (`nearest_return_along_ray`,
+    ``pixel_method = "nearest"``). At grazing incidence a scan's rows lie far apart on the
+    surface, so the cone holds few returns and the nearest sits at the near end of the cone's
+    footprint (measured: 12 cm short on a table top 1.7 m away). Here the returns in the cone
+    within ``depth_window_m`` of the nearest one (the first surface, not the floor behind it)
+    get a least-squares plane, and the ray is intersected with it; with fewer than 3 returns,
+    or a plane the ray runs along, the nearest return is used.
+    """
+    pts = np.atleast_2d(np.asarray(points_base, dtype=np.float64))
+    nearest = nearest_return_along_ray(origin_base, direction_base, pts, cone_rad)
+    if nearest is None:
+        return None
+    o = np.asarray(origin_base, dtype=np.float64).reshape(3)
+    d = np.asarray(direction_base, dtype=np.float64).reshape(3)
+    d = d / np.linalg.norm(d)
+    rel = pts - o
+    rng = np.linalg.norm(rel, axis=1)
+    ok = np.isfinite(rng) & (rng > 1e-6)
+    cos_angle = np.full(len(pts), -1.0)
+    cos_angle[ok] = (rel[ok] @ d) / rng[ok]
+    first = ok & (cos_angle >= np.cos(cone_rad)) & (rng <= nearest[1] + depth_window_m)
+    cand = pts[first]
+    if len(cand) >= 3:
+        centre = cand.mean(axis=0)
+        _, sv, vt = np.linalg.svd(cand - centre, full_matrices=False)
+        normal = vt[-1]
+        denom = float(normal @ d)
+        if sv[1] > 1e-6 and abs(denom) > 0.1:  # a 2D spread, and the ray not along the plane
+            t = float(normal @ (centre - o)) / denom
+            if nearest[1] - depth_window_m <= t <= nearest[1] + 2 * depth_window_m:
+                return PixelHit(o + t * d, t, int(len(cand)))
+    return PixelHit(nearest[0], nearest[1], nearest[2])
 
 
 if __name__ == "__main__":
