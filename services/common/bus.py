@@ -242,6 +242,8 @@ class Publisher(Generic[M]):
         self.key = key
         self.model = model
         self._pub = bus.session.declare_publisher(key, encoding=zenoh.Encoding(model.zenoh_encoding()))
+        self._matching: bool | None = None
+        self._listener: Any = None
 
     def put(self, msg: M) -> None:
         if not isinstance(msg, self.model):
@@ -256,16 +258,35 @@ class Publisher(Generic[M]):
 
     @property
     def matching(self) -> bool:
-        try:
-            return bool(self._pub.matching_status.matching)
-        except Exception:
-            return True
+        """Whether any subscriber matches this key now. The first call asks Zenoh and declares a
+        matching listener; later calls read the cached state it keeps up to date (cheap enough
+        to ask before building every message)."""
+        if self._listener is None:
+            try:
+                self._matching = bool(self._pub.matching_status.matching)
+
+                def on_status(status: Any) -> None:  # Zenoh thread: hand the flag over, nothing else
+                    try:
+                        flag = bool(status.matching)
+                    except Exception:
+                        return
+                    self.bus._hand_over(self._set_matching, flag)
+
+                self._listener = self._pub.declare_matching_listener(zenoh.handlers.Callback(on_status, indirect=False))
+            except Exception:
+                return True
+        return bool(self._matching)
+
+    def _set_matching(self, flag: bool) -> None:
+        self._matching = flag
 
     def close(self) -> None:
-        try:
-            self._pub.undeclare()
-        except Exception:
-            pass
+        for entity in (self._listener, self._pub):
+            try:
+                if entity is not None:
+                    entity.undeclare()
+            except Exception:
+                pass
 
 
 class Bus:

@@ -263,7 +263,9 @@ class InterfaceService(Service):
                 self.detector.reset()  # the background model is only valid while the robot stands
                 continue
             rgb = img.to_array()
-            det = await asyncio.to_thread(self.detector.update, rgb, img.header.stamp_s)
+            # on the loop, not in a thread: reset() is called from the loop (a new request, the base
+            # moving) and must never run in the middle of an update (~3 ms a frame)
+            det = self.detector.update(rgb, img.header.stamp_s)
             if det is not None and det.new:
                 return det, img
         return None, None

@@ -55,6 +55,7 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--camera", default="omni")
     ap.add_argument("--laser-hz", type=float, default=40.0)
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
+    ap.add_argument("--no-service", action="store_true", help="skip the measurement of the sim service over the bus")
     a = ap.parse_args(argv)
     w = SimWorld(a.scenario)
     w.step_for(0.5)                                       # settle, build renderers lazily below
@@ -82,7 +83,33 @@ def run(argv: list[str]) -> dict:
         "render_ms": round(render_s / max(n_frames, 1) * 1e3, 2),
         "camera_frames": n_frames,
         "target_rtf_laser": 20.0,
+        **({} if a.no_service else _service_rtf(a.scenario, a.seconds)),
     }
+
+
+def _service_rtf(scenario: str, seconds: float) -> dict:
+    """The sim *service* (its own process, speed "max") with a client subscribed to the laser:
+    sim seconds per wall second, from its published clock. Everything it publishes costs here;
+    unsubscribed sensors are neither computed nor sent (matching status)."""
+    import asyncio
+
+    from schemas.hw import LaserScan
+    from schemas.sim import Clock
+    from services.common.bus import Latest
+    from services.common.local_stack import local_stack
+
+    async def measure() -> dict:
+        async with local_stack({"sim": {"speed": "max", "scenario": scenario}}) as bus:
+            clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
+            laser = bus.subscribe(bus.keys.laser_scan, LaserScan, Latest())
+            await laser.get(timeout=30)
+            c0, t0 = await clock.get(timeout=10), time.monotonic()
+            while clock.latest.sim_time_s - c0.sim_time_s < seconds:
+                await asyncio.sleep(0.1)
+            c1, t1 = clock.latest, time.monotonic()
+            return {"rtf_service_laser": round((c1.sim_time_s - c0.sim_time_s) / (t1 - t0), 2), "laser_lines_received": laser.received}
+
+    return asyncio.run(measure())
 
 
 if __name__ == "__main__":

@@ -201,22 +201,27 @@ class SimService(Service):
         return Header(stamp_s=self.world.time_s, frame=frame)
 
     def _publish_due(self) -> None:
+        """Publish what is due; a sensor nobody subscribes to is neither computed nor sent
+        (Zenoh matching status), except the clock, which everyone's time follows."""
         w, e = self.world, self.every
         t = w.time_s
         if e["clock"].due(t):
             self.pub_clock.put(Clock(sim_time_s=t, real_time_factor=self.rtf))
-        if e["odom"].due(t):
+        if e["odom"].due(t) and self.pub_odom.matching:
             o = w.odom()
             self.pub_odom.put(Odometry(header=self._h("odom"), pose=Pose2D(x_m=o.x_m, y_m=o.y_m, theta_rad=o.theta_rad),
                                        linear_mps=o.v_mps, angular_radps=o.w_radps))
         if e["joints"].due(t):
             self._publish_joints()
         if e["wrench"].due(t):
-            f = w.finger_wrenches()
-            self.pub_fingers.put(FingerWrenches(header=self._h(), left=_wrench(f[0]), right=_wrench(f[1])))
-            self.pub_plate.put(ForcePlateWrench(header=self._h("forceplate"), wrench=_wrench(w.forceplate_wrench())))
-            self.pub_ir.put(PalmIR(header=self._h(), blocked=w.palm_ir()))
-        if e["laser"].due(t):
+            if self.pub_fingers.matching:
+                f = w.finger_wrenches()
+                self.pub_fingers.put(FingerWrenches(header=self._h(), left=_wrench(f[0]), right=_wrench(f[1])))
+            if self.pub_plate.matching:
+                self.pub_plate.put(ForcePlateWrench(header=self._h("forceplate"), wrench=_wrench(w.forceplate_wrench())))
+            if self.pub_ir.matching:
+                self.pub_ir.put(PalmIR(header=self._h(), blocked=w.palm_ir()))
+        if e["laser"].due(t) and self.pub_laser.matching:
             line = w.laser_line()
             self.pub_laser.put(LaserScan(
                 header=Header(stamp_s=line.stamp_s, frame="laser"), angle_min_rad=line.angle_min_rad,
@@ -234,22 +239,27 @@ class SimService(Service):
 
     def _publish_joints(self) -> None:
         w = self.world
-        z = w.zenither_state()
-        self.pub_zen.put(ZenitherState(header=self._h(), height_m=float(z.position[0]), velocity_mps=float(z.velocity[0]),
-                                       target_m=float(z.target[0]), moving=bool(abs(z.velocity[0]) > 1e-3)))
-        ts = w.tilt_state()
-        self.pub_tilt.put(TiltState(header=self._h(), angle_rad=float(ts.position[0]), velocity_radps=float(ts.velocity[0]),
-                                    target_rad=float(ts.target[0]), moving=bool(abs(ts.velocity[0]) > 1e-3)))
-        a = w.arm_state()
-        self.pub_arm.put(ArmState(header=self._h(), positions_rad=a.position, velocities_radps=a.velocity,
-                                  efforts_nm=np.zeros(5), target_rad=a.target,
-                                  at_target=bool(np.max(np.abs(a.position - a.target)) < 0.01)))
-        g = w.gripper_state()
-        self.pub_grip.put(GripperState(header=self._h(), aperture_m=float(g["aperture_m"]), effort_n=float(g["effort_n"]),
-                                       target_m=float(g["target_m"])))
-        p = w.pantilt_state()
-        self.pub_pt.put(PanTiltState(header=self._h(), pan_rad=float(p.position[0]), tilt_rad=float(p.position[1]),
-                                     moving=bool(np.max(np.abs(p.velocity)) > 1e-3)))
+        if self.pub_zen.matching:
+            z = w.zenither_state()
+            self.pub_zen.put(ZenitherState(header=self._h(), height_m=float(z.position[0]), velocity_mps=float(z.velocity[0]),
+                                           target_m=float(z.target[0]), moving=bool(abs(z.velocity[0]) > 1e-3)))
+        if self.pub_tilt.matching:
+            ts = w.tilt_state()
+            self.pub_tilt.put(TiltState(header=self._h(), angle_rad=float(ts.position[0]), velocity_radps=float(ts.velocity[0]),
+                                        target_rad=float(ts.target[0]), moving=bool(abs(ts.velocity[0]) > 1e-3)))
+        if self.pub_arm.matching:
+            a = w.arm_state()
+            self.pub_arm.put(ArmState(header=self._h(), positions_rad=a.position, velocities_radps=a.velocity,
+                                      efforts_nm=np.zeros(5), target_rad=a.target,
+                                      at_target=bool(np.max(np.abs(a.position - a.target)) < 0.01)))
+        if self.pub_grip.matching:
+            g = w.gripper_state()
+            self.pub_grip.put(GripperState(header=self._h(), aperture_m=float(g["aperture_m"]), effort_n=float(g["effort_n"]),
+                                           target_m=float(g["target_m"])))
+        if self.pub_pt.matching:
+            p = w.pantilt_state()
+            self.pub_pt.put(PanTiltState(header=self._h(), pan_rad=float(p.position[0]), tilt_rad=float(p.position[1]),
+                                         moving=bool(np.max(np.abs(p.velocity)) > 1e-3)))
 
     def _publish_camera(self, name: str, pub) -> None:
         frame = self.world.render(name)

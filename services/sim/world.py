@@ -84,8 +84,14 @@ class JointState:
 
 
 def _toward(cur: np.ndarray | float, tgt: np.ndarray | float, step_up, step_down=None):
-    """Move ``cur`` toward ``tgt`` by at most step_up (increasing) / step_down (decreasing)."""
+    """Move ``cur`` toward ``tgt`` by at most step_up (increasing) / step_down (decreasing).
+
+    Scalars take a plain-float path: the controller calls this eight times per 10 ms tick, and
+    numpy's per-call overhead on scalars was a third of the sim service's time at 20x real time.
+    """
     step_down = step_up if step_down is None else step_down
+    if isinstance(cur, float) and isinstance(tgt, (float, int)) and isinstance(step_up, float) and isinstance(step_down, float):
+        return cur + min(max(float(tgt) - cur, -step_down), step_up)
     d = np.asarray(tgt, float) - np.asarray(cur, float)
     return np.asarray(cur, float) + np.clip(d, -np.asarray(step_down), np.asarray(step_up))
 
@@ -285,8 +291,8 @@ class SimWorld:
             err = self._grip_set - self.d.qpos[self._qadr[f]]
             settled = self._grip_set == self._grip_tgt and abs(self.d.qvel[self._vadr[f]]) < self.cfg.finger_blocked_speed_mps
             if settled and not self._estop:      # anti-windup: only a blocked, settled finger winds up
-                self._grip_int[i] = float(np.clip(self._grip_int[i] + self.cfg.finger_integral_gain * err * dt,
-                                                  -self.cfg.finger_overdrive_m, self.cfg.finger_overdrive_m))
+                lim = self.cfg.finger_overdrive_m
+                self._grip_int[i] = min(max(float(self._grip_int[i] + self.cfg.finger_integral_gain * err * dt), -lim), lim)
             ctrl[self._act[f]] = self._grip_set + self._grip_int[i]
             m.actuator_forcerange[self._act[f]] = (-self._grip_effort, self._grip_effort)
         ctrl[self._act["head_pan"]] = self._pan_set
