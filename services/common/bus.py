@@ -449,37 +449,46 @@ class Bus:
                 last_error = str(exc)
         raise QueryError(key, last_error)
 
-    async def _get(self, key: str, request: Message | None, timeout: float) -> list[tuple[str, str, bytes, bool]]:
+    async def _collect(self, start: Callable[[Any], Any], extract: Callable[[Any], Any], timeout: float) -> list[Any]:
+        """Run a Zenoh get (``start(callback_handler)``) and gather ``extract(reply)`` of every
+        reply on the loop; returns when Zenoh says all replies are in, or after ``timeout``."""
         loop = asyncio.get_running_loop()
         done: asyncio.Future = loop.create_future()
-        replies: list[tuple[str, str, bytes, bool]] = []
+        items: list[Any] = []
 
         def on_reply(reply: Any) -> None:  # Zenoh thread
             try:
-                if reply.ok is not None:
-                    s = reply.ok
-                    item = (str(s.key_expr), str(s.encoding), s.payload.to_bytes(), False)
-                else:
-                    e = reply.err
-                    item = (key, str(e.encoding), e.payload.to_bytes(), True)
+                item = extract(reply)
             except Exception:
                 return
-            self._hand_over(replies.append, item)
+            if item is not None:
+                self._hand_over(items.append, item)
 
         def on_done() -> None:  # Zenoh thread: all replies in (or timeout)
             self._hand_over(lambda: done.done() or done.set_result(None))
+
+        start(zenoh.handlers.Callback(on_reply, on_done, indirect=False))
+        try:
+            await asyncio.wait_for(asyncio.shield(done), timeout + 1.0)
+        except asyncio.TimeoutError:
+            pass
+        # replies handed over before on_done are already queued ahead of it on the loop
+        return items
+
+    async def _get(self, key: str, request: Message | None, timeout: float) -> list[tuple[str, str, bytes, bool]]:
+        def extract(reply: Any) -> tuple[str, str, bytes, bool]:
+            if reply.ok is not None:
+                s = reply.ok
+                return (str(s.key_expr), str(s.encoding), s.payload.to_bytes(), False)
+            e = reply.err
+            return (key, str(e.encoding), e.payload.to_bytes(), True)
 
         kwargs: dict[str, Any] = {"timeout": timeout}
         if request is not None:
             kwargs["payload"] = encode(request)
             kwargs["encoding"] = zenoh.Encoding(type(request).zenoh_encoding())
         self.counters.msgs_out += 1
-        self.session.get(key, zenoh.handlers.Callback(on_reply, on_done, indirect=False), **kwargs)
-        try:
-            await asyncio.wait_for(asyncio.shield(done), timeout + 1.0)
-        except asyncio.TimeoutError:
-            pass
-        # replies handed over before on_done are already queued ahead of it on the loop
+        replies = await self._collect(lambda handler: self.session.get(key, handler, **kwargs), extract, timeout)
         self.counters.msgs_in += len(replies)
         return replies
 
@@ -569,26 +578,11 @@ class Bus:
 
     async def alive(self, key_expr: str, timeout: float = 1.0) -> list[str]:
         """Keys of the liveliness tokens alive now under ``key_expr``."""
-        loop = asyncio.get_running_loop()
-        done: asyncio.Future = loop.create_future()
-        keys: list[str] = []
-
-        def on_reply(reply: Any) -> None:
-            try:
-                if reply.ok is not None:
-                    k = str(reply.ok.key_expr)
-                    self._hand_over(keys.append, k)
-            except Exception:
-                pass
-
-        def on_done() -> None:
-            self._hand_over(lambda: done.done() or done.set_result(None))
-
-        self.session.liveliness().get(key_expr, zenoh.handlers.Callback(on_reply, on_done, indirect=False), timeout=timeout)
-        try:
-            await asyncio.wait_for(asyncio.shield(done), timeout + 1.0)
-        except asyncio.TimeoutError:
-            pass
+        keys = await self._collect(
+            lambda handler: self.session.liveliness().get(key_expr, handler, timeout=timeout),
+            lambda reply: str(reply.ok.key_expr) if reply.ok is not None else None,
+            timeout,
+        )
         return sorted(set(keys))
 
     async def wait_alive(self, key: str, timeout: float) -> bool:

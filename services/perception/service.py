@@ -227,7 +227,7 @@ class PerceptionService(Service):
                 raise RequestError(f"no cached scan {req.scan_id!r} (kept: {', '.join(self.scans)})")
             return self.scans[req.scan_id]
         if not self.scans:
-            raise RequestError("no scan yet: run the scan action first")
+            raise RequestError("no scan yet: run the scan action first, or send a cloud with the request")
         return next(reversed(self.scans.values()))
 
     def _cloud_for(self, req: FeatureRequest) -> tuple[str, np.ndarray]:
@@ -235,14 +235,7 @@ class PerceptionService(Service):
             if req.cloud.header.frame not in ("base", ""):
                 raise RequestError(f"the cloud must be in base, not {req.cloud.header.frame!r}")
             return "inline", np.asarray(req.cloud.points_m)
-        if req.scan_id:
-            if req.scan_id not in self.scans:
-                raise RequestError(f"no cached scan {req.scan_id!r} (kept: {', '.join(self.scans)})")
-            c = self.scans[req.scan_id]
-        elif not self.scans:
-            raise RequestError("no scan yet: run the scan action first, or send a cloud with the request")
-        else:
-            c = next(reversed(self.scans.values()))
+        c = self._cached(req)
         return c.scan_id, c.scan.points_base
 
     def _manipulator_xy(self, req: FeatureRequest) -> np.ndarray:
