@@ -27,20 +27,16 @@ from typing import Any
 SERVICES = ("sim", "interface", "perception", "navigation", "manipulation", "executive")
 
 
-def _bus_options(args: argparse.Namespace):
-    from services.common.bus import BusOptions
-
-    return BusOptions(namespace=args.namespace, connect=args.connect or [os.environ.get("ELLE_CONNECT", "tcp/127.0.0.1:7447")], connect_timeout_s=3.0)
-
-
 async def _with_bus(args: argparse.Namespace, fn) -> int:
     from services.common.bus import Bus
+    from services.common.client import client_options
 
+    options = client_options(args.connect, args.namespace)
     try:
-        bus = Bus(_bus_options(args), name="cli")
+        bus = Bus(options, name="cli")
         await bus.open()
     except Exception as exc:
-        print(f"elle: cannot reach the bus at {', '.join(_bus_options(args).connect)}: {exc}\n"
+        print(f"elle: cannot reach the bus at {', '.join(options.connect)}: {exc}\n"
               f"  is a stack running? start one with `elle up`", file=sys.stderr)
         return 2
     try:

@@ -18,10 +18,13 @@ from schemas.common import Header
 from services.common.bus import Bus, BusOptions, Fifo
 
 
-def _options(connect: str | None, namespace: str | None) -> BusOptions:
+def client_options(connect: str | list[str] | None = None, namespace: str | None = None) -> BusOptions:
+    """Bus options of a client of a running stack: ``connect`` or ``$ELLE_CONNECT`` (default the
+    default stack's router), ``namespace`` or ``$ELLE_NAMESPACE`` (default ``elle``)."""
+    endpoints = [connect] if isinstance(connect, str) else list(connect or [])
     return BusOptions(
         namespace=namespace or os.environ.get("ELLE_NAMESPACE", "elle"),
-        connect=[connect or os.environ.get("ELLE_CONNECT", "tcp/127.0.0.1:7447")],
+        connect=endpoints or [os.environ.get("ELLE_CONNECT", "tcp/127.0.0.1:7447")],
         connect_timeout_s=3.0,
     )
 
@@ -32,7 +35,7 @@ async def send_click_async(
 ) -> ClickStatus | Click:
     """Publish a `Click`; with ``wait_s``, return the interface's `ClickStatus` (TimeoutError
     if none came), else the click that was sent."""
-    async with Bus(_options(connect, namespace), name="client") as bus:
+    async with Bus(client_options(connect, namespace), name="client") as bus:
         click = Click(header=Header(stamp_s=time.time(), frame=frame), point_m=(x_m, y_m, z_m), source=source)
         status = bus.subscribe(bus.keys.click_status, ClickStatus, Fifo(16))
         bus.publish(bus.keys.click_in, click)
