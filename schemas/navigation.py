@@ -193,3 +193,77 @@ class FineResult(Message):
     target_radius_m: Finite = 0.0
     target_angle_rad: Finite = 0.0
     drive: DriveResult | None = None
+
+
+# -- the 2008 and Clickable-World behaviours (issue 10 items 3-4; the executive's contract) -------------
+NavOutcome = Literal["reached", "obstacle", "blocked", "cancelled", "stale_input", "timeout", "refused",
+                     "perception_failed", "second_click"]
+
+
+class NavBehaviourResult(Message):
+    """Where a navigation behaviour stopped and why. ``second_click``: the 2008 two-step approach
+    stopped within 1.0 m and needs a second click (002 sec 4.3.1). Fields may be added."""
+
+    header: Header = Header(frame="odom")
+    outcome: NavOutcome
+    reason: str = ""
+    target_odom_m: Vec3 | None = None
+    target_base_m: Vec3 | None = Field(None, description="the target in base where the robot stopped (odometry)")
+    scan_id: str = ""
+    drive: DriveResult | None = None
+
+
+class FollowGoal(Message):
+    """Follow_Laserpoint (003 Fig. 8): drive so that the front of the robot just reaches the
+    floor point ``point_m``."""
+
+    header: Header = Header()
+    point_m: Vec3
+    frame: Literal["odom", "base"] = "base"
+
+
+class AlignWallGoal(Message):
+    """Wall alignment for Reachout_And_Touch (003 sec IV-A): face the wall near ``click_m`` along
+    its least-squares line, perpendicular, at the arm's reach (``standoff_m``; None: config)."""
+
+    header: Header = Header()
+    click_m: Vec3
+    frame: Literal["odom", "base"] = "base"
+    standoff_m: Finite | None = Field(None, gt=0.0, le=2.0)
+
+
+class ApproachPersonGoal(Message):
+    """The delivery approach (002 sec 4.5): to ``distance_m`` (None: 35 cm) from the face at
+    ``face_m``, facing it."""
+
+    header: Header = Header()
+    face_m: Vec3
+    frame: Literal["odom", "base"] = "base"
+    distance_m: Finite | None = Field(None, gt=0.0, le=2.0)
+
+
+class BackAwayGoal(Message):
+    """Back away ``distance_m`` and turn ``turn_rad`` after a grasp (002 sec 4.5)."""
+
+    header: Header = Header()
+    distance_m: Finite = Field(0.40, ge=0.0, le=2.0)
+    turn_rad: Finite = Field(3.141592653589793, ge=-6.3, le=6.3)
+
+
+class DockGoal(Message):
+    """Docking to a table edge (002 sec 4.5): the zenither sweep (h1*, h2*), then drive with the
+    laser at h2* until the edge is 12 cm away. Contact permitted, reduced speed."""
+
+    header: Header = Header()
+    click_m: Vec3
+    frame: Literal["odom", "base"] = "base"
+
+
+class Approach2008Goal(Message):
+    """The 2008 two-step approach (002 sec 4.3.1): potential field to within 1.0 m of the click,
+    then (``second_click`` given) the laser-guided step to 15 cm from the object."""
+
+    header: Header = Header()
+    click_m: Vec3
+    frame: Literal["odom", "base"] = "base"
+    second_click: bool = False

@@ -24,7 +24,12 @@ from schemas.interface import FaceNearReply, FaceNearRequest
 from schemas.keys import Keys
 from schemas.navigation import (
     BaseGateStatus, BehaviourFeedback, CoarseGoal, CoarseResult, DriveFeedback, DriveGoal, DriveResult, FineGoal, FineResult,
-    MediumGoal, MediumResult,
+    MediumGoal, MediumResult, NavBehaviourResult, FollowGoal, AlignWallGoal, ApproachPersonGoal, BackAwayGoal, DockGoal,
+    Approach2008Goal,
+)
+from schemas.manipulation import (
+    DeliverGoal, DeliverResult, GraspGoal, GraspResult, ManipFeedback, PlaceGoal, PlaceResult, StowGoal, StowResult,
+    TouchGoal, TouchResult,
 )
 from schemas.perception import (
     ApproachReply,
@@ -134,6 +139,31 @@ NAV_MEDIUM = ActionSpec("navigation", "medium", MediumGoal, BehaviourFeedback, M
 NAV_FINE = ActionSpec("navigation", "fine", FineGoal, BehaviourFeedback, FineResult,
                       "Fine Navigation: to 40 cm from the click, grasp scan, manipulator 17 cm from p_close (001 sec 4.3.3)")
 
+NAV_FOLLOW = ActionSpec("navigation", "follow", FollowGoal, BehaviourFeedback, NavBehaviourResult,
+                        "Follow_Laserpoint: the front of the robot just reaches the floor point (003 Fig. 8)")
+NAV_ALIGN_WALL = ActionSpec("navigation", "align_wall", AlignWallGoal, BehaviourFeedback, NavBehaviourResult,
+                            "face the wall perpendicular at the arm's reach (003 sec IV-A)")
+NAV_APPROACH_PERSON = ActionSpec("navigation", "approach_person", ApproachPersonGoal, BehaviourFeedback, NavBehaviourResult,
+                                 "the delivery approach to 35 cm from the face (002 sec 4.5)")
+NAV_BACK_AWAY = ActionSpec("navigation", "back_away", BackAwayGoal, BehaviourFeedback, NavBehaviourResult,
+                           "back away 40 cm and turn 180 deg after a grasp (002 sec 4.5)")
+NAV_DOCK = ActionSpec("navigation", "dock", DockGoal, BehaviourFeedback, NavBehaviourResult,
+                      "dock to a table edge: zenither sweep, drive until the edge is 12 cm away (002 sec 4.5)")
+NAV_APPROACH_2008 = ActionSpec("navigation", "approach_2008", Approach2008Goal, BehaviourFeedback, NavBehaviourResult,
+                               "the 2008 two-step approach: potential field to 1.0 m, second click, 15 cm (002 sec 4.3.1)")
+
+# -- manipulation --------------------------------------------------------------------------------
+MANIP_GRASP = ActionSpec("manipulation", "grasp", GraspGoal, ManipFeedback, GraspResult,
+                         "the overhead grasp with force-sensing fingers (001 sec 4.4.1) or the eye-in-hand grasp (002 sec 4.4)")
+MANIP_PLACE = ActionSpec("manipulation", "place", PlaceGoal, ManipFeedback, PlaceResult,
+                         "lower until a vertical finger force above 2 N, release, retreat (001 sec 4.5)")
+MANIP_DELIVER = ActionSpec("manipulation", "deliver", DeliverGoal, ManipFeedback, DeliverResult,
+                           "hold the object out to a person, release on a pull or after a time (003 sec IV-B)")
+MANIP_TOUCH = ActionSpec("manipulation", "touch", TouchGoal, ManipFeedback, TouchResult,
+                         "reach out and touch a wall point along its normal (003 sec IV-A)")
+MANIP_STOW = ActionSpec("manipulation", "stow", StowGoal, ManipFeedback, StowResult,
+                        "fold the arm into its driving pose")
+
 # -- sim only ------------------------------------------------------------------------------------
 SIM_RESET = QuerySpec("sim", "reset", ResetRequest, Ack, "load a scenario (sim only)", path=("sim", "reset"))
 SIM_SNAPSHOT = QuerySpec("sim", "snapshot", SnapshotRequest, SnapshotReply, "PNGs of the scene and cameras (sim only)",
@@ -144,7 +174,10 @@ SUPERVISOR_STATUS = QuerySpec("supervisor", "status", Empty, StackStatus, "the s
 SUPERVISOR_RESTART = QuerySpec("supervisor", "restart", ServiceRequest, Ack, "restart one service", path=("supervisor", "restart"))
 SUPERVISOR_DOWN = QuerySpec("supervisor", "down", Empty, Ack, "stop the stack", path=("supervisor", "down"))
 
-ALL_ACTIONS: tuple[ActionSpec, ...] = (PERCEPTION_SCAN, NAV_DRIVE_TO, NAV_COARSE, NAV_MEDIUM, NAV_FINE)
+ALL_ACTIONS: tuple[ActionSpec, ...] = (
+    PERCEPTION_SCAN, NAV_DRIVE_TO, NAV_COARSE, NAV_MEDIUM, NAV_FINE, NAV_FOLLOW, NAV_ALIGN_WALL, NAV_APPROACH_PERSON,
+    NAV_BACK_AWAY, NAV_DOCK, NAV_APPROACH_2008, MANIP_GRASP, MANIP_PLACE, MANIP_DELIVER, MANIP_TOUCH, MANIP_STOW,
+)
 ALL_QUERIES: tuple[QuerySpec, ...] = (
     *PERCEPTION_FEATURES.values(), INTERFACE_FACE_NEAR, HW_LEASE, BASE_GATE_STATUS,
     SIM_RESET, SIM_SNAPSHOT, SUPERVISOR_STATUS, SUPERVISOR_RESTART, SUPERVISOR_DOWN,
