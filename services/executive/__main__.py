@@ -1,8 +1,9 @@
-"""`python -m services.executive`: a placeholder until the executive issue lands (liveliness + heartbeat)."""
+"""`python -m services.executive`: the Clickable World executive (services/executive/README.md)."""
 
 import sys
 
-from services.common.placeholder import placeholder
+from services.common.service import run_service
+from services.executive.service import ExecutiveService
 
 if __name__ == "__main__":
-    sys.exit(placeholder("executive"))
+    sys.exit(run_service(ExecutiveService))

@@ -1,0 +1,360 @@
+"""The Clickable World behaviours (003 sec III-IV) as compositions of perception's, navigation's
+and manipulation's actions and queries, and the context steps of the selection cascade.
+
+One `ClickRun` handles one click from the first context step to the end of the behaviour: it
+tracks the click in ``odom`` (001 sec 4.3: features are updated by wheel odometry while the robot
+moves), records a timeline of steps (robot time), and raises `BehaviourFailed` with a reason a
+person can read when a step does not reach its post-condition. Every child goal is cancelled
+when the run ends in any way (the runtime's composable actions), so a failed, stopped or
+cancelled behaviour stops what it started.
+
+Sequences (001 Fig. 5 for grasp and place; 003 sec IV):
+
+| behaviour | steps |
+|---|---|
+| Grasp_On_Table | (context: Coarse, zenither sweep, classifier) Medium, Fine, grasp scan, grasp feature, grasp, back away |
+| Grasp_On_Floor | (context: Coarse, Fine: the object within t) grasp scan, grasp feature, grasp, back away |
+| Follow_Laserpoint | follow (the front of the robot just reaches the point) |
+| Reachout_And_Touch | (context: Coarse, sweep, classifier) align to the wall, touch, stow |
+| Deliver_To_Person | (context: face near the click) approach the person, deliver, stow |
+| Deliver_To_Table | (context: Coarse, sweep, classifier) Medium, Fine (place), place scan, place feature, place |
+
+The two-step rule (002 sec 4.2): a click farther than 1.0 m -> drive toward it to 1.0 m short,
+facing it, ask for a second click, decide on the second click.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from typing import TYPE_CHECKING, Any, Awaitable, Callable
+
+import numpy as np
+
+from schemas.click import Click, ClickRequest
+from schemas.executive import StepRecord
+from schemas.interface import FaceNearRequest
+from schemas.manipulation import DeliverGoal, GraspGoal, PlaceGoal, StowGoal, TouchGoal
+from schemas.navigation import (
+    AlignWallGoal, Approach2008Goal, ApproachPersonGoal, BackAwayGoal, CoarseGoal, DockGoal, DriveGoal, FineGoal,
+    FollowGoal, MediumGoal,
+)
+from schemas.perception import FeatureRequest, ScanGoal
+from schemas.specs import (
+    INTERFACE_FACE_NEAR, MANIP_DELIVER, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH, NAV_ALIGN_WALL,
+    NAV_APPROACH_2008, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_DOCK, NAV_DRIVE_TO, NAV_FINE, NAV_FOLLOW,
+    NAV_MEDIUM, PERCEPTION_FEATURES, PERCEPTION_SCAN,
+)
+
+from services.common.bus import QueryError, StaleInput
+from services.common.frames import base_to_odom, odom_to_base
+from services.executive.selection import Context, Decision, decide
+
+if TYPE_CHECKING:
+    from services.executive.service import ExecutiveService
+
+
+class BehaviourFailed(Exception):
+    """A step did not reach its post-condition: ``reason`` is for the user, ``detail`` for logs."""
+
+    def __init__(self, reason: str, detail: str = "", outcome: str = "failed"):
+        super().__init__(reason)
+        self.reason, self.detail, self.outcome = reason, detail, outcome
+
+
+# the words a user reads for each way a step can end
+_WHY = {
+    "blocked": "something is in the way",
+    "stale_input": "a sensor I need stopped reporting",
+    "timeout": "it took too long",
+    "perception_failed": "I could not make sense of the scan",
+    "refused": "it was not possible",
+    "collision": "the arm felt an unexpected collision and stopped",
+    "estop": "the emergency stop is engaged",
+}
+
+
+def _user_reason(what: str, envelope: Any) -> str:
+    res = getattr(envelope, "result", None)
+    outcome = getattr(res, "outcome", "") if res is not None else ""
+    base = _WHY.get(outcome, "")
+    detail = (getattr(res, "reason", "") if res is not None else "") or getattr(envelope, "reason", "") or envelope.state
+    if base:
+        return f"I could not {what}: {base} ({detail})"
+    return f"I could not {what} ({detail})"
+
+
+class ClickRun:
+    """One click, from its first context step to the end of its behaviour."""
+
+    def __init__(self, svc: "ExecutiveService", click: Click, robot_state: str):
+        self.svc = svc
+        self.click = click
+        self.robot_state = robot_state
+        self.behaviour = ""
+        self.steps: list[StepRecord] = []
+        self.t0 = svc.now()
+        self.face_m: tuple[float, float, float] | None = None
+        self.surface_height_m: float | None = None
+        self.second_click = False
+        pose = svc.odom_pose()
+        self.click_odom = base_to_odom(click.point_m, pose)
+
+    # -- bookkeeping -------------------------------------------------------------------------------
+    def click_base(self) -> tuple[float, float, float]:
+        """The click in ``base`` now (tracked by odometry)."""
+        return tuple(float(v) for v in odom_to_base(self.click_odom, self.svc.odom_pose()))
+
+    def click_odom_t(self) -> tuple[float, float, float]:
+        return tuple(float(v) for v in self.click_odom)
+
+    async def step(self, name: str, progress: float, aw: Awaitable[Any], detail: str = "") -> Any:
+        rec = StepRecord(name=name, started_s=self.svc.now(), detail=detail)
+        self.steps.append(rec)
+        self.svc.set_step(name, progress, detail)
+        try:
+            out = await aw
+        except BehaviourFailed as exc:
+            rec.ended_s, rec.outcome, rec.detail = self.svc.now(), "failed", exc.reason
+            raise
+        except asyncio.CancelledError:
+            rec.ended_s, rec.outcome = self.svc.now(), "cancelled"
+            raise
+        except Exception as exc:  # noqa: BLE001 - a software fault is reported as such
+            rec.ended_s, rec.outcome, rec.detail = self.svc.now(), "error", f"{type(exc).__name__}: {exc}"
+            raise BehaviourFailed(f"something went wrong in my software during '{name}' ({type(exc).__name__})",
+                                  repr(exc)) from exc
+        rec.ended_s, rec.outcome = self.svc.now(), rec.outcome or "done"
+        return out
+
+    async def action(self, spec: Any, goal: Any, timeout_s: float, what: str) -> Any:
+        """Run one child action; its result if it succeeded, else `BehaviourFailed`."""
+        client = self.svc.client(spec)
+        if not client.server_alive:
+            raise BehaviourFailed(f"I could not {what}: the {spec.service} service is not running")
+        handle = await client.send(goal, timeout_s)
+        self.svc.children.add(handle)
+        try:
+            env = await handle.result()
+        finally:
+            self.svc.children.discard(handle)
+        if env.state == "rejected" and "unknown action" in (env.reason or ""):
+            raise BehaviourFailed(f"I could not {what}: {spec.title} is not available", env.reason)
+        if env.state != "succeeded" or env.result is None:
+            raise BehaviourFailed(_user_reason(what, env), f"{spec.title}: {env.state}: {env.reason}",
+                                  outcome="cancelled" if env.state == "cancelled" else "failed")
+        outcome = getattr(env.result, "outcome", "reached")
+        if outcome not in ("reached", "succeeded", "obstacle", "second_click"):
+            raise BehaviourFailed(_user_reason(what, env), f"{spec.title}: {outcome}: {getattr(env.result, 'reason', '')}")
+        return env.result
+
+    async def ask(self, spec: Any, req: Any, what: str) -> Any:
+        try:
+            return await self.svc.bus.ask(spec, req, timeout=self.svc.config.timeouts.query_s)
+        except QueryError as exc:
+            raise BehaviourFailed(f"I could not {what} ({exc.reason})", str(exc)) from None
+
+    async def scan(self, preset: str, carriage_m: float, what: str) -> Any:
+        rd = self.svc.robot
+        carriage = min(max(carriage_m, rd.zenither.min_height_m), rd.zenither.max_height_m)
+        cb = self.click_base()
+        goal = ScanGoal(preset=preset, carriage_height_m=carriage if preset != "zenither_sweep" else None,
+                        azimuth_rad=float(np.clip(math.atan2(cb[1], cb[0]), -2.3, 2.3)))
+        return await self.action(PERCEPTION_SCAN, goal, self.svc.config.timeouts.scan_s, what)
+
+    # -- the cascade ---------------------------------------------------------------------------------
+    async def choose(self) -> str:
+        """Gather context until the cascade names a behaviour (or refuses: `BehaviourFailed`)."""
+        cfg = self.svc.selection
+        ctx = Context(robot_state=self.robot_state, click_base_m=self.click_base(), second_click=self.second_click)
+        for _ in range(8):  # each need is asked at most once per click (two clicks at most)
+            ctx = ctx.with_(click_base_m=self.click_base(), second_click=self.second_click)
+            d: Decision = decide(ctx, cfg)
+            self.svc.log.info("click %s: %s %s (%s)", self.click.id, d.kind, d.behaviour or d.need, d.reason)
+            if d.kind == "refuse":
+                raise BehaviourFailed(d.reason, outcome="refused")
+            if d.kind == "behaviour":
+                return d.behaviour
+            if d.need == "two_step":
+                await self.two_step()
+                ctx = Context(robot_state=self.robot_state, click_base_m=self.click_base(), second_click=True,
+                              face_near=ctx.face_near)
+            elif d.need == "face":
+                ctx = ctx.with_(face_near=await self.step("look for a face near the click", 0.05, self.face_near()))
+            elif d.need == "objects":
+                ctx = ctx.with_(object_distance_m=await self.step("look for an object near the click", 0.1,
+                                                                  self.object_near()))
+            elif d.need == "classify":
+                ctx = ctx.with_(surface=await self.step("table or wall?", 0.1, self.classify()))
+            else:  # pragma: no cover - decide() names only these
+                raise BehaviourFailed(f"internal: unknown need {d.need}")
+        raise BehaviourFailed("I could not decide what to do with the point you selected")
+
+    async def two_step(self) -> None:
+        """002 sec 4.2: drive toward the click, stop 1.0 m short facing it, ask for a second click."""
+        stop_m = self.svc.selection.two_step_distance_m
+        cb = self.click_base()
+        d = math.hypot(cb[0], cb[1])
+        if self.svc.config.pipeline == "2008":
+            res = await self.step("approach (potential field)", 0.05,
+                                  self.action(NAV_APPROACH_2008, Approach2008Goal(click_m=self.click_odom_t(), frame="odom"),
+                                              self.svc.config.timeouts.navigation_s, "drive toward the point"))
+            del res
+        else:
+            frac = max(0.0, (d - stop_m) / d)
+            goal_b = (cb[0] * frac, cb[1] * frac)
+            pose = self.svc.odom_pose()
+            g = base_to_odom((goal_b[0], goal_b[1], 0.0), pose)
+            heading = math.atan2(self.click_odom[1] - g[1], self.click_odom[0] - g[0])
+            await self.step("drive toward the point", 0.05,
+                            self.action(NAV_DRIVE_TO, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), theta_rad=heading, frame="odom"),
+                                        self.svc.config.timeouts.navigation_s, "drive toward the point"))
+        second = await self.step("wait for a second click", 0.1, self.second_click_wait())
+        self.click = second
+        self.click_odom = base_to_odom(second.point_m, self.svc.odom_pose())
+        self.second_click = True
+
+    async def second_click_wait(self) -> Click:
+        req = ClickRequest(reason="I am closer now: please point at it again", previous_click_id=self.click.id,
+                           timeout_s=self.svc.config.timeouts.second_click_s)
+        return await self.svc.request_click(req)
+
+    async def face_near(self) -> bool:
+        radius = self.svc.config.selection.face_radius_t_f_m
+        rep = await self.ask(INTERFACE_FACE_NEAR, FaceNearRequest(point_m=self.click_base(), radius_m=radius),
+                             "look for a face near the click")
+        if rep.found and rep.face_m is not None:
+            self.face_m = tuple(float(v) for v in base_to_odom(rep.face_m, self.svc.odom_pose()))
+        return bool(rep.found)
+
+    async def coarse(self, progress: float) -> Any:
+        return await self.step("Coarse Navigation", progress,
+                               self.action(NAV_COARSE, CoarseGoal(click_m=self.click_odom_t(), frame="odom"),
+                                           self.svc.config.timeouts.navigation_s, "get closer to the point"))
+
+    async def object_near(self) -> float:
+        """Floor clicks (003 sec IV-A: "If there is an object in close vicinity of the click"):
+        Coarse Navigation, then Fine Navigation's grasp scan finds the object closest to the
+        click; its distance from the click decides (radius t)."""
+        await self.coarse(0.1)
+        fine = await self.step("Fine Navigation", 0.2,
+                               self.action(NAV_FINE, FineGoal(click_m=self.click_odom_t(), frame="odom", surface_height_m=0.0),
+                                           self.svc.config.timeouts.navigation_s, "get close to the object"))
+        self.surface_height_m = 0.0
+        if not fine.used_object:
+            return math.inf
+        t = np.asarray(fine.target_odom_m, float)
+        return float(np.hypot(*(t - self.click_odom[:2])))
+
+    async def classify(self) -> str:
+        """003 sec IV-A: go closer, then the table-vs-wall classifier on a zenither sweep."""
+        await self.coarse(0.1)
+        sweep = await self.step("zenither sweep", 0.15, self.scan("zenither_sweep", 0.0, "scan the surface"))
+        rep = await self.ask(PERCEPTION_FEATURES["classify"], FeatureRequest(click_m=self.click_base(), scan_id=sweep.scan_id),
+                             "tell whether you pointed at a table or a wall")
+        return rep.surface
+
+    # -- the behaviours ------------------------------------------------------------------------------
+    async def run_behaviour(self, name: str) -> None:
+        self.behaviour = name
+        self.svc.set_behaviour(name)
+        await getattr(self, name.lower())()
+
+    async def _medium_fine(self, place: bool) -> None:
+        if self.svc.config.pipeline == "2008" and not place:
+            # 002 sec 4.5: dock to the table edge (zenither sweep h1*, h2*; drive until 12 cm)
+            await self.step("dock to the edge", 0.4,
+                            self.action(NAV_DOCK, DockGoal(click_m=self.click_odom_t(), frame="odom"),
+                                        self.svc.config.timeouts.navigation_s, "dock to the table"))
+            return
+        med = await self.step("Medium Navigation", 0.3,
+                              self.action(NAV_MEDIUM, MediumGoal(click_m=self.click_odom_t(), frame="odom"),
+                                          self.svc.config.timeouts.navigation_s, "approach the edge of the surface"))
+        self.surface_height_m = float(med.surface_height_m) if med.surface_height_m else float(self.click_odom[2])
+        await self.step("Fine Navigation", 0.45,
+                        self.action(NAV_FINE, FineGoal(click_m=self.click_odom_t(), frame="odom",
+                                                       surface_height_m=self.surface_height_m, place=place),
+                                    self.svc.config.timeouts.navigation_s, "get close to the object" if not place
+                                    else "get close to where you pointed"))
+
+    async def _grasp_here(self) -> None:
+        """001 sec 4.4: the grasp scan from where Fine Navigation stopped (the base does not move
+        from here until the grasp ends), the grasp feature, the grasp."""
+        surface = self.surface_height_m if self.surface_height_m is not None else float(self.click_odom[2])
+        scan = await self.step("grasp scan", 0.6, self.scan("grasp", surface + 0.2, "scan the object"))
+        req = FeatureRequest(click_m=self.click_base(), scan_id=scan.scan_id)
+        g = await self.ask(PERCEPTION_FEATURES["grasp"], req, "find a way to grasp the object")
+        if not g.ok or g.grasp_m is None:
+            why = g.reason or "no object"
+            raise BehaviourFailed(f"I could not find an object near the point you selected that I can grasp ({why})")
+        method = "eye_in_hand_2008" if self.svc.config.pipeline == "2008" else "overhead_2009"
+        res = await self.step("grasp", 0.75,
+                              self.action(MANIP_GRASP, GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad or 0.0,
+                                                                 surface_height_m=g.surface_height_m, rule=g.rule or "centroid",
+                                                                 method=method),
+                                          self.svc.config.timeouts.grasp_s, "grasp the object"))
+        if not res.holding or not await self.svc.confirm_robot_state("Object_In_Gripper"):
+            raise BehaviourFailed("I tried to grasp the object but I am not holding it", res.reason)
+        if self.svc.config.back_away_after_grasp:
+            await self.step("back away and turn", 0.9,
+                            self.action(NAV_BACK_AWAY, BackAwayGoal(), self.svc.config.timeouts.navigation_s,
+                                        "back away from the surface"))
+
+    async def grasp_on_table(self) -> None:
+        await self._medium_fine(place=False)
+        await self._grasp_here()
+
+    async def grasp_on_floor(self) -> None:
+        # object_near() ran Coarse and Fine Navigation: the object is in the workspace now
+        self.surface_height_m = 0.0
+        await self._grasp_here()
+
+    async def follow_laserpoint(self) -> None:
+        await self.step("drive to the point", 0.5,
+                        self.action(NAV_FOLLOW, FollowGoal(point_m=self.click_odom_t(), frame="odom"),
+                                    self.svc.config.timeouts.navigation_s, "drive to the point"))
+
+    async def reachout_and_touch(self) -> None:
+        await self.step("face the wall", 0.4,
+                        self.action(NAV_ALIGN_WALL, AlignWallGoal(click_m=self.click_odom_t(), frame="odom"),
+                                    self.svc.config.timeouts.navigation_s, "line up with the wall"))
+        await self.step("touch", 0.7,
+                        self.action(MANIP_TOUCH, TouchGoal(point_m=self.click_base(), normal_xy=(-1.0, 0.0)),
+                                    self.svc.config.timeouts.touch_s, "touch the point"))
+        await self.step("stow the arm", 0.95, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
+                                                          "fold the arm"))
+
+    async def deliver_to_person(self) -> None:
+        if self.face_m is None:
+            raise BehaviourFailed("I lost track of the person's face")
+        face_b = odom_to_base(self.face_m, self.svc.odom_pose())
+        await self.step("approach the person", 0.4,
+                        self.action(NAV_APPROACH_PERSON, ApproachPersonGoal(face_m=self.face_m, frame="odom"),
+                                    self.svc.config.timeouts.navigation_s, "drive to the person"))
+        face_b = odom_to_base(self.face_m, self.svc.odom_pose())
+        target = (float(face_b[0]), float(face_b[1]), float(face_b[2]) - self.svc.config.deliver_below_face_m)
+        await self.step("hand over", 0.7,
+                        self.action(MANIP_DELIVER, DeliverGoal(target_m=target,
+                                                               release_after_s=self.svc.config.deliver_release_after_s),
+                                    self.svc.config.timeouts.deliver_s, "hand the object over"))
+        if not await self.svc.confirm_robot_state("Free_To_Grasp"):
+            raise BehaviourFailed("I held the object out but it was not taken: I am still holding it")
+        await self.step("stow the arm", 0.95, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
+                                                          "fold the arm"))
+
+    async def deliver_to_table(self) -> None:
+        await self._medium_fine(place=True)
+        surface = self.surface_height_m if self.surface_height_m is not None else float(self.click_odom[2])
+        scan = await self.step("place scan", 0.6, self.scan("grasp", surface + 0.2, "scan the table"))
+        p = await self.ask(PERCEPTION_FEATURES["place"], FeatureRequest(click_m=self.click_base(), scan_id=scan.scan_id),
+                           "find a place on the table")
+        if not p.ok:
+            raise BehaviourFailed(f"I cannot put it there: {p.reason or 'the spot is not a clear flat surface'}")
+        res = await self.step("place", 0.8,
+                              self.action(MANIP_PLACE, PlaceGoal(place_m=(p.target_xy_m[0], p.target_xy_m[1], p.surface_height_m),
+                                                                 surface_height_m=p.surface_height_m),
+                                          self.svc.config.timeouts.place_s, "put the object down"))
+        if res.holding or not await self.svc.confirm_robot_state("Free_To_Grasp"):
+            raise BehaviourFailed("I could not put the object down: I am still holding it", res.reason)
+

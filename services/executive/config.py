@@ -1,0 +1,81 @@
+"""The executive's one typed config. Defaults are the papers' values, with their sections."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from services.executive.selection import SelectionConfig
+
+SERVICES_NEEDED = ("sim", "interface", "perception", "navigation", "manipulation")
+
+
+class SelectionSettings(BaseModel):
+    """The Clickable World cascade (003 Fig. 2)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    floor_height_m: float = Field(0.30, gt=0.0, le=1.0, description="003 sec IV-A: a click lower than 30 cm is a floor button")
+    two_step_distance_m: float = Field(1.0, gt=0.0, le=5.0, description="002 sec 4.2 / 003 sec IV: farther than 1.0 m -> drive toward it, "
+                                       "stop, ask for a second click")
+    object_radius_t_m: float = Field(0.15, gt=0.0, le=1.0, description="003 sec IV-D: t, the object button's radius, 'specified by the "
+                                     "interface designer' (the paper gives no value; 15 cm is ours)")
+    face_radius_t_f_m: float | None = Field(None, gt=0.0, le=5.0, description="003 sec IV-D: t_f; None = the interface's (002 sec 4.5: 1.0 m)")
+    max_height_m: float | None = Field(None, gt=0.0, le=3.0, description="the highest click acted on; None = the carriage's top plus the "
+                                       "arm's reach above it (robot description)")
+    max_distance_m: float = Field(8.0, gt=0.0, description="the interface's bound on a click's distance")
+
+    def pure(self, max_height_m: float) -> SelectionConfig:
+        return SelectionConfig(floor_height_m=self.floor_height_m, two_step_distance_m=self.two_step_distance_m,
+                               object_radius_t_m=self.object_radius_t_m, max_height_m=self.max_height_m or max_height_m,
+                               max_distance_m=self.max_distance_m)
+
+
+class MonitorSettings(BaseModel):
+    """The safety monitors (DESIGN sec 7, issue 12 item 4)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    services: list[str] = Field(list(SERVICES_NEEDED), description="services the robot needs to act (liveliness + heartbeat)")
+    heartbeat_timeout_s: float = Field(2.0, gt=0.0, description="wall seconds without a heartbeat = hung (heartbeats are sent "
+                                       "every 0.5 s of wall time, so this bound is in wall time, like the supervisor's)")
+    gripper_max_age_s: float = Field(1.0, gt=0.0, description="robot seconds: an older gripper status = robot state unknown")
+    odom_max_age_s: float = Field(0.5, gt=0.0, description="robot seconds: the click is tracked in odom on fresh odometry only")
+    check_hz: float = Field(20.0, gt=0.0, description="how often the monitors run (wall)")
+
+
+class Timeouts(BaseModel):
+    """Robot-time bounds of each step (the sim may run faster than the wall)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    navigation_s: float = Field(180.0, gt=0.0)
+    scan_s: float = Field(120.0, gt=0.0)
+    grasp_s: float = Field(120.0, gt=0.0)
+    place_s: float = Field(90.0, gt=0.0)
+    deliver_s: float = Field(90.0, gt=0.0)
+    touch_s: float = Field(60.0, gt=0.0)
+    stow_s: float = Field(30.0, gt=0.0)
+    second_click_s: float = Field(60.0, gt=0.0, description="how long to wait for the user's second click (002 sec 4.2)")
+    query_s: float = Field(20.0, gt=0.0, description="a perception / interface query (wall, like every query)")
+
+
+class ExecutiveConfig(BaseModel):
+    """``python -m services.executive --set selection.object_radius_t_m=0.2``"""
+
+    model_config = ConfigDict(extra="forbid")
+
+    selection: SelectionSettings = SelectionSettings()
+    monitors: MonitorSettings = MonitorSettings()
+    timeouts: Timeouts = Timeouts()
+    pipeline: Literal["2009", "2008"] = Field("2009", description="2009: Coarse/Medium/Fine + the overhead grasp (001 Fig. 5); "
+                                              "2008: the two-step potential-field approach, docking and the eye-in-hand grasp "
+                                              "(002 Fig. 4, 7, 10)")
+    back_away_after_grasp: bool = Field(True, description="002 sec 4.5: back away 40 cm and turn 180 deg after a grasp")
+    deliver_below_face_m: float = Field(0.40, ge=0.0, le=1.0, description="hold the object this far below the detected face "
+                                        "(a seated person's chest; 003 sec IV-B: 'extends its hand')")
+    deliver_release_after_s: float | None = Field(None, gt=0.0, description="003 sec IV-B: release after a preset time "
+                                                  "(None: manipulation's default); a pull releases earlier")
+    state_hz: float = Field(2.0, gt=0.0, description="ExecutiveState rate (and on every change)")
+    timeline_dir: str = Field("", description="where behaviours' timelines go ('' = $ELLE_RUN_DIR/timelines, else runs/executive)")

@@ -1,0 +1,200 @@
+"""The executive alone on a loopback bus, against a fake robot (tests/helpers/fake_robot.py)
+whose actions record the order they are called in: the Clickable World's sequences, the rule for
+clicks while busy, `elle stop`, the safety monitors (a service gone, hung, the estop) and the
+recovery after them, bad clicks refused with a reason."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+from schemas.click import Click, ClickStatus
+from schemas.executive import BehaviourOutcome, ExecutiveState, StopRequest
+from schemas.navigation import BaseStop
+from services.common.bus import Fifo, Latest
+from tests.harness import ServiceUnderTest
+from tests.helpers.fake_robot import FakeRobot
+
+
+class Watch:
+    def __init__(self, bus):
+        k = bus.keys
+        self.bus = bus
+        self.state = bus.subscribe(k.service("executive", "state"), ExecutiveState, Latest())
+        self.outcomes = bus.subscribe(k.service("executive", "outcome"), BehaviourOutcome, Fifo(16))
+        self.status = bus.subscribe(k.service("executive", "click", "status"), ClickStatus, Fifo(32))
+        self.stops = bus.subscribe(k.base_gate_stop("executive"), BaseStop, Fifo(16))
+
+    async def ready(self, timeout=20.0):
+        return await self.state.wait_for(lambda s: s.mode == "waiting" and s.robot_state != "unknown", timeout)
+
+    def click(self, point, **kw) -> Click:
+        c = Click(point_m=point, source="test", **kw)
+        self.bus.publish(self.bus.keys.click, c)
+        return c
+
+    async def status_of(self, click_id, timeout=10.0) -> ClickStatus:
+        return await self.status.wait_for(lambda s: s.id == click_id, timeout)
+
+    async def outcome(self, timeout=30.0) -> BehaviourOutcome:
+        return await self.outcomes.get(timeout=timeout)
+
+
+async def test_grasp_on_table_sequence_then_deliver_to_table(router, namespace):
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        await w.ready()
+        c = w.click((0.8, 0.1, 0.72))
+        assert (await w.status_of(c.id)).accepted
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
+        assert robot.calls == ["navigation/coarse", "perception/scan", "perception/classify", "navigation/medium",
+                               "navigation/fine", "perception/scan", "perception/grasp", "manipulation/grasp",
+                               "navigation/back_away"], robot.calls
+        assert [s.name for s in out.steps][:3] == ["table or wall?", "Coarse Navigation", "zenither sweep"]
+        assert out.robot_state_after == "Object_In_Gripper"
+        st = await w.state.wait_for(lambda s: s.robot_state == "Object_In_Gripper" and s.mode == "waiting", 5)
+        assert st.last_outcome == "succeeded"
+        # holding: a table click places (after the face check)
+        robot.calls.clear()
+        c = w.click((0.7, -0.1, 0.72))
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Deliver_To_Table", "succeeded"), out
+        assert robot.calls[0] == "interface/face_near" and "manipulation/place" in robot.calls
+        assert robot.calls.index("navigation/fine") < robot.calls.index("perception/place") < robot.calls.index("manipulation/place")
+
+
+async def test_floor_clicks_wall_clicks_and_the_person(router, namespace):
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        await w.ready()
+        # an object within t of a floor click (the fake Fine finds it 0 cm away): Grasp_On_Floor
+        robot.fine_object_odom = (0.8, 0.05)
+        w.click((0.8, 0.0, 0.02))
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Grasp_On_Floor", "succeeded"), out
+        assert robot.calls[:2] == ["navigation/coarse", "navigation/fine"] and "manipulation/grasp" in robot.calls
+        # holding, a face near the click: Deliver_To_Person
+        robot.calls.clear()
+        robot.face = True
+        w.click((0.9, 0.2, 1.1))
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Deliver_To_Person", "succeeded"), out
+        assert robot.calls == ["interface/face_near", "navigation/approach_person", "manipulation/deliver", "manipulation/stow"]
+        # empty again; no object near a floor click: Follow_Laserpoint
+        await w.state.wait_for(lambda s: s.robot_state == "Free_To_Grasp" and s.mode == "waiting", 5)
+        robot.calls.clear()
+        robot.fine_object_odom = None
+        w.click((0.9, 0.0, 0.0))
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Follow_Laserpoint", "succeeded"), out
+        assert robot.calls[-1] == "navigation/follow"
+        # a wall: Reachout_And_Touch
+        robot.calls.clear()
+        robot.surface = "wall"
+        w.click((0.9, 0.0, 0.9))
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Reachout_And_Touch", "succeeded"), out
+        assert robot.calls[-3:] == ["navigation/align_wall", "manipulation/touch", "manipulation/stow"]
+
+
+async def test_busy_clicks_are_refused_stop_cancels_and_bad_clicks_get_reasons(router, namespace):
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        await w.ready()
+        robot.blocked.add("navigation/medium")
+        c1 = w.click((0.8, 0.1, 0.72))
+        await w.state.wait_for(lambda s: s.step == "Medium Navigation", 10)
+        c2 = w.click((0.5, 0.0, 0.72))
+        st = await w.status_of(c2.id)
+        assert not st.accepted and "busy" in st.reason
+        bus.publish(bus.keys.service("executive", "stop"), StopRequest(reason="test"))
+        out = await w.outcome()
+        assert out.click_id == c1.id and out.outcome == "cancelled" and "test" in out.reason, out
+        await w.state.wait_for(lambda s: s.mode == "waiting", 5)
+        assert "navigation/medium" in robot.cancelled
+        robot.blocked.clear()
+        for point, words in [((0.8, 0.0, 2.5), "reach"), ((math.nan, 0.0, 0.5), "valid")]:
+            c = Click(point_m=(0.0, 0.0, 0.0), source="test").model_copy(update={"point_m": point, "id": f"bad-{words}"})
+            bus.publish(bus.keys.click, c)
+            st = await w.status_of(c.id)
+            assert not st.accepted and words in st.reason, st
+        # holding and a wall: refused with the reason
+        robot.gripper = "holding"
+        robot.surface = "wall"
+        await w.state.wait_for(lambda s: s.robot_state == "Object_In_Gripper", 5)
+        w.click((0.8, 0.0, 0.9))
+        out = await w.outcome()
+        assert out.outcome == "refused" and "wall" in out.reason, out
+
+
+async def test_monitors_stop_on_a_dead_or_hung_service_and_the_estop_then_recover(router, namespace):
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        await w.ready()
+        # navigation dies mid-behaviour
+        robot.blocked.add("navigation/coarse")
+        w.click((0.8, 0.1, 0.72))
+        await w.state.wait_for(lambda s: s.step == "Coarse Navigation", 10)
+        await robot.kill("navigation")
+        out = await w.outcome(timeout=10)
+        assert out.outcome == "failed" and "navigation" in out.reason, out
+        st = await w.state.wait_for(lambda s: s.mode == "fault", 5)
+        assert any("navigation" in f for f in st.faults)
+        c = w.click((0.8, 0.1, 0.72))
+        assert "navigation" in (await w.status_of(c.id)).reason
+        # it comes back: the executive's stop is sent to the new gate and cleared, ready again
+        robot.blocked.clear()
+        await robot.revive("navigation")
+        await w.ready(10)
+        stop = await w.stops.wait_for(lambda s: not s.engaged, 10)
+        assert not stop.engaged
+        # perception hangs (token alive, no heartbeat) mid-scan: stop and fail with the reason
+        robot.blocked.add("perception/scan")
+        w.click((0.8, 0.1, 0.72))
+        await w.state.wait_for(lambda s: s.step == "zenither sweep", 10)
+        robot.hung.add("perception")
+        out = await w.outcome(timeout=10)
+        assert out.outcome == "failed" and "perception" in out.reason and "responding" in out.reason, out
+        assert "perception/scan" in robot.cancelled
+        robot.hung.clear()
+        robot.blocked.clear()
+        await w.ready(10)
+        # the estop: the running behaviour stops, clicks are refused until it is released
+        robot.blocked.add("navigation/medium")
+        w.click((0.8, 0.1, 0.72))
+        await w.state.wait_for(lambda s: s.step == "Medium Navigation", 10)
+        robot.estop = True
+        out = await w.outcome(timeout=10)
+        assert out.outcome == "failed" and "emergency stop" in out.reason, out
+        await w.state.wait_for(lambda s: s.mode == "estop", 5)
+        engaged = await w.stops.wait_for(lambda s: s.engaged and "emergency" in s.reason, 5)
+        assert engaged.engaged
+        c = w.click((0.8, 0.1, 0.72))
+        assert "emergency stop" in (await w.status_of(c.id)).reason
+        robot.estop = False
+        robot.blocked.clear()
+        await w.ready(10)
+
+
+async def test_far_click_drives_closer_and_asks_for_a_second_click(router, namespace):
+    from schemas.click import ClickRequest
+
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        requests = bus.subscribe(bus.keys.click_request, ClickRequest, Fifo(4))
+        await w.ready()
+        w.click((2.5, 0.0, 0.72))
+        req = await requests.get(timeout=10)
+        assert robot.calls == ["navigation/drive_to"] and "again" in req.reason
+        st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
+        assert st.step == "wait for a second click"
+        w.click((0.9, 0.0, 0.72), request_id=req.id)
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
+        assert robot.calls[1] == "navigation/coarse"
