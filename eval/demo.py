@@ -68,6 +68,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="run the end-to-end demo (starts and stops its own stack)")
     p.add_argument("--out", default="runs/demo", help="where the pictures go")
     p.add_argument("--stack", default=str(REPO / "compose" / "sim.toml"))
+    p.add_argument("--features", action="store_true",
+                   help="the earlier demo: a click, the scans and the papers' figures, no behaviour")
+    p.add_argument("--scenario", default="phone_on_table", help="the fetch's scenario (a table with a phone, a seated person)")
+    p.add_argument("--speed", default="max", help="the sim's speed (max: as fast as it runs; 1.0: real time)")
     p.set_defaults(fn=main)
 
 
@@ -255,8 +259,10 @@ def main(args: argparse.Namespace) -> int:
     log_path = out / "stack.log"
     log = open(log_path, "w")
     env = dict(os.environ, PYTHONPATH=str(REPO), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    features = getattr(args, "features", False)
+    sets = [] if features else ["--set", f"sim.scenario={args.scenario}", "--set", f"sim.speed={args.speed}"]
     up = subprocess.Popen([sys.executable, "-m", "services.cli", "up", args.stack, "--no-colour",
-                           "--listen", f"tcp/127.0.0.1:{port}", "--stack-namespace", ns], stdout=log,
+                           "--listen", f"tcp/127.0.0.1:{port}", "--stack-namespace", ns, *sets], stdout=log,
                           stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, cwd=REPO)
 
     async def run() -> None:
@@ -276,7 +282,13 @@ def main(args: argparse.Namespace) -> int:
             if st is None:
                 return
             n.info("services: " + ", ".join(f"{s.name} (pid {s.pid})" for s in st.services))
-            await _scenario(bus, n, out)
+            if features:
+                await _scenario(bus, n, out)
+            else:
+                from eval.fetch import run_fetch
+                from services.sim.scenario import load as load_scenario
+
+                await run_fetch(bus, n, out, load_scenario(args.scenario))
         except (asyncio.TimeoutError, QueryError) as exc:
             n.check(False, f"scenario step timed out or was refused: {exc!r}")
         finally:

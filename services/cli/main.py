@@ -41,6 +41,14 @@ def cmd_up(args: argparse.Namespace) -> int:
         stack = load_stack(args.stack, listen=args.listen)
         if args.stack_namespace:
             stack.namespace = args.stack_namespace
+        for item in args.set or []:
+            name, _, rest = item.partition(".")
+            if name not in stack.services or "=" not in rest:
+                raise ValueError(f"--set {item!r}: expected SERVICE.KEY=VALUE with SERVICE one of {', '.join(stack.services)}")
+            from services.common.service import apply_overrides
+
+            spec = stack.services[name]
+            stack.services[name] = spec.model_copy(update={"config": apply_overrides(spec.config, [rest])})
     except (OSError, ValueError) as exc:
         print(f"elle up: cannot load stack {args.stack or 'compose/sim.toml'}: {exc}", file=sys.stderr)
         return 2
@@ -362,6 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("stack", nargs="?", help="stack file (default compose/sim.toml)")
     s.add_argument("--listen", action="append", help="router endpoint(s), overriding the stack file")
     s.add_argument("--stack-namespace", help="namespace of the stack's keys, overriding the stack file")
+    s.add_argument("--set", action="append", metavar="SERVICE.KEY=VALUE",
+                   help="override a service's config, e.g. --set sim.speed=max --set sim.scenario=person_and_wall")
     s.add_argument("--no-colour", action="store_true")
     s.set_defaults(fn=cmd_up)
 

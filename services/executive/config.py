@@ -77,5 +77,7 @@ class ExecutiveConfig(BaseModel):
                                         "(a seated person's chest; 003 sec IV-B: 'extends its hand')")
     deliver_release_after_s: float | None = Field(None, gt=0.0, description="003 sec IV-B: release after a preset time "
                                                   "(None: manipulation's default); a pull releases earlier")
+    listen_when_waiting: bool = Field(True, description="while waiting for a click, the interface watches for the laser "
+                                      "spot (003 sec III: the user clicks at any time); off while a behaviour runs")
     state_hz: float = Field(2.0, gt=0.0, description="ExecutiveState rate (and on every change)")
     timeline_dir: str = Field("", description="where behaviours' timelines go ('' = $ELLE_RUN_DIR/timelines, else runs/executive)")

@@ -4,6 +4,7 @@ from schemas.click import Click, ClickRequest, ClickStatus
 from schemas.common import Heartbeat
 from schemas.executive import BehaviourOutcome, ExecutiveState, StopRequest
 from schemas.hw import EStopState, Odometry
+from schemas.interface import ListenCmd
 from schemas.manipulation import ArmMonitorEvent, GripperStatus
 from schemas.navigation import BaseGateStatus, BaseStop
 from schemas.specs import (
@@ -39,6 +40,7 @@ IO = ServiceIO(
         Port("executive/outcome", BehaviourOutcome, doc="when a behaviour ends: outcome, reason, its steps"),
         Port("executive/click/status", ClickStatus, doc="each click taken, or refused with the reason"),
         Port("interface/click/request", ClickRequest, doc="the two-step approach's request for a second click (002 sec 4.2)"),
+        Port("interface/listen", ListenCmd, doc="watch for the laser spot while waiting for a click, not while busy"),
         Port("navigation/stop/executive", BaseStop, doc="engaged while a safety monitor sees a fault"),
     ),
     calls=(INTERFACE_FACE_NEAR, PERCEPTION_FEATURES["classify"], PERCEPTION_FEATURES["grasp"], PERCEPTION_FEATURES["place"]),

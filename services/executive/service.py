@@ -37,6 +37,7 @@ from schemas.click import Click, ClickRequest, ClickStatus
 from schemas.common import Heartbeat
 from schemas.executive import BehaviourOutcome, ExecutiveState, StopRequest
 from schemas.hw import EStopState, Odometry
+from schemas.interface import ListenCmd
 from schemas.manipulation import ArmMonitorEvent, GripperStatus
 from schemas.navigation import BaseGateStatus, BaseStop
 from schemas.specs import ALL_ACTIONS
@@ -73,6 +74,8 @@ class ExecutiveService(Service):
         self.pub_click_status = bus.publisher(k.service("executive", "click", "status"), ClickStatus)
         self.pub_request = bus.publisher(k.click_request, ClickRequest)
         self.pub_stop = bus.publisher(k.base_gate_stop(GATE_MONITOR), BaseStop)
+        self.pub_listen = bus.publisher(k.interface_listen, ListenCmd)
+        self._listening: bool | None = None
         # inputs
         mon = cfg.monitors
         self._gripper = bus.subscribe(k.service("manipulation", "gripper"), GripperStatus, Latest(),
@@ -172,6 +175,8 @@ class ExecutiveService(Service):
             s.heartbeat_wall_s = None  # a new process: wait for its first heartbeat
             if name == "navigation":
                 self._stop_engaged = None  # a restarted gate has no latch: send ours again
+            if name == "interface":
+                self._listening = None  # a restarted interface: tell it again whether to watch
         self._check()
 
     def _on_heartbeat(self, hb: Heartbeat) -> None:
@@ -320,8 +325,18 @@ class ExecutiveService(Service):
             self._check()
             await asyncio.sleep(period)  # the monitors' own rate is wall time (see config)
 
+    def _listen(self) -> None:
+        """Waiting for a click: the interface watches for the laser spot; busy (or faulted): it
+        does not (a second click is asked for with a `ClickRequest`)."""
+        want = self.config.listen_when_waiting and self.st.mode == "waiting"
+        if want != self._listening and self.seen.get("interface", ServiceSeen()).alive:
+            self.pub_listen.put(ListenCmd(header=self.header(), on=want,
+                                          reason="ready for a click" if want else f"executive {self.st.mode}"))
+            self._listening = want
+
     def _update(self, **kw: Any) -> None:
         self.st = self.st.model_copy(update=kw)
+        self._listen()
         if self._published is None or self._differs(self._published, self.st):
             self._publish()
 

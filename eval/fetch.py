@@ -1,0 +1,254 @@
+"""The Clickable World fetch (003 experiment 3) as the demo plays it: the simulated user, seated,
+points the laser at the phone on the table; the robot approaches (asking for a second click when
+the first is far), grasps it, backs away and turns; the user points at themself; the robot hands
+the phone over. The demo referees every stage from the sim's truth (it is evaluation code, in
+eval/): the clicks against the true spot at their time, the phone lifted and held, the phone in
+the person's hand zone during the hand-over.
+
+`SimUser` is the simulated user: it aims the sim's laser pointer at a world point until the
+interface turns it into a click (for the executive, or in answer to the robot's request for a
+second click), and keeps the truth history needed to referee a click at its timestamp.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from schemas.click import Click, ClickRequest
+from schemas.executive import BehaviourOutcome, ExecutiveState
+from schemas.hw import FingerWrenches
+from schemas.sim import LaserPointerCmd, SnapshotReply, SnapshotRequest, Truth
+from services.common.bus import Bus, Fifo, Latest
+from services.executive.cli import format_state
+
+
+def person_frame(person: Any) -> tuple[np.ndarray, float]:
+    return np.array([person.x_m, person.y_m]), math.radians(person.yaw_deg)
+
+
+def person_point_world(person: Any, local_xyz: tuple[float, float, float]) -> np.ndarray:
+    """A point in the seated person's frame (x forward from the chair, z up) in world."""
+    c, yaw = person_frame(person)
+    lx, ly, lz = local_xyz
+    return np.array([c[0] + math.cos(yaw) * lx - math.sin(yaw) * ly, c[1] + math.sin(yaw) * lx + math.cos(yaw) * ly, lz])
+
+
+CHEST_LOCAL_M = (0.04, 0.0, 0.95)
+"""Where the user points at themself: the front of the torso (services/sim/model.py's person)."""
+
+
+def in_hand_zone(person: Any, p_world: np.ndarray) -> bool:
+    """Can the seated person take an object at ``p_world`` without standing up (003 sec V)?
+    In front of them, within a forearm's reach of the torso, between lap and chin height."""
+    c, yaw = person_frame(person)
+    d = np.asarray(p_world[:2]) - c
+    lx = math.cos(yaw) * d[0] + math.sin(yaw) * d[1]
+    ly = -math.sin(yaw) * d[0] + math.cos(yaw) * d[1]
+    return 0.05 <= lx <= 0.65 and abs(ly) <= 0.40 and 0.50 <= float(p_world[2]) <= 1.30
+
+
+class SimUser:
+    """The seated user with the laser pointer, and the truth history to referee clicks."""
+
+    def __init__(self, bus: Bus):
+        k = bus.keys
+        self.bus = bus
+        self.truth = bus.subscribe(k.sim_truth("state"), Truth, Latest(), callback=self._on_truth)
+        self.history: list[Truth] = []
+        self.clicks = bus.subscribe(k.click, Click, Fifo(16))
+        self.requests = bus.subscribe(k.click_request, ClickRequest, Fifo(8))
+
+    def _on_truth(self, t: Truth) -> None:
+        self.history.append(t)
+        del self.history[:-600]
+
+    def truth_at(self, stamp_s: float) -> Truth | None:
+        if not self.history:
+            return None
+        return min(self.history, key=lambda t: abs(t.header.stamp_s - stamp_s))
+
+    async def point_at(self, target_world: np.ndarray, *, request_id: str = "", timeout_s: float = 60.0) -> Click:
+        """Shine the laser at ``target_world`` until a click comes (answering ``request_id`` if
+        given); the laser goes off after."""
+        k = self.bus.keys
+        self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target_world)))
+        try:
+            t_end = time.monotonic() + timeout_s
+            while True:
+                click = await self.clicks.get(timeout=max(0.1, t_end - time.monotonic()))
+                if not request_id or click.request_id == request_id:
+                    return click
+        finally:
+            self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=False))
+
+    def click_error_m(self, click: Click, target_world: np.ndarray) -> tuple[float, float | None]:
+        """The click's error against the point aimed at, and against the true spot at the
+        click's time (both in base, by truth at the click's time)."""
+        t = self.truth_at(click.header.stamp_s) or self.history[-1]
+        aim = float(np.linalg.norm(np.asarray(click.point_m) - t.world_to_base(target_world)))
+        spot = None
+        if t.laser_spot_world_m is not None:
+            spot = float(np.linalg.norm(np.asarray(click.point_m) - t.world_to_base(t.laser_spot_world_m)))
+        return aim, spot
+
+
+async def snapshot(bus: Bus, out: Path, name: str) -> list[str]:
+    d = out / name
+    rep = await bus.query(bus.keys.sim_snapshot, SnapshotRequest(out_dir=str(d), cameras=["chase"]), SnapshotReply, timeout=60)
+    return rep.paths
+
+
+def plot_finger_forces(samples: list[tuple[float, float, float]], path: Path, title: str = "finger forces") -> Path | None:
+    """|F| of each finger over robot time (the 001 grasp's 1 N / 8 N / 1.5 N thresholds drawn)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    if not samples:
+        return None
+    a = np.asarray(samples)
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    ax.plot(a[:, 0] - a[0, 0], a[:, 1], label="left finger |F|", lw=0.8)
+    ax.plot(a[:, 0] - a[0, 0], a[:, 2], label="right finger |F|", lw=0.8)
+    for y, what in ((1.0, "contact 1 N"), (8.0, "squeeze 8 N"), (1.5, "held 1.5 N")):
+        ax.axhline(y, color="grey", lw=0.5, ls="--")
+        ax.text(0, y, what, fontsize=7, va="bottom", color="grey")
+    ax.set_xlabel("robot time (s)")
+    ax.set_ylabel("N")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
+    """The fetch; ``n`` is the demo's narrator (step / info / check)."""
+    k = bus.keys
+    user = SimUser(bus)
+    states = bus.subscribe(k.service("executive", "state"), ExecutiveState, Latest())
+    outcomes = bus.subscribe(k.service("executive", "outcome"), BehaviourOutcome, Fifo(8))
+    forces: list[tuple[float, float, float]] = []
+
+    def on_wrench(w: FingerWrenches) -> None:
+        forces.append((w.header.stamp_s, float(np.linalg.norm(w.left.force_n)), float(np.linalg.norm(w.right.force_n))))
+
+    bus.subscribe(k.fingers_wrench, FingerWrenches, Fifo(256), on_wrench)
+    await user.truth.get(timeout=20)
+    world = user.history[-1]
+    phone = next((o for o in world.objects if o.category == "cellphone"), None)
+    if not n.check(phone is not None and scenario.person is not None, "the scenario has a phone and a seated person"):
+        return
+    st = await states.wait_for(lambda s: s.mode == "waiting" and s.robot_state == "Free_To_Grasp", 60)
+    n.info(f"executive: {format_state(st)}")
+    timelines: list[dict] = []
+
+    async def follow(behaviour_done: asyncio.Future, aim: np.ndarray, stage: str) -> BehaviourOutcome:
+        """Print the executive's state as it changes; answer requests for a second click."""
+        last = ""
+        req_task = asyncio.ensure_future(user.requests.get())
+        out_task = asyncio.ensure_future(outcomes.get())
+        try:
+            while True:
+                st_task = asyncio.ensure_future(states.get())
+                done, _ = await asyncio.wait({req_task, out_task, st_task}, timeout=240, return_when=asyncio.FIRST_COMPLETED)
+                if not done:
+                    raise asyncio.TimeoutError(f"{stage}: no news from the executive in 240 s")
+                if st_task in done:
+                    line = format_state(st_task.result())
+                    if line != last:
+                        n.info(f"  {line}")
+                        last = line
+                else:
+                    st_task.cancel()
+                if req_task in done:
+                    req = req_task.result()
+                    n.info(f"  the robot asks: \"{req.reason}\"; the user points again")
+                    c2 = await user.point_at(aim, request_id=req.id)
+                    e, s = user.click_error_m(c2, aim)
+                    n.info(f"  second click {c2.id}: {e * 100:.1f} cm from the aim point"
+                           + (f", {s * 100:.1f} cm from the true spot at its time" if s is not None else ""))
+                    req_task = asyncio.ensure_future(user.requests.get())
+                if out_task in done:
+                    return out_task.result()
+        finally:
+            req_task.cancel()
+            out_task.cancel()
+
+    # -- 1. the phone -------------------------------------------------------------------------------
+    phone_world = np.asarray(phone.pose.position_m)
+    n.step("the user points the green laser at the phone on the table")
+    c1 = await user.point_at(phone_world)
+    e, s = user.click_error_m(c1, phone_world)
+    n.info(f"click {c1.id} from the {c1.source}: ({c1.point_m[0]:.2f}, {c1.point_m[1]:.2f}, {c1.point_m[2]:.2f}) m in base; "
+           f"{e * 100:.1f} cm from the phone's centre" + (f", {s * 100:.1f} cm from the true spot at its time" if s else ""))
+    n.check(e < 0.10, "the click is within 10 cm of the phone (the interface's accuracy)")
+    await snapshot(bus, out, "1_click")
+    t_grasp0 = time.monotonic()
+    res = await follow(asyncio.get_running_loop().create_future(), phone_world, "grasp")
+    timelines.append(json.loads(res.model_dump_json()))
+    n.info(f"outcome: {res.behaviour} {res.outcome}: {res.reason} ({res.duration_s:.0f} s robot, "
+           f"{time.monotonic() - t_grasp0:.0f} s wall)")
+    for stp in res.steps:
+        n.info(f"    {stp.started_s - res.steps[0].started_s:6.1f} s  {stp.name:28s} {stp.outcome} {stp.detail}")
+    await snapshot(bus, out, "2_grasped")
+    t = user.history[-1]
+    ph = next(o for o in t.objects if o.name == phone.name)
+    lifted = ph.pose.position_m[2] - phone.pose.position_m[2]
+    held = {c.finger for c in t.gripper_contacts if c.body == phone.name} >= {"left", "right"}
+    n.check(res.behaviour == "Grasp_On_Table" and res.outcome == "succeeded", "the robot chose Grasp_On_Table and succeeded")
+    n.check(lifted > 0.05 and held, f"truth: the phone is off the table ({lifted * 100:.0f} cm up) and between the fingers")
+    if res.outcome != "succeeded":
+        _write(out, timelines, forces)
+        return
+    # -- 2. the person -------------------------------------------------------------------------------
+    chest = person_point_world(scenario.person, CHEST_LOCAL_M)
+    n.step("the user points the laser at themself")
+    await states.wait_for(lambda s: s.mode == "waiting", 30)
+    c3 = await user.point_at(chest)
+    e, _ = user.click_error_m(c3, chest)
+    n.info(f"click {c3.id}: {e * 100:.1f} cm from the user's chest")
+    zone_hits = 0
+    watch_zone = True
+
+    async def referee_zone() -> None:
+        nonlocal zone_hits
+        while watch_zone:
+            tt = user.history[-1]
+            p = next(o for o in tt.objects if o.name == phone.name)
+            fingers = {c.finger for c in tt.gripper_contacts if c.body == phone.name}
+            if in_hand_zone(scenario.person, np.asarray(p.pose.position_m)) and fingers >= {"left", "right"}:
+                zone_hits += 1
+            await asyncio.sleep(0.1)
+
+    ref = asyncio.ensure_future(referee_zone())
+    t_del0 = time.monotonic()
+    try:
+        res2 = await follow(asyncio.get_running_loop().create_future(), chest, "delivery")
+    finally:
+        watch_zone = False
+        await asyncio.sleep(0)
+        ref.cancel()
+    timelines.append(json.loads(res2.model_dump_json()))
+    n.info(f"outcome: {res2.behaviour} {res2.outcome}: {res2.reason} ({res2.duration_s:.0f} s robot, "
+           f"{time.monotonic() - t_del0:.0f} s wall)")
+    await snapshot(bus, out, "3_delivered")
+    n.check(res2.behaviour == "Deliver_To_Person" and res2.outcome == "succeeded", "the robot chose Deliver_To_Person and succeeded")
+    n.check(zone_hits > 0, "truth: the phone was held out in the person's hand zone (reachable seated)")
+    _write(out, timelines, forces)
+
+
+def _write(out: Path, timelines: list[dict], forces: list) -> None:
+    (out / "timeline.json").write_text(json.dumps(timelines, indent=1))
+    plot_finger_forces(forces, out / "finger_forces.png", "finger forces during the fetch")
