@@ -13,7 +13,7 @@ export PYOPENGL_PLATFORM ?= egl
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '.[test,tools]'
 	touch $(STAMP)
 
 install: $(STAMP)
