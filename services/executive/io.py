@@ -24,6 +24,8 @@ IO = ServiceIO(
     inputs=(
         Port("interface/click", Click, "fifo(16)", doc="accepted clicks; one starts a behaviour when the robot waits for one, "
              "the answer to the robot's own request continues it, others are refused with the reason"),
+        Port("interface/click/status", ClickStatus, "fifo(32)", doc="a click request of ours ended without a click "
+             "(timed out, lost in an interface restart): the second-click wait fails with that reason"),
         Port("executive/stop", StopRequest, "fifo(8)", doc="cancel the running behaviour (`elle stop`)"),
         Port("manipulation/gripper", GripperStatus, "latest", 1.0, "the robot state (Free_To_Grasp / Object_In_Gripper); "
              "stale -> unknown, clicks refused"),

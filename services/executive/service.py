@@ -84,6 +84,7 @@ class ExecutiveService(Service):
         self._estop = bus.subscribe(k.estop_state, EStopState, Latest())
         self._gate = bus.subscribe(k.base_gate_status, BaseGateStatus, Latest())
         bus.subscribe(k.click, Click, Fifo(16), self._on_click)
+        bus.subscribe(k.click_status, ClickStatus, Fifo(32), self._on_interface_status)
         bus.subscribe(k.service("executive", "stop"), StopRequest, Fifo(8), self._on_stop)
         bus.subscribe(k.service("manipulation", "monitor"), ArmMonitorEvent, Fifo(16), self._on_arm_event)
         self._beats = bus.subscribe(k.heartbeat("*"), Heartbeat, Fifo(256), self._on_heartbeat)
@@ -196,6 +197,12 @@ class ExecutiveService(Service):
         self.log.info("click %s refused: %s", click.id, reason)
         self.pub_click_status.put(ClickStatus(header=self.header(), id=click.id, accepted=False, reason=reason))
         self._update(last_outcome="refused", last_reason=reason, click_id=click.id)
+
+    def _on_interface_status(self, st: ClickStatus) -> None:
+        """The interface ends a click request without a click (timed out, lost in a restart,
+        superseded): the wait for the second click fails with its reason."""
+        if self._pending is not None and st.id == self._pending[0] and not st.accepted and not self._pending[1].done():
+            self._pending[1].set_exception(BehaviourFailed(f"I did not get your second click ({st.reason})"))
 
     def _on_click(self, click: Click) -> None:
         if self._pending is not None and click.request_id == self._pending[0]:
