@@ -198,3 +198,19 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         out = await w.outcome()
         assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
         assert robot.calls[1] == "navigation/coarse"
+
+
+async def test_a_lost_click_request_fails_the_behaviour_with_its_reason(router, namespace):
+    from schemas.click import ClickRequest
+
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace), \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        requests = bus.subscribe(bus.keys.click_request, ClickRequest, Fifo(4))
+        await w.ready()
+        w.click((2.5, 0.0, 0.72))
+        req = await requests.get(timeout=10)
+        bus.publish(bus.keys.click_status, ClickStatus(id=req.id, accepted=False, reason="lost: the interface restarted"))
+        out = await w.outcome()
+        assert out.outcome == "failed" and "second click" in out.reason and "restarted" in out.reason, out
+        await w.ready(5)
