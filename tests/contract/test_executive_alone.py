@@ -16,6 +16,15 @@ from tests.harness import ServiceUnderTest
 from tests.helpers.fake_robot import FakeRobot
 
 
+async def eventually(pred, timeout=5.0, what="condition"):
+    loop = asyncio.get_running_loop()
+    t_end = loop.time() + timeout
+    while not pred():
+        if loop.time() > t_end:
+            raise AssertionError(f"not within {timeout} s: {what}")
+        await asyncio.sleep(0.05)
+
+
 class Watch:
     def __init__(self, bus):
         k = bus.keys
@@ -115,9 +124,9 @@ async def test_busy_clicks_are_refused_stop_cancels_and_bad_clicks_get_reasons(r
         out = await w.outcome()
         assert out.click_id == c1.id and out.outcome == "cancelled" and "test" in out.reason, out
         await w.state.wait_for(lambda s: s.mode == "waiting", 5)
-        assert "navigation/medium" in robot.cancelled
+        await eventually(lambda: "navigation/medium" in robot.cancelled, what="the fake's medium goal was cancelled")
         robot.blocked.clear()
-        for point, words in [((0.8, 0.0, 2.5), "reach"), ((math.nan, 0.0, 0.5), "valid")]:
+        for point, words in [((0.8, 0.0, 2.5), "reach"), ((0.8, 0.0, -0.5), "below the floor")]:
             c = Click(point_m=(0.0, 0.0, 0.0), source="test").model_copy(update={"point_m": point, "id": f"bad-{words}"})
             bus.publish(bus.keys.click, c)
             st = await w.status_of(c.id)
@@ -160,7 +169,7 @@ async def test_monitors_stop_on_a_dead_or_hung_service_and_the_estop_then_recove
         robot.hung.add("perception")
         out = await w.outcome(timeout=10)
         assert out.outcome == "failed" and "perception" in out.reason and "responding" in out.reason, out
-        assert "perception/scan" in robot.cancelled
+        await eventually(lambda: "perception/scan" in robot.cancelled, what="the fake's scan was cancelled")
         robot.hung.clear()
         robot.blocked.clear()
         await w.ready(10)
