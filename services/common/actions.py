@@ -336,11 +336,16 @@ class GoalHandle(Generic[F, R]):
         and return it (None if it did not come)."""
         if self._done.done():
             return self._done.result()
-        try:
-            await self.client.bus.query(self.client.spec.key(self.client.bus.keys, "cancel"),
-                                        CancelRequest(goal_id=self.goal_id), GoalResponse, timeout=timeout)
-        except QueryError as exc:
-            log.warning("cancel of %s: %s", self.goal_id, exc)
+        # a lost cancel leaves the goal running (moving the robot): ask again once when it matters
+        for attempt in range(2 if wait_s is not None else 1):
+            try:
+                await self.client.bus.query(self.client.spec.key(self.client.bus.keys, "cancel"),
+                                            CancelRequest(goal_id=self.goal_id), GoalResponse, timeout=timeout)
+                break
+            except QueryError as exc:
+                log.warning("cancel of %s (attempt %d): %s", self.goal_id, attempt + 1, exc)
+                if self._done.done() or not self.client.server_alive:
+                    break
         if wait_s is None:
             return None
         try:
