@@ -60,7 +60,7 @@ class SimUser:
     def __init__(self, bus: Bus):
         k = bus.keys
         self.bus = bus
-        self.truth = bus.subscribe(k.sim_truth("state"), Truth, Latest(), callback=self._on_truth)
+        self.truth = bus.subscribe(k.sim_truth("state"), Truth, Fifo(64), callback=self._on_truth)
         self.history: list[Truth] = []
         self.clicks = bus.subscribe(k.click, Click, Fifo(16))
         self.requests = bus.subscribe(k.click_request, ClickRequest, Fifo(8))
@@ -68,6 +68,14 @@ class SimUser:
     def _on_truth(self, t: Truth) -> None:
         self.history.append(t)
         del self.history[:-600]
+
+    async def first_truth(self, timeout_s: float = 30.0) -> Truth:
+        t_end = time.monotonic() + timeout_s
+        while not self.history:
+            if time.monotonic() > t_end:
+                raise asyncio.TimeoutError("no ground truth from the sim")
+            await asyncio.sleep(0.05)
+        return self.history[-1]
 
     def truth_at(self, stamp_s: float) -> Truth | None:
         if not self.history:
@@ -145,8 +153,7 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
         forces.append((w.header.stamp_s, float(np.linalg.norm(w.left.force_n)), float(np.linalg.norm(w.right.force_n))))
 
     bus.subscribe(k.fingers_wrench, FingerWrenches, Fifo(256), on_wrench)
-    await user.truth.get(timeout=20)
-    world = user.history[-1]
+    world = await user.first_truth()
     phone = next((o for o in world.objects if o.category == "cellphone"), None)
     if not n.check(phone is not None and scenario.person is not None, "the scenario has a phone and a seated person"):
         return
