@@ -108,9 +108,18 @@ class SimUser:
 
 
 async def snapshot(bus: Bus, out: Path, name: str) -> list[str]:
-    d = out / name
-    rep = await bus.query(bus.keys.sim_snapshot, SnapshotRequest(out_dir=str(d), cameras=["chase"]), SnapshotReply, timeout=60)
-    return rep.paths
+    """A chase-camera picture of the scene now, as ``out/<name>_chase.png``. The sim writes
+    snapshots only into the stack's run folder (the secure stack's confinement): asked for there,
+    copied here."""
+    import shutil
+
+    from schemas.common import Empty
+    from schemas.supervisor import StackStatus
+
+    st = await bus.query(bus.keys.supervisor("status"), Empty(), StackStatus, timeout=5)
+    rep = await bus.query(bus.keys.sim_snapshot, SnapshotRequest(out_dir=str(Path(st.run_dir) / "snapshots" / name),
+                                                                 cameras=["chase"]), SnapshotReply, timeout=60)
+    return [str(shutil.copy2(p, out / f"{name}_{Path(p).name}")) for p in rep.paths]
 
 
 def plot_finger_forces(samples: list[tuple[float, float, float]], path: Path, title: str = "finger forces") -> Path | None:
