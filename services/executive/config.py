@@ -38,9 +38,9 @@ class MonitorSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     services: list[str] = Field(list(SERVICES_NEEDED), description="services the robot needs to act (liveliness + heartbeat)")
-    heartbeat_timeout_s: float = Field(2.0, gt=0.0, description="wall seconds without a heartbeat = hung (heartbeats are sent "
-                                       "every 0.5 s of wall time, so this bound is in wall time, like the supervisor's)")
-    gripper_max_age_s: float = Field(1.0, gt=0.0, description="robot seconds: an older gripper status = robot state unknown")
+    heartbeat_timeout_s: float = Field(5.0, gt=0.0, description="wall seconds without a heartbeat = hung (heartbeats are sent "
+                                       "every 0.5 s of wall time, so this bound is in wall time, like the supervisor's 10 s; 2 s gave false faults on a loaded 2-core machine, where a busy service's loop stalled 2.5 s)")
+    gripper_max_age_s: float = Field(2.0, gt=0.0, description="robot seconds: an older gripper status = robot state unknown")
     odom_max_age_s: float = Field(0.5, gt=0.0, description="robot seconds: the click is tracked in odom on fresh odometry only")
     check_hz: float = Field(20.0, gt=0.0, description="how often the monitors run (wall)")
 

@@ -27,7 +27,7 @@ IO = ServiceIO(
         Port("interface/click/status", ClickStatus, "fifo(32)", doc="a click request of ours ended without a click "
              "(timed out, lost in an interface restart): the second-click wait fails with that reason"),
         Port("executive/stop", StopRequest, "fifo(8)", doc="cancel the running behaviour (`elle stop`)"),
-        Port("manipulation/gripper", GripperStatus, "latest", 1.0, "the robot state (Free_To_Grasp / Object_In_Gripper); "
+        Port("manipulation/gripper", GripperStatus, "latest", 2.0, "the robot state (Free_To_Grasp / Object_In_Gripper); "
              "stale -> unknown, clicks refused"),
         Port("hw/base/odom", Odometry, "latest", 0.5, "the click is tracked in odom while the robot moves"),
         Port("hw/estop/state", EStopState, "latest", doc="latched -> every behaviour stops; clicks refused until released"),

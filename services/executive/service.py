@@ -99,6 +99,7 @@ class ExecutiveService(Service):
         self.faults: list[Fault] = []
         self.run_task: asyncio.Task | None = None
         self.cancel_reason = ""
+        self.cancel_by_fault = False
         self._pending: tuple[str, asyncio.Future] | None = None
         self._stop_engaged: bool | None = None
         self.events: list[str] = []
@@ -227,8 +228,9 @@ class ExecutiveService(Service):
         self.run_task = asyncio.ensure_future(self._run_click(click))
 
     # -- one click ---------------------------------------------------------------------------------
-    def _cancel_run(self, reason: str) -> None:
+    def _cancel_run(self, reason: str, *, fault: bool = False) -> None:
         self.cancel_reason = reason
+        self.cancel_by_fault = fault
         if self.run_task is not None and not self.run_task.done():
             self._update(mode="stopping", text=reason)
             self.run_task.cancel()
@@ -244,7 +246,7 @@ class ExecutiveService(Service):
         if bad is not None:
             self._refuse(click, bad)
             return
-        self.cancel_reason = ""
+        self.cancel_reason, self.cancel_by_fault = "", False
         self.events = []
         self.pub_click_status.put(ClickStatus(header=self.header(), id=click.id, accepted=True, reason="taken"))
         self._update(mode="busy", behaviour="", step="deciding", progress=0.0, click_id=click.id,
@@ -259,7 +261,7 @@ class ExecutiveService(Service):
             outcome, reason = exc.outcome, exc.reason
             self.log.warning("click %s: %s: %s (%s)", click.id, outcome, exc.reason, exc.detail)
         except asyncio.CancelledError:
-            outcome, reason = ("failed" if self.faults else "cancelled"), (self.cancel_reason or "cancelled")
+            outcome, reason = ("failed" if self.cancel_by_fault else "cancelled"), (self.cancel_reason or "cancelled")
         except Exception as exc:  # noqa: BLE001 - never let a behaviour kill the executive
             self.errors += 1
             self.log.exception("click %s: software fault", click.id)
@@ -312,7 +314,7 @@ class ExecutiveService(Service):
         self.faults = faults
         busy = self.run_task is not None and not self.run_task.done()
         if faults and busy and self.st.mode != "stopping":
-            self._cancel_run("; ".join(f.reason for f in faults))
+            self._cancel_run("; ".join(f.reason for f in faults), fault=True)
         engage = bool(faults)
         if engage != self._stop_engaged and self.seen.get("navigation", ServiceSeen()).alive:
             self.pub_stop.put(BaseStop(header=self.header(), engaged=engage,
