@@ -1,8 +1,9 @@
-"""`python -m services.manipulation`: a placeholder until the manipulation issue lands (liveliness + heartbeat)."""
+"""`python -m services.manipulation`: the manipulation service (issue 11)."""
 
 import sys
 
-from services.common.placeholder import placeholder
+from services.common.service import run_service
+from services.manipulation.service import ManipulationService
 
 if __name__ == "__main__":
-    sys.exit(placeholder("manipulation"))
+    sys.exit(run_service(ManipulationService))

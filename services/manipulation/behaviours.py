@@ -1,0 +1,412 @@
+"""The manipulation behaviours as action handlers: the overhead grasp (001 sec 4.4.1, the pure
+machine in `grasp.py`), placing (001 sec 4.5), stowing, delivering to a person (003 sec IV-B,
+002 sec 4.5) and reaching out to touch (003 sec IV-A). Each takes the leases it needs for its
+duration (`arm.ArmSession`), runs the collision monitor in every motion (001 sec 4.6.3) and ends
+with a result that names the step that ended it and the finger readings."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from schemas.manipulation import (
+    DeliverGoal, DeliverResult, GraspGoal, GraspResult, ManipFeedback, PlaceGoal, PlaceResult, StowGoal, StowResult,
+    TouchGoal, TouchResult,
+)
+from services.common.actions import ActionFailed, GoalContext
+from services.manipulation.arm import Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead
+from services.manipulation.grasp import OverheadGrasp, Readings
+from services.manipulation.kinematics import (
+    OutsideWorkspace, carriage_for_surface, plan_overhead, solve_overhead, tips_z_in_base,
+)
+
+if TYPE_CHECKING:
+    from services.manipulation.service import ManipulationService
+
+
+def _norms(s: Snapshot) -> tuple[float, float]:
+    return float(np.linalg.norm(s.left_f)), float(np.linalg.norm(s.right_f))
+
+
+class Behaviours:
+    def __init__(self, svc: "ManipulationService"):
+        self.svc = svc
+        self.cfg = svc.config
+        self.rd = svc.robot
+
+    # -- common -------------------------------------------------------------------------------------
+    def _fb(self, ctx: GoalContext, step: str, text: str, s: Snapshot | None = None) -> None:
+        s = s or self._try_snapshot()
+        lf, rf = _norms(s) if s is not None else (0.0, 0.0)
+        ctx.feedback(ManipFeedback(header=self.svc.header("base"), step=step, text=text, left_force_n=lf,
+                                   right_force_n=rf, aperture_m=s.aperture_m if s else 0.0,
+                                   carriage_m=s.carriage_m if s else 0.0))
+        self.svc.log.info("%s: %s", step, text)
+
+    def _try_snapshot(self) -> Snapshot | None:
+        try:
+            return self.svc.io.snapshot()
+        except Abort:
+            return None
+
+    def _fail(self, result_cls, outcome: str, reason: str, step: str, **extra):
+        s = self._try_snapshot()
+        lf, rf = _norms(s) if s is not None else (0.0, 0.0)
+        held = self.svc.holding()
+        res = result_cls(header=self.svc.header("base"), outcome=outcome, reason=reason, step=step, left_force_n=lf,
+                         right_force_n=rf, aperture_m=s.aperture_m if s else 0.0, holding=held, **extra)
+        raise ActionFailed(f"{outcome}: {reason}", res)
+
+    def _refuse(self, result_cls, reason: str, **extra):
+        self._fail(result_cls, "refused", reason, "check_goal", **extra)
+
+    def _preflight(self, result_cls, action: str) -> None:
+        """Refusals that need no motion: estop, a stale sensor, another action running."""
+        if self.svc.io.estopped():
+            self._fail(result_cls, "estop", "the estop is latched", "check_goal")
+        try:
+            self.svc.io.snapshot()
+        except Abort as exc:
+            self._fail(result_cls, "stale_input", f"refused: {exc.reason}", "check_goal")
+        if self.svc.busy:
+            self._refuse(result_cls, f"the arm is busy with {self.svc.busy}")
+
+    async def _session(self, action: str, actuators: list[str]) -> ArmSession:
+        return ArmSession(self.svc.io, self.svc.name, actuators, self.svc.make_monitor(), self.svc.publish_monitor_event,
+                          lambda: self.svc.header())
+
+    # -- grasp (001 sec 4.4.1) ---------------------------------------------------------------------
+    async def grasp(self, goal: GraspGoal, ctx: GoalContext[ManipFeedback]) -> GraspResult:
+        cfg, rd = self.cfg, self.rd
+        self._preflight(GraspResult, "grasp")
+        if goal.method == "eye_in_hand_2008":
+            self._refuse(GraspResult, "the eye-in-hand grasp (002 sec 4.4) is not built yet; use method overhead_2009")
+        if self.svc.holding():
+            self._refuse(GraspResult, "the gripper is holding something already (finger forces "
+                                      f"{self.svc.gripper_verdict().reason}); place or deliver it first")
+        ws, g = cfg.workspace, cfg.grasp
+        try:
+            plan = plan_overhead(goal.grasp_m[:2], goal.finger_yaw_rad, goal.surface_height_m, rd,
+                                 radius_min_m=ws.radius_min_m, radius_max_m=ws.radius_max_m,
+                                 half_angle_deg=ws.half_angle_deg, laser_above_m=ws.laser_above_surface_m,
+                                 start_above_m=g.start_above_surface_m, bottom_below_m=g.descend_below_surface_m)
+        except OutsideWorkspace as exc:
+            self._refuse(GraspResult, exc.reason)
+        if goal.object_height_m is not None and goal.object_height_m > ws.max_object_height_m:
+            self._refuse(GraspResult, f"the object is {100 * goal.object_height_m:.0f} cm tall; the overhead grasp assumes "
+                                      f"objects lower than {100 * ws.max_object_height_m:.0f} cm (001 sec 4.4.1)")
+        t0 = self.svc.now()
+        with self.svc.running("grasp"):
+            sess = await self._session("grasp", ["zenither", "arm", "gripper"])
+            step = "approach"
+            try:
+                async with sess:
+                    self.svc.session = sess
+                    self._fb(ctx, "approach", f"carriage to {plan.carriage_m:.3f} m, gripper above "
+                                              f"({plan.xy_m[0]:.3f}, {plan.xy_m[1]:.3f}) at {100 * plan.radius_m:.0f} cm, "
+                                              f"{plan.bearing_deg:+.0f} deg")
+                    sess.gripper_to(rd.gripper.max_aperture_m, g.close_effort_n)
+                    await self._clear_above(sess, "approach")
+                    await sess.carriage_to(plan.carriage_m, "approach")
+                    start = solve_overhead(plan.xy_m, plan.surface_m + g.start_above_surface_m, plan.finger_yaw_rad,
+                                           self.svc.io.snapshot().carriage_m, rd)
+                    await sess.move_joints(start.q_rad, "approach")
+                    s = await sess.wait(0.3, "approach")  # at rest: the machine's tare
+                    machine = OverheadGrasp(g, plan.surface_m, rd.gripper.max_aperture_m, cfg.motion.rate_hz)
+                    sess.start_motion(True)
+                    seen = 0
+                    step = "descend"
+                    while machine.outcome is None:
+                        r = Readings(s.t_s, float(s.tips_m(rd)[2]), s.aperture_m, s.aperture_vel_mps, s.left_f, s.right_f,
+                                     s.palm_ir, self._plate_fz(sess, s))
+                        sp = machine.step(r)
+                        if self.svc.trace is not None:
+                            self.svc.trace.append((r.t_s, machine.phase, r.tips_z_m, r.aperture_m, r.plate_fz_n,
+                                                   float(np.linalg.norm(r.left_f)), float(np.linalg.norm(r.right_f)),
+                                                   float(r.left_f[0]), float(r.right_f[0]), r.palm_ir))
+                        for e in machine.events[seen:]:
+                            self._fb(ctx, e.step, e.text, s)
+                        seen = len(machine.events)
+                        step = machine.phase
+                        sess.expect(sp.expect_contact)
+                        try:
+                            pose = solve_overhead(plan.xy_m, sp.tips_z_m, plan.finger_yaw_rad, s.carriage_m, rd)
+                        except OutsideWorkspace as exc:
+                            raise Abort("failed", exc.reason, step) from None
+                        sess.stream_to(pose.q_rad)
+                        sess.gripper_to(sp.aperture_m, sp.effort_n)
+                        if machine.outcome is not None:
+                            break
+                        s = await sess.tick(step)
+                    o = machine.outcome
+                    sess.watch = False
+                    res = GraspResult(header=self.svc.header("base"), outcome=o.outcome, reason=o.reason, step=o.step,
+                                      left_force_n=o.left_n, right_force_n=o.right_n, aperture_m=o.aperture_m,
+                                      holding=o.outcome == "succeeded", lifted_m=o.lifted_m)
+                    self.svc.log.info("grasp %s in %.1f s (robot): %s, descent ended by %s", o.outcome,
+                                      self.svc.now() - t0, o.reason, machine.contact)
+                    if o.outcome != "succeeded":
+                        sess.gripper_to(rd.gripper.max_aperture_m, g.close_effort_n)  # nothing held: open
+                        raise ActionFailed(f"failed: {o.reason}", res)
+                    return res
+            except Abort as exc:
+                self._fail(GraspResult, exc.outcome, exc.reason, exc.step or step)
+            finally:
+                self.svc.session = None
+
+    @staticmethod
+    def _plate_fz(sess: ArmSession, s: Snapshot) -> float:
+        """The force plate's vertical force for the descent's contact check: its deviation from
+        the collision-free table when there is one (the motion's own forces are in the table),
+        else the raw reading."""
+        plate = sess.monitor.plate if sess.monitor is not None else None
+        if plate is None:
+            return float(s.plate[2])
+        return float(plate.deviation(s.q_rad, s.plate)[2])
+
+    async def _clear_above(self, sess: ArmSession, step: str) -> None:
+        """Before a carriage move: an overhead arm is raised straight up to the top of its range
+        above where it is (the fingertips 10 cm above the carriage), so moving sideways next does
+        not sweep through what is below."""
+        s = self.svc.io.snapshot()
+        rd = self.rd
+        tips = s.tips_m(rd)
+        top = s.carriage_m + self.cfg.grasp.start_above_surface_m - self.cfg.workspace.laser_above_surface_m
+        if tips[2] >= top - 0.01:
+            return
+        if not is_overhead(s.q_rad):
+            return  # not an overhead pose (e.g. stowed): nothing below the gripper to clear
+        try:
+            yaw = finger_yaw_of(s.q_rad)
+            solve_overhead(tips[:2], top, yaw, s.carriage_m, rd)
+        except OutsideWorkspace:
+            return
+        await sess.line(tips[:2], top, yaw, self.cfg.grasp.lift_speed_mps * 2, step)
+
+    # -- place (001 sec 4.5) -------------------------------------------------------------------------
+    async def place(self, goal: PlaceGoal, ctx: GoalContext[ManipFeedback]) -> PlaceResult:
+        cfg, rd, p = self.cfg, self.rd, self.cfg.place
+        self._preflight(PlaceResult, "place")
+        if not self.svc.holding():
+            self._refuse(PlaceResult, f"the gripper holds nothing to place ({self.svc.gripper_verdict().reason})")
+        ws = cfg.workspace
+        s0 = self.svc.io.snapshot()
+        yaw = finger_yaw_of(s0.q_rad)
+        try:
+            plan = plan_overhead(goal.place_m[:2], yaw, goal.surface_height_m, rd,
+                                 radius_min_m=ws.radius_min_m, radius_max_m=ws.radius_max_m,
+                                 half_angle_deg=ws.half_angle_deg, laser_above_m=ws.laser_above_surface_m,
+                                 start_above_m=cfg.grasp.start_above_surface_m, bottom_below_m=p.below_surface_m)
+        except OutsideWorkspace as exc:
+            self._refuse(PlaceResult, exc.reason)
+        with self.svc.running("place"):
+            sess = await self._session("place", ["zenither", "arm", "gripper"])
+            step = "approach"
+            try:
+                async with sess:
+                    self.svc.session = sess
+                    self._fb(ctx, "approach", f"to ({plan.xy_m[0]:.3f}, {plan.xy_m[1]:.3f}) on the surface at "
+                                              f"{goal.surface_height_m:.3f} m")
+                    await self._clear_above(sess, "approach")
+                    s = self.svc.io.snapshot()
+                    top = s.carriage_m + cfg.grasp.start_above_surface_m - ws.laser_above_surface_m
+                    above = solve_overhead(plan.xy_m, top, yaw, s.carriage_m, rd)
+                    await sess.move_joints(above.q_rad, "approach")
+                    await sess.carriage_to(plan.carriage_m, "approach")
+                    s = await sess.wait(0.3, "approach")
+                    f0 = (s.left_f.copy(), s.right_f.copy())
+                    z_fail = goal.surface_height_m - p.below_surface_m
+
+                    def surface_felt(sn: Snapshot) -> str:
+                        v = max(abs(sn.left_f[0] - f0[0][0]), abs(sn.right_f[0] - f0[1][0]))
+                        return f"a vertical finger force of {v:.2f} N (> {p.vertical_force_n:.1f} N)" \
+                            if v > p.vertical_force_n else ""
+
+                    step = "lower"
+                    self._fb(ctx, "lower", "lowering until a vertical finger force > "
+                                           f"{p.vertical_force_n:.0f} N (001 sec 4.5)", s)
+                    s, why = await sess.line(plan.xy_m, z_fail, yaw, p.lower_speed_mps, "lower", expect_contact=True,
+                                             until=surface_felt)
+                    if not why:
+                        # below the surface estimate and no force: placement failure, keep the object
+                        self._fb(ctx, "lower", "below the estimated surface with no force: placement failure", s)
+                        await sess.line(plan.xy_m, top, yaw, p.lower_speed_mps * 2, "retreat")
+                        self._fail(PlaceResult, "failed", f"the fingertips went {100 * p.below_surface_m:.0f} cm below the "
+                                                          "estimated surface without a vertical force: placement failure, "
+                                                          "the object stays in the gripper (001 sec 4.5)", "lower")
+                    contact_z = float(s.tips_m(rd)[2])
+                    step = "release"
+                    self._fb(ctx, "release", f"surface felt ({why}) at {contact_z:.3f} m; releasing", s)
+                    sess.expect(True)
+                    sess.gripper_to(p.release_aperture_m, cfg.grasp.close_effort_n)
+                    await sess.wait(p.release_s, "release")
+                    step = "retreat"
+                    s, _ = await sess.line(plan.xy_m, contact_z + p.retreat_m, yaw, p.lower_speed_mps * 2, "retreat",
+                                           expect_contact=True)
+                    lf, rf = _norms(s)
+                    self._fb(ctx, "done", "placed", s)
+                    return PlaceResult(header=self.svc.header("base"), outcome="succeeded", reason="placed", step="retreat",
+                                       left_force_n=lf, right_force_n=rf, aperture_m=s.aperture_m, holding=False,
+                                       contact_height_m=contact_z)
+            except Abort as exc:
+                self._fail(PlaceResult, exc.outcome, exc.reason, exc.step or step)
+            finally:
+                self.svc.session = None
+
+    # -- stow ------------------------------------------------------------------------------------------
+    async def stow(self, goal: StowGoal, ctx: GoalContext[ManipFeedback]) -> StowResult:
+        self._preflight(StowResult, "stow")
+        with self.svc.running("stow"):
+            sess = await self._session("stow", ["arm"])
+            try:
+                async with sess:
+                    self.svc.session = sess
+                    self._fb(ctx, "stow", "raising, then folding into the driving pose")
+                    await self._clear_above(sess, "stow")
+                    s = await sess.move_joints(self.cfg.motion.stow_q_rad, "stow")
+                    lf, rf = _norms(s)
+                    return StowResult(header=self.svc.header("base"), outcome="succeeded", reason="stowed", step="stow",
+                                      left_force_n=lf, right_force_n=rf, aperture_m=s.aperture_m,
+                                      holding=self.svc.holding())
+            except Abort as exc:
+                self._fail(StowResult, exc.outcome, exc.reason, exc.step or "stow")
+            finally:
+                self.svc.session = None
+
+    # -- deliver (003 sec IV-B, 002 sec 4.5) ------------------------------------------------------------
+    async def deliver(self, goal: DeliverGoal, ctx: GoalContext[ManipFeedback]) -> DeliverResult:
+        cfg, rd, d = self.cfg, self.rd, self.cfg.deliver
+        self._preflight(DeliverResult, "deliver")
+        if not self.svc.holding():
+            self._refuse(DeliverResult, f"the gripper holds nothing to deliver ({self.svc.gripper_verdict().reason})")
+        carriage = float(min(d.carriage_height_m, rd.zenither.max_height_m))
+        ab = rd.arm_base_in_base(carriage)[:3, 3]
+        bearing = math.atan2(goal.target_m[1] - ab[1], goal.target_m[0] - ab[0])
+        if abs(math.degrees(bearing)) > 90.0:
+            self._refuse(DeliverResult, f"the person is at {math.degrees(bearing):+.0f} deg, behind the arm's reach "
+                                        "(+-90 deg): turn the robot toward them first")
+        xy = (ab[0] + d.reach_radius_m * math.cos(bearing), ab[1] + d.reach_radius_m * math.sin(bearing))
+        s0 = self.svc.io.snapshot()
+        yaw = finger_yaw_of(s0.q_rad)
+        tips_z = carriage + cfg.grasp.start_above_surface_m - cfg.workspace.laser_above_surface_m
+        try:
+            out = solve_overhead(xy, tips_z, yaw, carriage, rd)
+        except OutsideWorkspace as exc:
+            self._refuse(DeliverResult, exc.reason)
+        after = goal.release_after_s or d.release_after_s
+        with self.svc.running("deliver"):
+            sess = await self._session("deliver", ["zenither", "arm", "gripper"])
+            step = "extend"
+            try:
+                async with sess:
+                    self.svc.session = sess
+                    self._fb(ctx, "extend", f"holding the object out toward ({goal.target_m[0]:.2f}, "
+                                            f"{goal.target_m[1]:.2f}) at {tips_z:.2f} m")
+                    await self._clear_above(sess, "extend")
+                    await sess.carriage_to(carriage, "extend")
+                    await sess.move_joints(out.q_rad, "extend")
+                    s = await sess.wait(0.3, "extend")
+                    ref = np.array(_norms(s))
+                    step = "offer"
+                    sess.start_motion(True)  # a person takes it: contacts are expected
+                    self._fb(ctx, "offer", f"release {goal.release}: after {after:.0f} s or on a pull of "
+                                           f"{d.pull_force_n:.1f} N", s)
+                    t0 = self.svc.now()
+                    by = ""
+                    limit = after if goal.release in ("timer", "either") else d.max_wait_s
+                    while not by:
+                        s = await sess.tick("offer")
+                        pull = float(np.max(np.abs(np.array(_norms(s)) - ref)))
+                        if goal.release in ("pull", "either") and pull > d.pull_force_n:
+                            by = "pull"
+                        elif self.svc.now() - t0 >= limit:
+                            if goal.release == "pull":
+                                self._fail(DeliverResult, "timeout", f"no pull felt within {limit:.0f} s; still holding",
+                                           "offer")
+                            by = "timer"
+                    step = "release"
+                    self._fb(ctx, "release", f"released by {by}", s)
+                    sess.gripper_to(cfg.place.release_aperture_m, cfg.grasp.close_effort_n)
+                    await sess.wait(cfg.place.release_s, "release")
+                    step = "retract"
+                    s = await sess.move_joints(cfg.motion.stow_q_rad, "retract", expect_contact=True)
+                    lf, rf = _norms(s)
+                    return DeliverResult(header=self.svc.header("base"), outcome="succeeded", reason=f"released by {by}",
+                                         step="retract", left_force_n=lf, right_force_n=rf, aperture_m=s.aperture_m,
+                                         holding=False, released_by=by)
+            except Abort as exc:
+                self._fail(DeliverResult, exc.outcome, exc.reason, exc.step or step)
+            finally:
+                self.svc.session = None
+
+    # -- reach out and touch (003 sec IV-A) --------------------------------------------------------------
+    async def touch(self, goal: TouchGoal, ctx: GoalContext[ManipFeedback]) -> TouchResult:
+        cfg, rd, t = self.cfg, self.rd, self.cfg.touch
+        self._preflight(TouchResult, "touch")
+        n = np.asarray(goal.normal_xy, float)
+        if np.linalg.norm(n) < 1e-6:
+            self._refuse(TouchResult, "the wall normal is zero")
+        n = n / np.linalg.norm(n)
+        p = np.asarray(goal.point_m, float)
+        carriage = carriage_for_surface(p[2] - 0.10, 0.10, rd)
+        yaw = math.atan2(-n[0], n[1]) % math.pi  # the closing axis along the wall
+        start_xy = p[:2] + n * t.approach_offset_m
+        end_xy = p[:2] - n * t.max_travel_past_m
+        try:
+            for xy in (start_xy, p[:2], end_xy):
+                solve_overhead(xy, p[2], yaw, carriage, rd)
+        except OutsideWorkspace as exc:
+            self._refuse(TouchResult, f"the wall point cannot be reached: {exc.reason}")
+        with self.svc.running("touch"):
+            sess = await self._session("touch", ["zenither", "arm", "gripper"])
+            step = "approach"
+            try:
+                async with sess:
+                    self.svc.session = sess
+                    self._fb(ctx, "approach", f"to {100 * t.approach_offset_m:.0f} cm off the wall point "
+                                              f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})")
+                    await self._clear_above(sess, "approach")
+                    await sess.carriage_to(carriage, "approach")
+                    await sess.move_joints(solve_overhead(start_xy, p[2], yaw, carriage, rd).q_rad, "approach")
+                    s = await sess.wait(0.3, "approach")
+                    ref = np.array(_norms(s))
+                    step = "reach"
+                    self._fb(ctx, "reach", "along the wall's normal until contact", s)
+                    sess.start_motion(True)
+                    dist = float(np.linalg.norm(end_xy - start_xy))
+                    t_start, force = self.svc.now(), 0.0
+                    while True:
+                        travelled = min(dist, t.speed_mps * (self.svc.now() - t_start))
+                        xy = start_xy + (end_xy - start_xy) * (travelled / dist)
+                        sess.stream_to(solve_overhead(xy, p[2], yaw, carriage, rd).q_rad)
+                        s = await sess.tick("reach")
+                        force = float(np.max(np.abs(np.array(_norms(s)) - ref)))
+                        if force > t.contact_force_n:
+                            sess.hold_arm()
+                            break
+                        if travelled >= dist:
+                            await sess.move_joints(solve_overhead(start_xy, p[2], yaw, carriage, rd).q_rad, "retract")
+                            self._fail(TouchResult, "failed", f"no contact {100 * t.max_travel_past_m:.0f} cm past the "
+                                                              "point: the wall is not where it was seen", "reach")
+                    contact = s.tips_m(rd)
+                    step = "hold"
+                    self._fb(ctx, "hold", f"contact at ({contact[0]:.3f}, {contact[1]:.3f}, {contact[2]:.3f}), "
+                                          f"{force:.2f} N", s)
+                    await sess.wait(t.hold_s, "hold")
+                    step = "retract"
+                    s = await sess.move_joints(solve_overhead(start_xy, p[2], yaw, carriage, rd).q_rad, "retract",
+                                               expect_contact=True)
+                    lf, rf = _norms(s)
+                    return TouchResult(header=self.svc.header("base"), outcome="succeeded", reason="touched", step="retract",
+                                       left_force_n=lf, right_force_n=rf, aperture_m=s.aperture_m,
+                                       holding=self.svc.holding(), contact_m=tuple(float(v) for v in contact),
+                                       contact_force_n=force)
+            except Abort as exc:
+                self._fail(TouchResult, exc.outcome, exc.reason, exc.step or step)
+            finally:
+                self.svc.session = None
+
+
+__all__ = ["Behaviours", "tips_z_in_base"]

@@ -1,0 +1,174 @@
+"""The manipulation service's config: the overhead-grasp workspace (`kinematics.py`, 001 Fig. 8),
+the overhead grasp (`grasp.py`, 001 sec 4.4.1), placing (001 sec 4.5), delivering (003 sec IV-B,
+002 sec 4.5), reaching out to touch (003 sec IV-A), the collision monitor (`monitor.py`, 001 sec
+4.6.3) and the gripper state (`gripper_state.py`). Defaults are the papers' values (section
+cited) or the robot description's limits; a field the papers give no number for says so and why
+its default was chosen."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from services.common.robot import RobotDescription
+
+_RD = RobotDescription.default()
+_ARM, _GRIP = _RD.arm, _RD.gripper
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class WorkspaceConfig(_Frozen):
+    """Where an overhead grasp or placement may be commanded (001 Fig. 8)."""
+
+    radius_min_m: float = Field(_ARM.workspace_radius_min_m, gt=0, description="001 Fig. 8: 10 cm from the manipulator")
+    radius_max_m: float = Field(_ARM.workspace_radius_max_m, gt=0, description="001 Fig. 8: 35 cm from the manipulator")
+    half_angle_deg: float = Field(_ARM.workspace_half_angle_deg, gt=0, le=90,
+                                  description="001 Fig. 8: -45..45 deg (the carriage limits the laser's view)")
+    laser_above_surface_m: float = Field(_ARM.grasp_laser_above_surface_m, gt=0,
+                                         description="the carriage (laser) this far above the surface while grasping or "
+                                                     "placing: the robot description's canonical grasp height, at which the "
+                                                     "whole 20 cm descent is reachable over the workspace")
+    max_object_height_m: float = Field(0.20, gt=0, description="001 sec 4.4.1: objects are assumed lower than 20 cm")
+
+
+class GraspConfig(_Frozen):
+    """The overhead grasp with force-sensing fingers (001 sec 4.4.1)."""
+
+    start_above_surface_m: float = Field(_ARM.grasp_start_above_surface_m, gt=0,
+                                         description="001 sec 4.4.1: the gripper starts 20 cm above the surface (fingertips)")
+    descend_speed_mps: float = Field(0.05, gt=0, description="not in the papers: 5 cm/s; the 100 Hz sensors then stop "
+                                                              "the descent within ~1 mm of a contact")
+    accel_mps2: float = Field(0.25, gt=0, description="not in the papers: the descent and the lift start with this "
+                                                       "acceleration (5 cm/s in 0.2 s)")
+    descend_below_surface_m: float = Field(0.01, ge=0, description="not in the papers: 'descended too far' = fingertips "
+                                                                    "1 cm below the surface estimate (its error is a few mm)")
+    palm_ir_follow_m: float = Field(0.03, ge=0, description="not in the papers: the sim's palm IR (its beam as long as the "
+                                    "fingers) breaks when the fingertips reach the object's top, not when the object is "
+                                    "between the fingers (001 sec 4.4.1); the descent goes on this far after the break (a "
+                                    "finger or plate contact or the lowest point first). 0 = stop at the break (literal: "
+                                    "closes above flat objects in this sim, see the README)")
+    finger_contact_n: float = Field(1.0, gt=0, description="001 sec 4.4.1: a finger force > 1.0 N in the vertical "
+                                                            "direction (finger x) is a contact with the surface")
+    forceplate_contact_n: float = Field(4.0, gt=0, description="the force plate 'detects a contact' (001 sec 4.4.1 gives "
+                                                                "no number): its vertical deviation from the collision-free "
+                                                                "table above the collision threshold of 001 sec 4.6.3, 4 N")
+    close_effort_n: float = Field(10.0, gt=0, le=_GRIP.max_effort_n,
+                                  description="not in the papers: the finger effort cap while closing, above the 8 N stop")
+    stop_force_n: float = Field(_GRIP.grasp_stop_force_n, gt=0, description="001 sec 4.4.1: close until a finger > 8 N")
+    min_aperture_m: float = Field(_GRIP.min_aperture_m, gt=0, description="001 sec 4.4.1: the minimum gap, fingers "
+                                                                           "not touching (robot description)")
+    close_settled_mps: float = Field(0.002, gt=0, description="not in the papers: the fingers count as stopped (pressed "
+                                                               "against the object or the surface) below this speed")
+    close_timeout_s: float = Field(3.0, gt=0, description="not in the papers: one close of the close-and-raise loop")
+    raise_step_m: float = Field(0.01, gt=0, description="not in the papers: 'lifts up by a small amount' = 1 cm")
+    max_raises: int = Field(4, ge=0, description="not in the papers: close-and-raise at most this often (4 cm)")
+    lift_m: float = Field(0.10, gt=0, description="001 sec 4.4.1: move the gripper up by 10 cm")
+    lift_speed_mps: float = Field(0.05, gt=0, description="not in the papers: the lift's speed")
+    detect_force_n: float = Field(_GRIP.grasp_detect_force_n, gt=0,
+                                  description="001 sec 4.4.1: both fingers < 1.5 N = nothing held (grasp failure)")
+    raised_point_extra_m: float = Field(0.0, ge=0, description="not in the papers: the raised-point variant (001 sec "
+                                                                "4.4.2) descends like the centroid grasp; kept at 0")
+
+
+class PlaceConfig(_Frozen):
+    """Object placement (001 sec 4.5)."""
+
+    start_above_surface_m: float = Field(0.25, gt=0, description="not in the papers: the held object's bottom starts "
+                                                                  "above the surface by the grasp's 20 cm plus margin")
+    lower_speed_mps: float = Field(0.04, gt=0, description="not in the papers: lowering speed")
+    vertical_force_n: float = Field(2.0, gt=0, description="001 sec 4.5: the surface is a force > 2 N in the vertical "
+                                                            "direction on the force-sensing fingers")
+    below_surface_m: float = Field(0.01, ge=0, description="not in the papers: the fingertips this far below "
+                                                            "the surface estimate with no force = placement failure")
+    release_aperture_m: float = Field(_GRIP.max_aperture_m, gt=0, description="open fully to release (robot description)")
+    release_s: float = Field(1.0, gt=0, description="not in the papers: time for the fingers to open")
+    retreat_m: float = Field(0.15, gt=0, description="not in the papers: straight up this far after releasing")
+
+
+class DeliverConfig(_Frozen):
+    """Hand an object to a person (003 sec IV-B, 002 sec 4.5)."""
+
+    release_after_s: float = Field(5.0, gt=0, description="not in the papers' numbers (002 sec 4.5: 'after a preset "
+                                                           "time'): 5 s of robot time")
+    pull_force_n: float = Field(3.0, gt=0, description="not in the papers: a change of the finger force by 3 N while "
+                                                        "held out = a pull (above the 2.5 N collision jump's noise)")
+    reach_radius_m: float = Field(0.33, gt=0, description="not in the papers: how far out the gripper is held")
+    carriage_height_m: float = Field(0.80, gt=0, le=_RD.zenither.max_height_m,
+                                     description="not in the papers: a comfortable height for a seated person's hands")
+    max_wait_s: float = Field(30.0, gt=0, description="not in the papers: a pull-only delivery gives up after this")
+
+
+class TouchConfig(_Frozen):
+    """Reach out and touch (003 sec IV-A)."""
+
+    approach_offset_m: float = Field(0.10, gt=0, description="not in the papers: start 10 cm off the wall along its normal")
+    speed_mps: float = Field(0.03, gt=0, description="not in the papers: the approach speed along the normal")
+    contact_force_n: float = Field(1.5, gt=0, description="not in the papers: a finger force change of 1.5 N is the "
+                                                           "touch (the grasp's 1.5 N detection threshold, 001 sec 4.4.1)")
+    max_travel_past_m: float = Field(0.05, gt=0, description="not in the papers: no contact 5 cm past the point = failure")
+    hold_s: float = Field(1.0, gt=0, description="not in the papers: 'hold briefly'")
+
+
+class MonitorConfig(_Frozen):
+    """Collision detection with the force sensors (001 sec 4.6.3), at sensor rate in every motion."""
+
+    finger_jump_n: float = Field(2.5, gt=0, description="001 sec 4.6.3: a change of the finger force's magnitude > 2.5 N")
+    forceplate_force_n: float = Field(4.0, gt=0, description="001 sec 4.6.3: deviation from the collision-free wrench > 4 N")
+    forceplate_torque_nm: float = Field(2.0, gt=0, description="001 sec 4.6.3: ... or > 2 Nm")
+    table_path: str = Field("services/manipulation/data/forceplate_table.json",
+                            description="the nearest-neighbour table of collision-free force-plate wrenches over arm "
+                                        "configurations, written by `elle manip calibrate` (relative to the repository)")
+    tare: bool = Field(True, description="not in the papers: subtract (measured - table) at each motion's start, so a held "
+                                         "object's weight and the plate's drift are not a deviation")
+    sensor_max_age_s: float = Field(0.25, gt=0, description="finger and force-plate wrenches older than this (robot time) "
+                                                             "stop the arm: 25 periods of the 100 Hz sensors (at the sim's "
+                                                             "speed max, 0.1 s is a few ms of wall time)")
+    smoothing: int = Field(10, ge=1, description="not in the papers: the median of the last n samples (0.1 s at 100 Hz) "
+                                                 "is compared (one noisy sample or a servo's jolt is not a collision)")
+
+
+class MotionConfig(_Frozen):
+    rate_hz: float = Field(50.0, gt=0, description="control rate (robot time): the arm state's 50 Hz")
+    joint_speed_radps: float = Field(0.15, gt=0, le=_ARM.max_joint_speed_radps,
+                                     description="not in the papers: the peak speed of a joint-space move's minimum-jerk "
+                                                 "profile. The sim's force plate reads a horizontal force that grows with "
+                                                 "the joints' speed (~4-5 N at 0.5 rad/s, ~1.3 N at 0.3 rad/s), which a table "
+                                                 "over configurations alone (001 sec 4.6.3) cannot model: slow transfer "
+                                                 "moves keep it below the 4 N threshold (0.25 rad/s still gave false "
+                                                 "alarms up to 4.9 N)")
+    lookahead_s: float = Field(0.3, gt=0, description="not in the papers: a streamed set-point runs this far ahead of "
+                                                       "the profile (or 3 control ticks if longer), so a late tick (the "
+                                                       "sim at speed max under load skips up to ~0.5 s of robot time) "
+                                                       "does not stop the servos and jolt the force plate")
+    line_accel_mps2: float = Field(0.25, gt=0, description="not in the papers: the straight lines' acceleration (5 cm/s "
+                                                            "in 0.2 s), so they start and stop without a jolt on the plate")
+    move_timeout_s: float = Field(20.0, gt=0, description="a joint move not at its target after this fails (robot time)")
+    at_target_rad: float = Field(0.02, gt=0, description="a joint move is done within this of its target on every joint")
+    carriage_tolerance_m: float = Field(0.01, gt=0, description="the carriage is at its height within this")
+    carriage_timeout_s: float = Field(10.0, gt=0, description="robot seconds for the carriage to reach its height")
+    lease_ttl_s: float = Field(2.0, gt=0, description="the arm / gripper / zenither leases held during an action")
+    state_max_age_s: float = Field(0.2, gt=0, description="arm, gripper and zenither state older than this stops the arm")
+    stow_q_rad: tuple[float, ...] = Field(_ARM.q_home_rad, description="the driving pose (robot description's home)")
+
+
+class GripperStatusConfig(_Frozen):
+    rate_hz: float = Field(5.0, gt=0, description="GripperStatus publication rate (and on every change)")
+    holding_force_n: float = Field(_GRIP.grasp_detect_force_n, gt=0,
+                                   description="001 sec 4.4.1: a finger force >= 1.5 N is something held")
+    closed_margin_m: float = Field(0.001, ge=0, description="aperture within this of the minimum = closed on nothing")
+    open_fraction: float = Field(0.9, gt=0, le=1, description="aperture above this fraction of the maximum = open")
+    window: int = Field(5, ge=1, description="not in the papers: the median of the last n finger samples")
+
+
+class ManipulationConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    workspace: WorkspaceConfig = WorkspaceConfig()
+    grasp: GraspConfig = GraspConfig()
+    place: PlaceConfig = PlaceConfig()
+    deliver: DeliverConfig = DeliverConfig()
+    touch: TouchConfig = TouchConfig()
+    monitor: MonitorConfig = MonitorConfig()
+    motion: MotionConfig = MotionConfig()
+    gripper: GripperStatusConfig = GripperStatusConfig()

@@ -1,0 +1,217 @@
+"""The overhead grasp of 001 sec 4.4.1 as a pure state machine: readings in, set-points out.
+
+The gripper starts 20 cm above the surface, directly above the grasp point with the fingers at
+the commanded yaw (the service moves it there: step ``approach``). Then:
+
+1. ``descend``: lower the fingertips until the palm IR sees something between the fingers, the
+   force plate feels a contact, or a finger feels more than 1.0 N in the vertical direction
+   (finger x, along the fingers); or until it has descended too far (``bottom``).
+2. ``close``: close the gripper until it presses against the object or the surface; if neither
+   finger feels more than 8 N and the fingers did not reach their minimum gap, ``raise`` by a
+   small amount and close again, repeatedly.
+3. ``lift``: move the gripper up by 10 cm.
+4. ``check``: if both fingers read less than 1.5 N nothing is held: a grasp failure.
+
+`OverheadGrasp.step(readings)` returns a `Setpoint` (the fingertips' height to hold or move to,
+the gripper's aperture and effort, whether a contact is expected so the collision monitor lets
+it pass); `outcome` is set when it ends, with the step that ended it and the readings. The
+service supplies the readings and turns set-points into arm and gripper commands.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from services.manipulation.config import GraspConfig
+
+
+@dataclass
+class Readings:
+    t_s: float
+    tips_z_m: float                 # the fingertips' height (base), from the arm's encoders
+    aperture_m: float
+    aperture_vel_mps: float
+    left_f: np.ndarray              # finger forces (3,), finger frame: x along the fingers
+    right_f: np.ndarray
+    palm_ir: bool
+    plate_fz_n: float
+
+
+@dataclass
+class Setpoint:
+    tips_z_m: float
+    aperture_m: float
+    effort_n: float
+    expect_contact: bool
+
+
+@dataclass
+class Outcome:
+    outcome: str          # succeeded | failed
+    step: str             # the step that ended it
+    reason: str
+    left_n: float
+    right_n: float
+    aperture_m: float
+    lifted_m: float = 0.0
+
+
+@dataclass
+class Event:
+    t_s: float
+    step: str
+    text: str
+
+
+@dataclass
+class OverheadGrasp:
+    cfg: GraspConfig
+    surface_m: float
+    max_aperture_m: float
+    rate_hz: float = 50.0
+    phase: str = "descend"
+    outcome: Outcome | None = None
+    events: list[Event] = field(default_factory=list)
+    contact: str = ""
+
+    def __post_init__(self) -> None:
+        self._t0 = self._phase_t0 = None
+        self._z_cmd = None
+        self._f0 = None
+        self._fz0 = 0.0
+        self._raises = 0
+        self._z_closed = 0.0
+        self._settled_since = None
+        self._check: list[tuple[float, float]] = []
+        self._ir_z: float | None = None
+        self._t_last: float | None = None
+        self._v = 0.0
+        self._bottom_z = self.surface_m - self.cfg.descend_below_surface_m
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _enter(self, r: Readings, phase: str, text: str) -> None:
+        self.phase = phase
+        self._phase_t0 = r.t_s
+        self._settled_since = None
+        self.events.append(Event(r.t_s, phase, text))
+
+    def _tared(self, r: Readings) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(r.left_f, float)[:3] - self._f0[0], np.asarray(r.right_f, float)[:3] - self._f0[1]
+
+    @staticmethod
+    def _mags(r: Readings) -> tuple[float, float]:
+        return float(np.linalg.norm(np.asarray(r.left_f)[:3])), float(np.linalg.norm(np.asarray(r.right_f)[:3]))
+
+    def _finish(self, r: Readings, outcome: str, reason: str, lifted: float = 0.0) -> Setpoint:
+        lf, rf = self._mags(r)
+        self.outcome = Outcome(outcome, self.phase, reason, lf, rf, r.aperture_m, lifted)
+        self.events.append(Event(r.t_s, "done", f"{outcome}: {reason}"))
+        return Setpoint(r.tips_z_m, r.aperture_m if outcome == "failed" else self.cfg.min_aperture_m,
+                        self.cfg.close_effort_n, True)
+
+    def _close_sp(self, z: float, expect: bool = True) -> Setpoint:
+        return Setpoint(z, self.cfg.min_aperture_m, self.cfg.close_effort_n, expect)
+
+    # -- the machine ----------------------------------------------------------------------------
+    def step(self, r: Readings) -> Setpoint:
+        c = self.cfg
+        dt = 1.0 / self.rate_hz if self._t_last is None else min(max(r.t_s - self._t_last, 0.0), 0.5)
+        self._t_last = r.t_s
+        if self._t0 is None:  # the first reading: the tare (fingers and plate at rest above the point)
+            self._t0 = r.t_s
+            self._f0 = (np.asarray(r.left_f, float)[:3].copy(), np.asarray(r.right_f, float)[:3].copy())
+            self._fz0 = r.plate_fz_n
+            self._z_cmd = r.tips_z_m
+            self._enter(r, "descend", f"descending from {100 * (r.tips_z_m - self.surface_m):.1f} cm above the surface")
+        if self.outcome is not None:
+            return Setpoint(self._z_cmd, r.aperture_m, c.close_effort_n, True)
+        lt, rt = self._tared(r)
+
+        if self.phase == "descend":
+            vert = max(abs(lt[0]), abs(rt[0]))
+            plate = abs(r.plate_fz_n - self._fz0)
+            why = ""
+            if r.palm_ir and self._ir_z is None:
+                self._ir_z = r.tips_z_m
+                self.events.append(Event(r.t_s, "descend", "the palm IR sees an object between the fingers"))
+            if self._ir_z is not None and r.tips_z_m <= self._ir_z - c.palm_ir_follow_m + 1e-4:
+                why, self.contact = "the palm IR sees an object between the fingers", "palm_ir"
+            elif vert > c.finger_contact_n:
+                why, self.contact = f"a finger feels {vert:.2f} N vertically (> {c.finger_contact_n:.1f} N)", "finger"
+            elif plate > c.forceplate_contact_n:
+                why, self.contact = f"the force plate's vertical force changed by {plate:.2f} N", "forceplate"
+            elif r.tips_z_m <= self._bottom_z + 0.002 or (self._z_cmd <= self._bottom_z and
+                                                           r.t_s - self._phase_t0 > 20.0):
+                why, self.contact = "descended to the lowest point without a contact", "bottom"
+            if why:
+                self._z_cmd = r.tips_z_m  # stop where it is
+                self._z_closed = r.tips_z_m
+                self._enter(r, "close", f"contact: {why}; closing")
+                return self._close_sp(self._z_cmd)
+            floor = self._bottom_z if self._ir_z is None else max(self._bottom_z, self._ir_z - c.palm_ir_follow_m)
+            self._v = min(c.descend_speed_mps, self._v + c.accel_mps2 * dt)
+            self._z_cmd = max(floor, self._z_cmd - self._v * dt)
+            return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True)  # the descent seeks contact
+
+        if self.phase == "close":
+            fmax = max(float(np.linalg.norm(lt)), float(np.linalg.norm(rt)))
+            elapsed = r.t_s - self._phase_t0
+            if fmax > c.stop_force_n:
+                return self._start_lift(r, f"a finger feels {fmax:.2f} N (> {c.stop_force_n:.0f} N)")
+            if r.aperture_m <= c.min_aperture_m + 0.0005:
+                return self._start_lift(r, f"the fingers reached their minimum gap ({1000 * r.aperture_m:.1f} mm)")
+            if abs(r.aperture_vel_mps) < c.close_settled_mps and elapsed > 0.3:
+                self._settled_since = self._settled_since if self._settled_since is not None else r.t_s
+            else:
+                self._settled_since = None
+            pressed = self._settled_since is not None and r.t_s - self._settled_since > 0.2
+            if pressed or elapsed > c.close_timeout_s:
+                if self._raises < c.max_raises:
+                    self._raises += 1
+                    self._z_cmd = r.tips_z_m + c.raise_step_m
+                    self._enter(r, "raise", f"pressed at {fmax:.2f} N and {100 * r.aperture_m:.1f} cm: raising "
+                                            f"{100 * c.raise_step_m:.0f} cm and closing again ({self._raises}/{c.max_raises})")
+                    return self._close_sp(self._z_cmd)
+                return self._start_lift(r, f"pressed at {fmax:.2f} N after {self._raises} raises")
+            return self._close_sp(self._z_cmd)
+
+        if self.phase == "raise":
+            if abs(r.tips_z_m - self._z_cmd) < 0.002 or r.t_s - self._phase_t0 > 1.0:
+                self._enter(r, "close", "closing again")
+            return self._close_sp(self._z_cmd)
+
+        if self.phase == "lift":
+            target = self._z_closed_final + c.lift_m
+            self._v = min(c.lift_speed_mps, self._v + c.accel_mps2 * dt,
+                          (2 * c.accel_mps2 * max(target - self._z_cmd, 0.0)) ** 0.5 + 1e-3)
+            self._z_cmd = min(target, self._z_cmd + self._v * dt)
+            if self._z_cmd >= target and abs(r.tips_z_m - target) < 0.005:
+                self._enter(r, "check", f"lifted {100 * (r.tips_z_m - self._z_closed_final):.1f} cm; checking the grasp")
+                self._check = []
+            return self._close_sp(self._z_cmd)
+
+        if self.phase == "check":
+            self._check.append(self._mags(r))
+            if r.t_s - self._phase_t0 >= 0.3:
+                lf, rf = np.median(np.array(self._check), axis=0)
+                lifted = r.tips_z_m - self._z_closed_final
+                if max(lf, rf) < c.detect_force_n:
+                    self.outcome = Outcome("failed", "check", f"both fingers read less than {c.detect_force_n:.1f} N "
+                                                              f"({lf:.2f}, {rf:.2f} N): nothing in the grasp (001 sec 4.4.1)",
+                                           float(lf), float(rf), r.aperture_m, lifted)
+                else:
+                    self.outcome = Outcome("succeeded", "check", f"holding: {lf:.2f} / {rf:.2f} N at "
+                                                                 f"{100 * r.aperture_m:.1f} cm", float(lf), float(rf),
+                                           r.aperture_m, lifted)
+                self.events.append(Event(r.t_s, "done", f"{self.outcome.outcome}: {self.outcome.reason}"))
+            return self._close_sp(self._z_cmd)
+        raise AssertionError(self.phase)
+
+    def _start_lift(self, r: Readings, why: str) -> Setpoint:
+        self._v = 0.0
+        self._z_closed_final = r.tips_z_m
+        self._z_cmd = r.tips_z_m
+        self._enter(r, "lift", f"closed: {why}; lifting {100 * self.cfg.lift_m:.0f} cm")
+        return self._close_sp(self._z_cmd)

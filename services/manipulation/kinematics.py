@@ -1,0 +1,143 @@
+"""The overhead grasp's low-dimensional action (001 sec 4.4): a planar position (x, y) in ``base``,
+the fingers' yaw and a height, solved for the carriage and the 5-DoF arm, within the workspace of
+001 Fig. 8 (10-35 cm radially from the manipulator, -45..45 deg). Pure numpy on the robot
+description (`services.common.kinematics` holds the closed-form IK of the chain the sim builds).
+
+Heights: ``tcp`` is the grasp point 2 cm above the fingertips (robot description); the functions
+here take the *fingertips'* height above the floor, the quantity the papers' behaviours speak of.
+
+    python -m services.manipulation.kinematics      # a few workspace points solved and checked by FK
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.common.kinematics import IKError, fk_tcp_in_arm_base, ik_overhead
+from services.common.robot import RobotDescription
+
+
+class OutsideWorkspace(ValueError):
+    """The goal cannot be reached by the overhead action; ``reason`` says why in words."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+        super().__init__(reason)
+
+
+def tip_offset_m(rd: RobotDescription) -> float:
+    """TCP above the fingertips (the TCP is 2 cm above them)."""
+    return rd.gripper.finger_length_m + rd.arm.wrist_to_palm_m - rd.arm.wrist_to_tcp_m
+
+
+def carriage_for_surface(surface_m: float, laser_above_m: float, rd: RobotDescription) -> float:
+    """The carriage height for grasping on a surface: the laser ``laser_above_m`` above it,
+    clamped to the zenither's travel."""
+    z = rd.zenither
+    return float(min(max(surface_m + laser_above_m, z.min_height_m), z.max_height_m))
+
+
+def workspace_check(xy_base_m, carriage_m: float, rd: RobotDescription, radius_min_m: float, radius_max_m: float,
+                    half_angle_deg: float) -> tuple[float, float]:
+    """(radius, bearing) of a planar point from the manipulator; raises `OutsideWorkspace`."""
+    x, y = (float(v) for v in xy_base_m)
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise OutsideWorkspace(f"the point ({x}, {y}) is not a number")
+    ab = rd.arm_base_in_base(carriage_m)[:3, 3]
+    dx, dy = x - ab[0], y - ab[1]
+    r = math.hypot(dx, dy)
+    bearing = math.degrees(math.atan2(dy, dx))
+    if r < radius_min_m - 1e-9 or r > radius_max_m + 1e-9:
+        raise OutsideWorkspace(f"the point is {100 * r:.1f} cm from the manipulator, outside the overhead workspace "
+                               f"of {100 * radius_min_m:.0f}-{100 * radius_max_m:.0f} cm (001 Fig. 8)")
+    if abs(bearing) > half_angle_deg + 1e-9:
+        raise OutsideWorkspace(f"the point is at {bearing:+.1f} deg from the robot's forward axis, outside the overhead "
+                               f"workspace of +-{half_angle_deg:.0f} deg (001 Fig. 8)")
+    return r, bearing
+
+
+@dataclass(frozen=True)
+class ArmPose:
+    """A solution: the carriage height and the five joint angles."""
+
+    carriage_m: float
+    q_rad: np.ndarray
+
+    def tips_in_base(self, rd: RobotDescription) -> np.ndarray:
+        return fingertips_in_base(self.q_rad, self.carriage_m, rd)
+
+
+def solve_overhead(xy_base_m, tips_z_m: float, finger_yaw_base_rad: float, carriage_m: float,
+                   rd: RobotDescription) -> ArmPose:
+    """The arm's joints putting the fingertips' midpoint at (x, y, tips_z) in ``base``, the last
+    link vertical and the closing axis at ``finger_yaw_base_rad`` (modulo pi); raises
+    `OutsideWorkspace` with the reason (out of reach, joint limits)."""
+    vals = [*(float(v) for v in xy_base_m), float(tips_z_m), float(finger_yaw_base_rad), float(carriage_m)]
+    if not all(math.isfinite(v) for v in vals):
+        raise OutsideWorkspace("a coordinate of the goal is not a number")
+    ab = rd.arm_base_in_base(carriage_m)[:3, 3]
+    tcp = np.array([vals[0], vals[1], vals[2] + tip_offset_m(rd)]) - ab
+    try:
+        q = ik_overhead(tcp, finger_yaw_base_rad, rd.arm)
+    except IKError as exc:
+        raise OutsideWorkspace(f"the fingertips cannot reach ({vals[0]:.3f}, {vals[1]:.3f}, {vals[2]:.3f}) m with the "
+                               f"carriage at {carriage_m:.3f} m: {exc}") from None
+    return ArmPose(float(carriage_m), q)
+
+
+def fingertips_in_base(q_rad, carriage_m: float, rd: RobotDescription) -> np.ndarray:
+    """The fingertips' midpoint in ``base`` (for an overhead pose: below the TCP along the last link)."""
+    t = fk_tcp_in_arm_base(q_rad, rd.arm)
+    ab = rd.arm_base_in_base(carriage_m)[:3, 3]
+    return ab + t[:3, 3] + t[:3, 0] * tip_offset_m(rd)
+
+
+@dataclass(frozen=True)
+class OverheadPlan:
+    """The overhead action for a goal: the carriage, the start pose (fingertips ``start`` above
+    the surface) and the lowest pose of the descent, both solved."""
+
+    xy_m: tuple[float, float]
+    finger_yaw_rad: float
+    surface_m: float
+    carriage_m: float
+    radius_m: float
+    bearing_deg: float
+    start: ArmPose
+    bottom: ArmPose
+
+    def pose_at(self, tips_z_m: float, rd: RobotDescription) -> ArmPose:
+        return solve_overhead(self.xy_m, tips_z_m, self.finger_yaw_rad, self.carriage_m, rd)
+
+
+def plan_overhead(xy_base_m, finger_yaw_base_rad: float, surface_m: float, rd: RobotDescription, *,
+                  radius_min_m: float, radius_max_m: float, half_angle_deg: float, laser_above_m: float,
+                  start_above_m: float, bottom_below_m: float) -> OverheadPlan:
+    """Check the workspace (001 Fig. 8) and solve both ends of the vertical descent; raises
+    `OutsideWorkspace` with a reason a user can read."""
+    if not math.isfinite(float(surface_m)) or not math.isfinite(float(finger_yaw_base_rad)):
+        raise OutsideWorkspace("the surface height or the finger yaw is not a number")
+    carriage = carriage_for_surface(surface_m, laser_above_m, rd)
+    r, bearing = workspace_check(xy_base_m, carriage, rd, radius_min_m, radius_max_m, half_angle_deg)
+    xy = (float(xy_base_m[0]), float(xy_base_m[1]))
+    start = solve_overhead(xy, surface_m + start_above_m, finger_yaw_base_rad, carriage, rd)
+    bottom = solve_overhead(xy, surface_m - bottom_below_m, finger_yaw_base_rad, carriage, rd)
+    return OverheadPlan(xy, float(finger_yaw_base_rad), float(surface_m), carriage, r, bearing, start, bottom)
+
+
+def tips_z_in_base(q_rad, carriage_m: float, rd: RobotDescription) -> float:
+    return float(fingertips_in_base(q_rad, carriage_m, rd)[2])
+
+
+if __name__ == "__main__":
+    rd = RobotDescription.default()
+    for xy, s in [((0.45, 0.0), 0.0), ((0.55, 0.2), 0.715), ((0.40, -0.1), 0.40), ((0.8, 0.0), 0.0)]:
+        try:
+            p = plan_overhead(xy, 0.3, s, rd, radius_min_m=0.1, radius_max_m=0.35, half_angle_deg=45, laser_above_m=0.1,
+                              start_above_m=0.2, bottom_below_m=0.01)
+            print(xy, s, "carriage", p.carriage_m, np.round(p.start.q_rad, 3), np.round(p.start.tips_in_base(rd), 4))
+        except OutsideWorkspace as exc:
+            print(xy, s, "refused:", exc.reason)

@@ -1,0 +1,180 @@
+"""Collision detection with the force sensors (001 sec 4.6.3), pure numpy and scipy.
+
+- **Fingers**: a change of a finger force's magnitude above 2.5 N that is not an expected contact
+  is a collision (`FingerJumpMonitor`: the change since the motion's reference, the reference
+  re-taken whenever a behaviour says a contact is expected).
+- **Force plate**: the plate's wrench depends on the arm's configuration and motion, so it is
+  compared with a data-driven model: a nearest-neighbour table of collision-free wrenches over
+  arm configurations, recorded by a calibration run (`ForcePlateTable`, written by
+  ``elle manip calibrate``). A force deviation above 4 N or a torque deviation above 2 Nm is a
+  collision (`ForcePlateMonitor`). Optionally (``tare``, not in the papers) the deviation at the
+  motion's start is subtracted, so a held object's weight is not a collision.
+
+`CollisionMonitor` combines both; every sample goes through `update` and returns None or a
+`Collision` with the check, the value and the threshold.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+TABLE_JOINTS = 4
+"""The table is keyed on the first four joints: the wrist roll (the fingers' yaw) is ignored, as
+001 sec 4.6.3 ignores the gripper's orientation."""
+
+
+@dataclass(frozen=True)
+class Collision:
+    kind: str  # finger_force_jump | forceplate_force | forceplate_torque
+    value: float
+    threshold: float
+    reason: str
+
+
+class FingerJumpMonitor:
+    """001 sec 4.6.3: |f| changing by more than ``jump_n`` since the reference = a collision."""
+
+    def __init__(self, jump_n: float, window: int = 3):
+        self.jump_n = jump_n
+        self.window = window
+        self._hist: deque[np.ndarray] = deque(maxlen=window)
+        self.reference: np.ndarray | None = None
+
+    def rebase(self) -> None:
+        """An expected contact ended (or a motion starts): the next samples are the reference."""
+        self.reference = None
+        self._hist.clear()
+
+    def update(self, left_f: np.ndarray, right_f: np.ndarray, expect_contact: bool = False) -> Collision | None:
+        mags = np.array([float(np.linalg.norm(np.asarray(left_f)[:3])), float(np.linalg.norm(np.asarray(right_f)[:3]))])
+        self._hist.append(mags)
+        m = np.median(np.array(self._hist), axis=0)
+        if expect_contact or self.reference is None:
+            if len(self._hist) >= self.window or expect_contact:
+                self.reference = m
+            return None
+        d = np.abs(m - self.reference)
+        i = int(np.argmax(d))
+        if d[i] > self.jump_n:
+            side = ("left", "right")[i]
+            return Collision("finger_force_jump", float(d[i]), self.jump_n,
+                             f"the {side} finger's force changed by {d[i]:.2f} N (> {self.jump_n:.1f} N) in a motion "
+                             f"that expected no contact (001 sec 4.6.3)")
+        return None
+
+
+class ForcePlateTable:
+    """Collision-free force-plate wrenches over arm configurations; nearest-neighbour lookup."""
+
+    def __init__(self, q_rad: np.ndarray, wrench: np.ndarray, meta: dict | None = None):
+        q = np.asarray(q_rad, float).reshape(-1, np.asarray(q_rad).shape[-1])[:, :TABLE_JOINTS]
+        w = np.asarray(wrench, float).reshape(-1, 6)
+        if len(q) == 0 or len(q) != len(w):
+            raise ValueError(f"a force-plate table needs as many configurations as wrenches ({len(q)} vs {len(w)}), > 0")
+        self.q, self.w = q, w
+        self.meta = dict(meta or {})
+        self._tree = cKDTree(q)
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    def lookup(self, q_rad) -> tuple[np.ndarray, float]:
+        """(the wrench of the nearest recorded configuration, its distance in rad)."""
+        d, i = self._tree.query(np.asarray(q_rad, float)[:TABLE_JOINTS])
+        return self.w[int(i)], float(d)
+
+    def save(self, path: str | Path) -> None:
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps({"meta": self.meta, "joints": TABLE_JOINTS, "q_rad": np.round(self.q, 5).tolist(),
+                                 "wrench": np.round(self.w, 4).tolist()}))
+
+    @classmethod
+    def load(cls, path: str | Path) -> "ForcePlateTable":
+        d = json.loads(Path(path).read_text())
+        return cls(np.asarray(d["q_rad"], float), np.asarray(d["wrench"], float), d.get("meta"))
+
+
+class ForcePlateMonitor:
+    """001 sec 4.6.3: |F - F_nn| > 4 N or |T - T_nn| > 2 Nm = a collision."""
+
+    def __init__(self, table: ForcePlateTable, force_n: float, torque_nm: float, tare: bool = True, window: int = 3):
+        self.table, self.force_n, self.torque_nm, self.tare = table, force_n, torque_nm, tare
+        self.window = window
+        self._hist: deque[np.ndarray] = deque(maxlen=window)
+        self.offset: np.ndarray | None = None
+        self.peak_force_n = 0.0
+        self.peak_torque_nm = 0.0
+        self.last_nn_rad = 0.0
+        self.last = np.zeros(6)
+
+    def rebase(self) -> None:
+        self.offset = None
+        self._hist.clear()
+
+    def deviation(self, q_rad, wrench) -> np.ndarray:
+        ref, self.last_nn_rad = self.table.lookup(q_rad)
+        return np.asarray(wrench, float)[:6] - ref
+
+    def update(self, q_rad, wrench, expect_contact: bool = False) -> Collision | None:
+        dev = self.deviation(q_rad, wrench)
+        self._hist.append(dev)
+        d = np.median(np.array(self._hist), axis=0)
+        if self.offset is None:
+            if not self.tare:
+                self.offset = np.zeros(6)
+            elif len(self._hist) >= self.window:
+                self.offset = d.copy()
+            else:
+                return None
+        d = d - self.offset
+        f, t = float(np.linalg.norm(d[:3])), float(np.linalg.norm(d[3:]))
+        self.peak_force_n, self.peak_torque_nm = max(self.peak_force_n, f), max(self.peak_torque_nm, t)
+        if expect_contact:
+            return None
+        self.last = d
+        if f > self.force_n:
+            return Collision("forceplate_force", f, self.force_n,
+                             f"the force plate deviates by {f:.2f} N from the collision-free model (> {self.force_n:.1f} N, "
+                             f"001 sec 4.6.3; nearest configuration {self.last_nn_rad:.3f} rad away)")
+        if t > self.torque_nm:
+            return Collision("forceplate_torque", t, self.torque_nm,
+                             f"the force plate's torque deviates by {t:.2f} Nm from the collision-free model "
+                             f"(> {self.torque_nm:.1f} Nm, 001 sec 4.6.3; nearest configuration {self.last_nn_rad:.3f} rad away)")
+        return None
+
+
+class CollisionMonitor:
+    """Both checks of 001 sec 4.6.3. ``plate`` may be None (no calibration table): then only the
+    fingers are watched, and the service says so (degraded)."""
+
+    def __init__(self, fingers: FingerJumpMonitor, plate: ForcePlateMonitor | None):
+        self.fingers, self.plate = fingers, plate
+        self.expect_contact = False
+
+    def rebase(self) -> None:
+        self.fingers.rebase()
+        if self.plate is not None:
+            self.plate.rebase()
+
+    def on_fingers(self, left_f, right_f) -> Collision | None:
+        return self.fingers.update(left_f, right_f, self.expect_contact)
+
+    def on_plate(self, q_rad, wrench) -> Collision | None:
+        if self.plate is None:
+            return None
+        return self.plate.update(q_rad, wrench, self.expect_contact)
+
+
+def workspace_grid(radius_min_m: float, radius_max_m: float, half_angle_deg: float, n_r: int, n_a: int) -> list[tuple[float, float]]:
+    """(radius, bearing_rad) points covering the overhead workspace, for the calibration run."""
+    rs = np.linspace(radius_min_m, radius_max_m, n_r)
+    As = np.linspace(-math.radians(half_angle_deg), math.radians(half_angle_deg), n_a)
+    return [(float(r), float(a)) for r in rs for a in As]

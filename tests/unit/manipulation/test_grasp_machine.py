@@ -1,0 +1,144 @@
+"""The overhead grasp's state machine (001 sec 4.4.1) against a small plant: a surface, an object
+of some width and height, fingers that stop on it with the commanded effort. It descends until
+a contact (palm IR, a finger's vertical force > 1 N, the force plate) or the lowest point, closes
+(raising and closing again while pressed below 8 N), lifts 10 cm and checks both fingers against
+1.5 N; the outcome names the step and the readings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from services.manipulation.config import GraspConfig
+from services.manipulation.grasp import OverheadGrasp, Readings
+
+CFG = GraspConfig()
+SURFACE = 0.70
+
+
+class Plant:
+    """Fingertips follow the set-point (first order, 50 ms); the object (width w, height h) sits
+    on the surface below the gripper; pads are stiff (1000 N/m vertically)."""
+
+    def __init__(self, width=0.05, height=0.02, present=True, slips=False):
+        self.z = SURFACE + CFG.start_above_surface_m
+        self.ap, self.ap_v = 0.12, 0.0
+        self.w, self.h, self.present, self.slips = width, height, present, slips
+        self.t = 0.0
+        self.held = False
+
+    def readings(self, plate_fz=32.0):
+        fz = 0.0
+        if self.z < SURFACE:
+            fz = 1000.0 * (SURFACE - self.z)           # the fingertips press on the surface
+        grip = 0.0
+        between = self.present and self.z < SURFACE + self.h
+        if between and self.ap <= self.w + 1e-4:
+            grip = 10.0                                  # the effort, pressed against the object
+        if self.held and not self.slips:
+            grip = 10.0
+        left = np.array([0.3 + fz, grip, 0.0])
+        right = np.array([0.3 + fz, -grip, 0.0])
+        ir = self.present and self.z < SURFACE + self.h   # the beam reaches the fingertips
+        return Readings(self.t, self.z, self.ap, self.ap_v, left, right, ir, plate_fz)
+
+    def apply(self, sp, dt=0.02):
+        self.t += dt
+        self.z += (sp.tips_z_m - self.z) * min(1.0, dt / 0.05)
+        lo = self.w if (self.present and self.z < SURFACE + self.h and not self.slips) else 0.002
+        if self.held and not self.slips:
+            lo = self.w
+        tgt = max(sp.aperture_m, lo)
+        new = self.ap + np.clip(tgt - self.ap, -0.1 * dt, 0.1 * dt)
+        self.ap_v, self.ap = (new - self.ap) / dt, new
+        if self.present and self.ap <= self.w + 1e-4 and self.z < SURFACE + self.h:
+            self.held = True
+
+
+def run(plant, max_s=30.0):
+    m = OverheadGrasp(CFG, SURFACE, 0.12, 50.0)
+    while m.outcome is None and plant.t < max_s:
+        plant.apply(m.step(plant.readings()))
+    return m
+
+
+def test_an_object_is_grasped_lifted_and_felt():
+    p = Plant()
+    m = run(p)
+    o = m.outcome
+    assert o is not None and o.outcome == "succeeded" and o.step == "check", m.events
+    steps = [e.step for e in m.events]
+    assert steps[:2] == ["descend", "descend"] and "close" in steps and "lift" in steps and "check" in steps
+    assert o.lifted_m == pytest.approx(CFG.lift_m, abs=0.006)
+    assert min(o.left_n, o.right_n) > CFG.detect_force_n
+    # the descent went on past the IR's break (its follow-through) and stopped on the surface
+    assert m.contact in ("finger", "palm_ir")
+
+
+def test_nothing_there_descends_to_the_surface_and_fails_at_the_check():
+    p = Plant(present=False)
+    m = run(p)
+    o = m.outcome
+    assert o.outcome == "failed" and o.step == "check" and "1.5 N" in o.reason
+    assert m.contact == "finger"                       # the fingertips met the surface (> 1 N vertically)
+    close = next(e for e in m.events if e.step == "close")
+    assert "1.0 N" in close.text
+
+
+def test_a_slipping_object_is_a_failure():
+    m = run(Plant(slips=True))
+    assert m.outcome.outcome == "failed"
+
+
+def test_the_descent_stops_at_a_finger_force_above_1_n_not_before():
+    p = Plant(present=False)
+    m = OverheadGrasp(CFG, SURFACE, 0.12, 50.0)
+    stop_force = None
+    while m.outcome is None and p.t < 30:
+        r = p.readings()
+        before = m.phase
+        sp = m.step(r)
+        if before == "descend" and m.phase == "close":
+            stop_force = r.left_f[0] - 0.3
+        p.apply(sp)
+    assert stop_force is not None and 1.0 < stop_force < 3.0
+
+
+def test_without_any_contact_the_descent_ends_at_its_lowest_point():
+    p = Plant(present=False)
+    m = OverheadGrasp(CFG.model_copy(update={"finger_contact_n": 1e6}), SURFACE, 0.12, 50.0)
+    # the plant's surface is infinitely soft here: no reading changes
+    while m.phase == "descend" and p.t < 30:
+        r = p.readings()
+        r.left_f[0] = r.right_f[0] = 0.3
+        p.apply(m.step(r))
+    assert m.contact == "bottom" and p.z == pytest.approx(SURFACE - CFG.descend_below_surface_m, abs=0.005)
+
+
+def test_the_force_plate_contact_ends_the_descent():
+    p = Plant(present=False)
+    m = OverheadGrasp(CFG, SURFACE, 0.12, 50.0)
+    m.step(p.readings(plate_fz=32.0))
+    p.apply(m.step(p.readings(plate_fz=32.0)))
+    m.step(p.readings(plate_fz=32.0 + CFG.forceplate_contact_n + 0.5))
+    assert m.phase == "close" and m.contact == "forceplate"
+
+
+def test_close_and_raise_repeats_while_pressed_below_8_n():
+    """The fingers press on something (the surface) at a gap without 8 N: raise 1 cm and close
+    again, at most max_raises times, then lift."""
+    m = OverheadGrasp(CFG, SURFACE, 0.12, 50.0)
+    z, t = SURFACE + 0.2, 0.0
+    f = np.array([0.3, 0.0, 0.0])
+    m.step(Readings(t, z, 0.12, 0.0, f, f, False, 32.0))
+    z = SURFACE
+    raises = 0
+    while m.phase not in ("lift",) and t < 60:
+        t += 0.02
+        press = np.array([1.5 if m.phase == "descend" else 0.3, 3.0, 0.0])
+        sp = m.step(Readings(t, z, 0.03, 0.0, press, press, False, 32.0))
+        z = sp.tips_z_m
+        if m.events[-1].step == "raise" and m.events[-1].t_s == pytest.approx(t):
+            raises += 1
+    assert raises == CFG.max_raises
+    assert m.phase == "lift"

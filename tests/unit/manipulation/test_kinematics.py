@@ -1,0 +1,88 @@
+"""The overhead action's kinematics (001 sec 4.4, Fig. 8) against the robot description: every
+point of the workspace at every surface height of 001 Table 1 is solved with the last link
+vertical, the fingertips where asked and the fingers at the asked yaw (checked by the forward
+kinematics of the chain the sim builds); points outside the workspace are refused with the reason."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.common.kinematics import fk_tcp_in_arm_base, finger_yaw_rad
+from services.common.robot import RobotDescription
+from services.manipulation.config import ManipulationConfig
+from services.manipulation.kinematics import (
+    OutsideWorkspace, carriage_for_surface, fingertips_in_base, plan_overhead, solve_overhead, tip_offset_m,
+)
+
+RD = RobotDescription.default()
+CFG = ManipulationConfig()
+WS, G = CFG.workspace, CFG.grasp
+TABLE1_HEIGHTS = (0.0, 0.385, 0.40, 0.57, 0.63, 0.715, 0.73, 0.735, 0.75, 0.86)
+
+
+def plan(xy, yaw, surface):
+    return plan_overhead(xy, yaw, surface, RD, radius_min_m=WS.radius_min_m, radius_max_m=WS.radius_max_m,
+                         half_angle_deg=WS.half_angle_deg, laser_above_m=WS.laser_above_surface_m,
+                         start_above_m=G.start_above_surface_m, bottom_below_m=G.descend_below_surface_m)
+
+
+def workspace_points():
+    ab = RD.arm_base_in_base(0.5)[:3, 3]
+    for r in np.linspace(0.10, 0.35, 6):
+        for a in np.radians(np.linspace(-45, 45, 7)):
+            yield (ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)), float(r), float(a)
+
+
+def test_tip_offset_is_the_descriptions():
+    # the TCP is 2 cm above the fingertips (robot description: wrist -> TCP 0.18, wrist -> palm 0.10, fingers 0.10)
+    assert tip_offset_m(RD) == pytest.approx(0.02)
+
+
+@pytest.mark.parametrize("surface", TABLE1_HEIGHTS)
+def test_the_whole_workspace_and_descent_is_reachable(surface):
+    for xy, _r, a in workspace_points():
+        yaw = (a + 0.7) % math.pi
+        p = plan(xy, yaw, surface)
+        assert p.carriage_m == pytest.approx(carriage_for_surface(surface, WS.laser_above_surface_m, RD))
+        for pose, z in ((p.start, surface + G.start_above_surface_m), (p.bottom, surface - G.descend_below_surface_m)):
+            t = fk_tcp_in_arm_base(pose.q_rad, RD.arm)
+            assert t[2, 0] == pytest.approx(-1.0, abs=1e-9)               # the last link points straight down
+            tips = fingertips_in_base(pose.q_rad, pose.carriage_m, RD)
+            np.testing.assert_allclose(tips, [xy[0], xy[1], z], atol=1e-9)
+            assert finger_yaw_rad(pose.q_rad, RD.arm) == pytest.approx(yaw, abs=1e-9)
+            assert np.all(pose.q_rad >= np.asarray(RD.arm.q_min_rad)) and np.all(pose.q_rad <= np.asarray(RD.arm.q_max_rad))
+
+
+@pytest.mark.parametrize("dr,da_deg,words", [(-0.02, 0, "cm from the manipulator"), (0.02, 0, "cm from the manipulator"),
+                                             (0.0, 50, "deg from the robot's forward axis")])
+def test_outside_the_workspace_is_refused_with_the_reason(dr, da_deg, words):
+    ab = RD.arm_base_in_base(carriage_for_surface(0.715, WS.laser_above_surface_m, RD))[:3, 3]
+    r = (WS.radius_min_m if dr < 0 else WS.radius_max_m) + dr if dr else 0.25
+    a = math.radians(da_deg)
+    with pytest.raises(OutsideWorkspace) as ei:
+        plan((ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)), 0.0, 0.715)
+    assert words in ei.value.reason and "001 Fig. 8" in ei.value.reason
+
+
+@pytest.mark.parametrize("bad", [(float("nan"), 0.0), (0.5, float("inf"))])
+def test_not_a_number_is_refused(bad):
+    with pytest.raises(OutsideWorkspace) as ei:
+        plan(bad, 0.0, 0.0)
+    assert "not a number" in ei.value.reason
+    with pytest.raises(OutsideWorkspace):
+        plan((0.5, 0.0), float("nan"), 0.0)
+
+
+def test_a_point_out_of_the_arms_reach_is_refused():
+    # carriage at its top (0.925 m) cannot bring the fingertips 1.5 m up
+    with pytest.raises(OutsideWorkspace) as ei:
+        solve_overhead((0.5, 0.0), 1.5, 0.0, 0.925, RD)
+    assert "cannot reach" in ei.value.reason
+
+
+def test_high_surfaces_clamp_the_carriage():
+    assert carriage_for_surface(0.86, 0.10, RD) == pytest.approx(RD.zenither.max_height_m)
+    assert carriage_for_surface(-0.5, 0.10, RD) == pytest.approx(RD.zenither.min_height_m)

@@ -1,0 +1,113 @@
+"""The collision monitor (001 sec 4.6.3): a finger force jump > 2.5 N that is not expected stops
+the arm; the force plate against the nearest collision-free configuration's wrench, > 4 N or
+> 2 Nm; expected contacts pass; the table round-trips through its file."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from services.manipulation.monitor import (
+    CollisionMonitor, FingerJumpMonitor, ForcePlateMonitor, ForcePlateTable, workspace_grid,
+)
+
+RNG = np.random.default_rng(3)
+
+
+def _f(x):
+    return np.array([x, 0.0, 0.0])
+
+
+def test_finger_jump_above_2_5_n_is_a_collision_and_below_is_not():
+    m = FingerJumpMonitor(2.5, window=3)
+    for _ in range(5):
+        assert m.update(_f(0.3), _f(0.3)) is None
+    for _ in range(5):
+        assert m.update(_f(2.6), _f(0.3)) is None        # +2.3 N: below the threshold
+    hit = None
+    for _ in range(3):
+        hit = hit or m.update(_f(2.9), _f(0.3))          # +2.6 N
+    assert hit is not None and hit.kind == "finger_force_jump" and hit.value > 2.5 and "left" in hit.reason
+
+
+def test_an_expected_contact_is_not_a_collision_and_rebases():
+    m = FingerJumpMonitor(2.5, window=3)
+    for _ in range(4):
+        m.update(_f(0.3), _f(0.3))
+    for _ in range(5):
+        assert m.update(_f(10.0), _f(10.0), expect_contact=True) is None    # closing on an object
+    for _ in range(5):
+        assert m.update(_f(10.2), _f(9.9)) is None                          # holding steadily
+    hit = None
+    for _ in range(3):
+        hit = hit or m.update(_f(10.0), _f(14.0))                           # something hit the held object
+    assert hit is not None and "right" in hit.reason
+
+
+def test_one_noisy_sample_is_not_a_collision():
+    m = FingerJumpMonitor(2.5, window=3)
+    for _ in range(4):
+        m.update(_f(0.3), _f(0.3))
+    assert m.update(_f(5.0), _f(0.3)) is None        # the median of 3 ignores one spike
+    assert m.update(_f(0.3), _f(0.3)) is None
+
+
+def _table():
+    # a synthetic calibration: torque about y grows with the shoulder angle (the arm's moment)
+    q = np.array([[a, s, -2.0, 0.5, 0.0] for a in np.linspace(-0.8, 0.8, 9) for s in np.linspace(0.6, 1.5, 10)])
+    w = np.zeros((len(q), 6))
+    w[:, 2] = 32.0
+    w[:, 4] = -3.0 * np.cos(q[:, 1])
+    return ForcePlateTable(q, w, {"what": "test"})
+
+
+def test_the_plate_follows_the_table_across_configurations():
+    t = _table()
+    m = ForcePlateMonitor(t, 4.0, 2.0, tare=False, window=1)
+    for a, s in [(-0.8, 0.6), (0.1, 1.0), (0.8, 1.5)]:
+        q = np.array([a, s, -2.0, 0.5, 1.0])          # the wrist roll is not in the key
+        w = np.array([0.0, 0.0, 32.0, 0.0, -3.0 * np.cos(s), 0.0]) + RNG.normal(0, 0.05, 6)
+        assert m.update(q, w) is None
+    q = np.array([0.1, 1.0, -2.0, 0.5, 0.0])
+    w = np.array([4.5, 0.0, 32.0, 0.0, -3.0 * np.cos(1.0), 0.0])
+    hit = m.update(q, w)
+    assert hit is not None and hit.kind == "forceplate_force" and hit.value == pytest.approx(4.5, abs=0.1)
+    w = np.array([0.0, 0.0, 32.0, 0.0, -3.0 * np.cos(1.0) - 2.2, 0.0])
+    hit = ForcePlateMonitor(t, 4.0, 2.0, tare=False, window=1).update(q, w)
+    assert hit is not None and hit.kind == "forceplate_torque"
+
+
+def test_tare_takes_a_held_objects_weight_at_the_motions_start():
+    t = _table()
+    q = np.array([0.0, 1.0, -2.0, 0.5, 0.0])
+    held = np.array([0.0, 0.0, 32.0 + 5.0, 0.0, -3.0 * np.cos(1.0) - 1.5, 0.0])  # +5 N, +1.5 Nm: a 0.5 kg object
+    assert ForcePlateMonitor(t, 4.0, 2.0, tare=False, window=1).update(q, held) is not None
+    m = ForcePlateMonitor(t, 4.0, 2.0, tare=True, window=1)
+    assert m.update(q, held) is None and m.update(q, held) is None
+    assert m.update(q, held + np.array([0, 0, 4.5, 0, 0, 0])) is not None
+
+
+def test_the_combined_monitor_without_a_table_watches_the_fingers():
+    m = CollisionMonitor(FingerJumpMonitor(2.5, 1), None)
+    assert m.on_plate(np.zeros(5), np.full(6, 99.0)) is None
+    m.on_fingers(_f(0.3), _f(0.3))
+    assert m.on_fingers(_f(3.0), _f(0.3)) is not None
+
+
+def test_the_table_round_trips(tmp_path):
+    t = _table()
+    p = tmp_path / "table.json"
+    t.save(p)
+    u = ForcePlateTable.load(p)
+    assert len(u) == len(t) and u.meta == {"what": "test"}
+    q = np.array([0.3, 1.2, -2.0, 0.5, 0.0])
+    np.testing.assert_allclose(u.lookup(q)[0], t.lookup(q)[0], atol=1e-4)
+    with pytest.raises(ValueError):
+        ForcePlateTable(np.zeros((0, 5)), np.zeros((0, 6)))
+
+
+def test_the_calibration_grid_covers_the_workspace():
+    g = workspace_grid(0.10, 0.35, 45.0, 6, 7)
+    assert len(g) == 42
+    rs, As = zip(*g)
+    assert min(rs) == 0.10 and max(rs) == 0.35 and min(As) == pytest.approx(-np.pi / 4) and max(As) == pytest.approx(np.pi / 4)
