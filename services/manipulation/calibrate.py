@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from services.common.robot import RobotDescription
-from services.manipulation.arm import ArmIO, ArmSession, Snapshot
+from services.manipulation.arm import Abort, ArmIO, ArmSession, Snapshot
 from services.manipulation.config import ManipulationConfig
 from services.manipulation.kinematics import OutsideWorkspace, solve_overhead
 from services.manipulation.monitor import ForcePlateTable, workspace_grid
@@ -53,6 +53,7 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
         ws.append(np.median(np.array(recent), axis=0))
 
     g, w = cfg.grasp, cfg.workspace
+    skipped: list[str] = []
     t0 = time.monotonic()
     async with ArmSession(io, holder, ["arm", "gripper"], None) as sess:
         s = io.snapshot()
@@ -70,15 +71,19 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
             except OutsideWorkspace as exc:
                 progress(f"  skip r={r:.2f} m, {math.degrees(a):+.0f} deg: {exc.reason}")
                 continue
-            await sess.move_joints(start.q_rad, "calibrate", record=record)
-            await sess.line(xy, bottom, yaw, speed_mps, "calibrate", record=record)
-            await sess.line(xy, (top + bottom) / 2, yaw, speed_mps, "calibrate", record=record)
+            try:
+                await sess.move_joints(start.q_rad, "calibrate", record=record)
+                await sess.line(xy, bottom, yaw, speed_mps, "calibrate", record=record)
+                await sess.line(xy, (top + bottom) / 2, yaw, speed_mps, "calibrate", record=record)
+            except Abort as exc:  # a point the arm did not reach is left out (and said so)
+                skipped.append(f"r={r:.2f} m, {math.degrees(a):+.0f} deg: {exc.reason}")
+                progress(f"  skipped {skipped[-1]}")
             await sess.move_joints(cfg.motion.stow_q_rad, "calibrate", record=record)
             progress(f"  {i + 1}/{len(grid)}: r={r:.2f} m, {math.degrees(a):+.0f} deg, {len(qs)} configurations")
         await sess.move_joints(cfg.motion.stow_q_rad, "calibrate", record=record)
     table = ForcePlateTable(np.array(qs), np.array(ws), {
         "what": "collision-free force-plate wrenches over arm configurations (001 sec 4.6.3)",
         "carriage_m": round(carriage, 3), "n_radii": n_radii, "n_bearings": n_bearings, "speed_mps": speed_mps,
-        "robot_time_s": round(clock.now(), 1), "wall_s": round(time.monotonic() - t0, 1)})
+        "robot_time_s": round(clock.now(), 1), "skipped": skipped, "wall_s": round(time.monotonic() - t0, 1)})
     table.save(out_path)
     return table

@@ -1,0 +1,311 @@
+"""``elle bench manipulation [--json]``: issue 11's benchmark of the arm behaviours, seeded.
+
+A private stack (sim at speed max, perception, manipulation) on a loopback router. Each trial
+loads a generated scenario: one object of 001 Table 3 on the floor or on rect_table_1 (0.715 m),
+the robot where Fine Navigation leaves it (the manipulator 17 cm from the table's front edge, the
+object 5-15 cm behind it; on the floor, 20-30 cm from the manipulator), at a seeded position and
+yaw. Perception's grasp scan (the laser 20 cm above the surface) and grasp feature give the grasp
+(001 sec 4.4.2); the overhead grasp runs (001 sec 4.4.1). The bench referees from the sim's truth,
+never the service: a grasp succeeded if the object is 8 cm above where it lay (the 10 cm lift) and
+still between the fingers 2 s later; the robot's own verdict is compared (false successes, false
+failures). A held object is then placed 10 cm to the side on the same surface (001 sec 4.5):
+success = resting upright (< 15 deg) within 3 cm of the goal. Every collision stop during these
+collision-free trials is a false alarm (001 sec 4.6.3). Collision trials put a wall segment in the
+arm's sweep to a grasp point: detected = the action ended ``collision``; the peak is the
+monitor's reading.
+
+    elle bench manipulation --json
+    elle bench manipulation --objects cellphone,tv_remote --surfaces table --trials 2 --collisions 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from schemas.manipulation import ArmMonitorEvent, GraspGoal, PlaceGoal, StowGoal  # noqa: E402
+from schemas.perception import FeatureRequest, GraspReply, ScanGoal  # noqa: E402
+from schemas.sim import ResetRequest, Truth  # noqa: E402
+from schemas.specs import MANIP_GRASP, MANIP_PLACE, MANIP_STOW, PERCEPTION_SCAN, SIM_RESET  # noqa: E402
+from services.common.actions import ActionClient  # noqa: E402
+from services.common.bus import Fifo, Latest  # noqa: E402
+from services.common.clock import Clock  # noqa: E402
+from services.common.local_stack import local_stack  # noqa: E402
+from services.common.robot import RobotDescription  # noqa: E402
+
+RD = RobotDescription.default()
+TABLE_H = 0.715          # rect_table_1 (001 Table 1)
+EDGE_X = 0.43            # the front edge: the manipulator (x 0.26) 17 cm from it (001 sec 4.3.3)
+DEFAULT_OBJECTS = ("cellphone", "tv_remote", "cordless_phone", "toothbrush", "pill_bottle", "soap", "medicine_box",
+                   "cup", "bowl", "pill", "straw", "plastic_fork", "hand_towel", "toothpaste", "keys", "dollar_bill")
+
+
+def _scenario(kind: str, surface: str, xy, yaw_deg: float, seed: int, wall: bool = False) -> str:
+    carriage = (TABLE_H if surface == "table" else 0.0) + 0.20
+    lines = [f'name = "bench_{kind}_{surface}"', f"seed = {seed}", 'floor = "tile"', "",
+             "[robot]", "x_m = 0.0", "y_m = 0.0", "yaw_deg = 0.0", f"carriage_height_m = {carriage:.3f}", ""]
+    if surface == "table":
+        lines += ["[[surfaces]]", 'name = "table"', 'kind = "rect_table_1"', f"x_m = {EDGE_X + 0.38:.3f}", "y_m = 0.0", ""]
+    if kind:
+        z = TABLE_H if surface == "table" else 0.0
+        lines += ["[[objects]]", f'kind = "{kind}"', f"xyz_m = [{xy[0]:.4f}, {xy[1]:.4f}, {z:.4f}]", f"yaw_deg = {yaw_deg:.1f}", ""]
+    if wall:
+        # a radial wall segment at +20 deg from the manipulator, in the arm's sweep to a point at +40 deg
+        ab = RD.arm_base_in_base(0.2)[:3, 3]
+        a = math.radians(20.0)
+        p0 = (ab[0] + 0.12 * math.cos(a), ab[1] + 0.12 * math.sin(a))
+        p1 = (ab[0] + 0.45 * math.cos(a), ab[1] + 0.45 * math.sin(a))
+        lines += ["[[walls]]", f"start_m = [{p0[0]:.3f}, {p0[1]:.3f}]", f"end_m = [{p1[0]:.3f}, {p1[1]:.3f}]",
+                  "height_m = 1.2", "thickness_m = 0.03", ""]
+    return "\n".join(lines)
+
+
+def _place_xy(rng, surface: str, avoid) -> tuple[float, float]:
+    ab = RD.arm_base_in_base(0.5)[:3, 3]
+    for _ in range(100):
+        if surface == "table":
+            xy = (EDGE_X + rng.uniform(0.06, 0.14), rng.uniform(-0.15, 0.15))
+        else:
+            r, a = rng.uniform(0.20, 0.30), math.radians(rng.uniform(-30, 30))
+            xy = (ab[0] + r * math.cos(a), ab[1] + r * math.sin(a))
+        if math.hypot(xy[0] - avoid[0], xy[1] - avoid[1]) > 0.10:
+            return xy
+    return xy
+
+
+def _obj_xy(rng, surface: str) -> tuple[float, float]:
+    ab = RD.arm_base_in_base(0.5)[:3, 3]
+    if surface == "table":
+        return EDGE_X + rng.uniform(0.05, 0.15), rng.uniform(-0.12, 0.12)
+    r, a = rng.uniform(0.20, 0.30), math.radians(rng.uniform(-30, 30))
+    return ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)
+
+
+def _obj(world: Truth, kind: str):
+    o = next(o for o in world.objects if o.category == kind)
+    return np.asarray(o.pose.position_m, float), np.asarray(o.pose.quat_wxyz, float)
+
+
+def _tilt_deg(q) -> float:
+    w, x, y, z = q
+    # the object's z axis against the vertical
+    zz = 1 - 2 * (x * x + y * y)
+    return math.degrees(math.acos(max(-1.0, min(1.0, zz))))
+
+
+async def _truth_after(bus, truth, dt_s: float) -> Truth:
+    t = bus.clock.now()
+    return await truth.wait_for(lambda w: w.header.stamp_s > t + dt_s, 30)
+
+
+async def _reset(bus, path: str, seed: int) -> None:
+    await bus.ask(SIM_RESET, ResetRequest(scenario=path, seed=seed), timeout=60)
+    await asyncio.sleep(0.5)
+
+
+async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path) -> dict:
+    grasp, place, stow, scan = clients
+    xy = _obj_xy(rng, surface)
+    yaw = float(rng.uniform(0, 180))
+    path = tmp / f"{kind}_{surface}_{seed}.toml"
+    path.write_text(_scenario(kind, surface, xy, yaw, seed))
+    await _reset(bus, str(path), seed)
+    out: dict = {"object": kind, "surface": surface, "seed": seed}
+    world = await _truth_after(bus, truth, 0.5)
+    p0, _ = _obj(world, kind)
+    s_h = TABLE_H if surface == "table" else 0.0
+    click = (float(p0[0]), float(p0[1]), s_h + 0.01)
+    sc = await scan.run(ScanGoal(preset="grasp", carriage_height_m=s_h + 0.20), timeout_s=120)
+    if sc.state != "succeeded":
+        return {**out, "attempted": False, "reason": f"scan: {sc.reason}"}
+    g = await bus.ask(_grasp_spec(), FeatureRequest(click_m=click, scan_id=sc.result.scan_id), timeout=20)
+    if g.grasp_m is None or g.finger_yaw_rad is None:
+        return {**out, "attempted": False, "reason": f"grasp feature: {g.reason}"}
+    out["feature_ok"] = bool(g.ok)
+    n_events = len(events)
+    t0r, t0w = bus.clock.now(), time.monotonic()
+    res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad, surface_height_m=g.surface_height_m,
+                                    rule=g.rule or "centroid"), timeout_s=180)
+    out.update(attempted=True, grasp_robot_s=bus.clock.now() - t0r, grasp_wall_s=time.monotonic() - t0w)
+    r = res.result
+    out["verdict"] = bool(r is not None and r.outcome == "succeeded")
+    out["outcome"] = r.outcome if r is not None else res.state
+    out["step"] = r.step if r is not None else ""
+    out["reason"] = res.reason
+    world = await _truth_after(bus, truth, 2.0)
+    p, _ = _obj(world, kind)
+    touching = {c.finger for c in world.gripper_contacts if c.body.startswith(kind)}
+    out["truth"] = bool(p[2] > p0[2] + 0.08 and touching)
+    if out["truth"] and out["verdict"]:
+        goal = _place_xy(rng, surface, p0[:2])
+        pres = await place.run(PlaceGoal(place_m=(*goal, g.surface_height_m), surface_height_m=g.surface_height_m),
+                               timeout_s=180)
+        world = await _truth_after(bus, truth, 1.0)
+        p, q = _obj(world, kind)
+        touching = {c.finger for c in world.gripper_contacts if c.body.startswith(kind)}
+        out["place_outcome"] = pres.result.outcome if pres.result is not None else pres.state
+        out["place_truth"] = bool(abs(p[2] - p0[2]) < 0.02 and math.hypot(p[0] - goal[0], p[1] - goal[1]) < 0.03
+                                  and _tilt_deg(q) < 15.0 and not touching)
+        out["place_error_m"] = float(math.hypot(p[0] - goal[0], p[1] - goal[1]))
+    sres = await stow.run(StowGoal(), timeout_s=120)
+    out["stow_outcome"] = sres.result.outcome if sres.result is not None else sres.state
+    out["false_alarms"] = [e.reason for e in events[n_events:]]
+    return out
+
+
+def _grasp_spec():
+    from schemas.specs import PERCEPTION_FEATURES
+
+    return PERCEPTION_FEATURES["grasp"]
+
+
+async def _collision_trial(bus, clients, events, seed, tmp: Path) -> dict:
+    grasp, _place, stow, _scan = clients
+    path = tmp / f"collision_{seed}.toml"
+    path.write_text(_scenario("", "floor", (0, 0), 0, seed, wall=True))
+    await _reset(bus, str(path), seed)
+    await stow.run(StowGoal(), timeout_s=120)
+    n = len(events)
+    ab = RD.arm_base_in_base(0.10)[:3, 3]
+    a = math.radians(40.0)
+    res = await grasp.run(GraspGoal(grasp_m=(ab[0] + 0.28 * math.cos(a), ab[1] + 0.28 * math.sin(a), 0.0),
+                                    finger_yaw_rad=0.0, surface_height_m=0.0), timeout_s=180)
+    ev = events[n:]
+    r = res.result
+    return {"seed": seed, "detected": bool(r is not None and r.outcome == "collision"),
+            "outcome": r.outcome if r is not None else res.state, "reason": res.reason,
+            "peak": max((e.value for e in ev), default=0.0), "kind": ev[0].kind if ev else ""}
+
+
+async def _main(args) -> dict:
+    rng = np.random.default_rng(args.seed)
+    objects = [o for o in args.objects.split(",") if o]
+    surfaces = [s for s in args.surfaces.split(",") if s]
+    trials, collisions = [], []
+    t_wall = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="bench-manip-") as tmpd:
+        tmp = Path(tmpd)
+        first = tmp / "start.toml"
+        first.write_text(_scenario("", "floor", (0, 0), 0, args.seed))
+        async with local_stack({"sim": {"speed": "max", "scenario": str(first)}, "perception": {}, "manipulation": {}},
+                               namespace=f"benchmanip{os.getpid()}") as bus:
+            bus.clock = Clock(bus)
+            truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+            events: list[ArmMonitorEvent] = []
+            bus.subscribe(bus.keys.service("manipulation", "monitor"), ArmMonitorEvent, Fifo(256), events.append)
+            clients = (ActionClient(bus, MANIP_GRASP), ActionClient(bus, MANIP_PLACE), ActionClient(bus, MANIP_STOW),
+                       ActionClient(bus, PERCEPTION_SCAN))
+            seed = args.seed
+            for kind in objects:
+                for surface in surfaces:
+                    for _ in range(args.trials):
+                        seed += 1
+                        try:
+                            trials.append(await _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp))
+                        except Exception as exc:  # a trial that broke is reported, not hidden
+                            trials.append({"object": kind, "surface": surface, "seed": seed, "attempted": False,
+                                           "reason": f"bench error: {exc!r}"})
+                        if not args.quiet:
+                            print(_line(trials[-1]), flush=True)
+            for i in range(args.collisions):
+                seed += 1
+                collisions.append(await _collision_trial(bus, clients, events, seed, tmp))
+                if not args.quiet:
+                    print(f"  collision trial {i + 1}: {collisions[-1]}", flush=True)
+            for c in clients:
+                await c.close()
+    return _summary(trials, collisions, time.monotonic() - t_wall, args)
+
+
+def _line(t: dict) -> str:
+    if not t.get("attempted"):
+        return f"  {t['object']:15s} {t['surface']:5s} not attempted: {t.get('reason', '')}"
+    return (f"  {t['object']:15s} {t['surface']:5s} truth {'held' if t['truth'] else 'MISSED':6s} robot says "
+            f"{t['outcome']:9s} ({t['step']}) {t['grasp_robot_s']:5.1f} s robot / {t['grasp_wall_s']:4.1f} s wall"
+            + (f"  place {t.get('place_outcome')} truth {t.get('place_truth')} ({100 * t.get('place_error_m', 0):.1f} cm)"
+               if "place_outcome" in t else "") + (f"  FALSE ALARMS {t['false_alarms']}" if t.get("false_alarms") else ""))
+
+
+def _summary(trials, collisions, wall_s, args) -> dict:
+    att = [t for t in trials if t.get("attempted")]
+    by: dict[str, dict] = {}
+    for t in trials:
+        key = f"{t['object']}/{t['surface']}"
+        d = by.setdefault(key, {"trials": 0, "attempted": 0, "held": 0, "robot_said_held": 0})
+        d["trials"] += 1
+        if t.get("attempted"):
+            d["attempted"] += 1
+            d["held"] += int(t["truth"])
+            d["robot_said_held"] += int(t["verdict"])
+    places = [t for t in att if "place_outcome" in t]
+    fa = sum(len(t.get("false_alarms", [])) for t in att)
+    times = [t["grasp_robot_s"] for t in att]
+    walls = [t["grasp_wall_s"] for t in att]
+    return {
+        "seed": args.seed,
+        "trials": len(trials),
+        "attempted": len(att),
+        "grasp_success_rate": (sum(t["truth"] for t in att) / len(att)) if att else 0.0,
+        "grasp_success_rate_of_all_trials": (sum(t.get("truth", False) for t in trials) / len(trials)) if trials else 0.0,
+        "grasp_success_by_object": {k: (v["held"] / v["attempted"] if v["attempted"] else None) for k, v in by.items()},
+        "by_object": by,
+        "verdict_agreement": (sum(t["truth"] == t["verdict"] for t in att) / len(att)) if att else 0.0,
+        "false_successes": sum(t["verdict"] and not t["truth"] for t in att),
+        "false_failures": sum(t["truth"] and not t["verdict"] for t in att),
+        "place_trials": len(places),
+        "place_success_rate": (sum(t["place_truth"] for t in places) / len(places)) if places else 0.0,
+        "collision_trials": len(collisions),
+        "collision_detected": sum(c["detected"] for c in collisions),
+        "collision_peak_deviation": [round(c["peak"], 2) for c in collisions],
+        "false_alarms": fa,
+        "false_alarm_motions": len(att) * 3,
+        "grasp_time_p50_s": float(np.median(times)) if times else None,
+        "grasp_wall_p50_s": float(np.median(walls)) if walls else None,
+        "wall_s": round(wall_s, 1),
+        "trial_log": trials,
+        "collision_log": collisions,
+    }
+
+
+def report(r: dict) -> str:
+    lines = [f"manipulation bench (seed {r['seed']}): {r['attempted']}/{r['trials']} grasps attempted, "
+             f"success {100 * r['grasp_success_rate']:.0f} % (truth), verdict agreement {100 * r['verdict_agreement']:.0f} % "
+             f"({r['false_successes']} false successes, {r['false_failures']} false failures)",
+             f"place {100 * r['place_success_rate']:.0f} % of {r['place_trials']}; collisions detected "
+             f"{r['collision_detected']}/{r['collision_trials']} (peaks {r['collision_peak_deviation']}); false alarms "
+             f"{r['false_alarms']} over {r['false_alarm_motions']} motions; grasp p50 {r['grasp_time_p50_s']} s robot, "
+             f"{r['grasp_wall_p50_s']} s wall; {r['wall_s']} s in all", "",
+             "| object / surface | trials | attempted | held (truth) | robot said held |", "|---|---|---|---|---|"]
+    for k, v in r["by_object"].items():
+        lines.append(f"| {k} | {v['trials']} | {v['attempted']} | {v['held']} | {v['robot_said_held']} |")
+    return "\n".join(lines)
+
+
+def run(argv: list[str]) -> dict:
+    ap = argparse.ArgumentParser(prog="elle bench manipulation", description=__doc__.splitlines()[0])
+    ap.add_argument("--objects", default=",".join(DEFAULT_OBJECTS))
+    ap.add_argument("--surfaces", default="floor,table")
+    ap.add_argument("--trials", type=int, default=1, help="per object and surface")
+    ap.add_argument("--collisions", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
+    args = ap.parse_args(argv)
+    args.quiet = args.quiet or "--json" in argv
+    return asyncio.run(_main(args))
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    print(json.dumps(run(sys.argv[1:]), indent=2))

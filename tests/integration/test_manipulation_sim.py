@@ -1,0 +1,88 @@
+"""Issue 11's integration test: the sim, perception and manipulation. The robot stands where Fine
+Navigation leaves it (scenario ``manip_table_to_table``); perception's grasp scan and grasp
+feature give the grasp (001 sec 4.4.2), the overhead grasp picks the phone off rect_table_1 by
+contact physics (001 sec 4.4.1), and the place puts it on rect_table_5 (001 sec 4.5) at a point
+whose surface height perception measured. The test referees from the sim's truth."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import numpy as np
+
+from schemas.manipulation import GraspGoal, GripperStatus, PlaceGoal
+from schemas.perception import FeatureRequest, GraspReply, ScanGoal, SurfaceReply
+from schemas.sim import Truth
+from schemas.specs import MANIP_GRASP, MANIP_PLACE, PERCEPTION_SCAN
+from services.common.actions import ActionClient
+from services.common.bus import Latest
+from services.common.clock import Clock
+from tests.harness import ServiceUnderTest
+
+SIM = dict(env={"MUJOCO_GL": "egl"}, start_timeout_s=60)
+PLACE_XY = (0.53, -0.15)     # on rect_table_5 (0.57 m), 10 cm behind its edge, 29 deg to the right
+TABLE_1, TABLE_5 = 0.715, 0.57
+
+
+def _phone(world: Truth):
+    o = next(o for o in world.objects if o.category == "cellphone")
+    return np.asarray(o.pose.position_m, float), np.asarray(o.pose.quat_wxyz, float)
+
+
+async def test_grasp_the_phone_and_place_it_on_another_table(router, namespace):
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": "max", "scenario": "manip_table_to_table"}, **SIM), \
+            ServiceUnderTest("perception", router, namespace), \
+            ServiceUnderTest("manipulation", router, namespace) as manip:
+        bus.clock = Clock(bus)
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        status = bus.subscribe(bus.keys.service("manipulation", "gripper"), GripperStatus, Latest())
+        world = await truth.get(timeout=10)
+        phone0, _ = _phone(world)
+        click = (float(phone0[0]), float(phone0[1]), TABLE_1 + 0.01)   # the user's click on the phone
+        scan = await ActionClient(bus, PERCEPTION_SCAN).run(ScanGoal(preset="grasp", carriage_height_m=0.915), timeout_s=120)
+        assert scan.state == "succeeded", scan.reason
+        q = bus.keys.query
+        g = await bus.query(q("perception", "grasp"), FeatureRequest(click_m=click, scan_id=scan.result.scan_id),
+                            GraspReply, timeout=10)
+        assert g.grasp_m is not None and g.finger_yaw_rad is not None, g.reason
+        assert (await status.wait_for(lambda s: s.state == "empty", 10)).reason
+
+        grasp = ActionClient(bus, MANIP_GRASP)
+        res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad, surface_height_m=g.surface_height_m,
+                                        rule=g.rule or "centroid"), timeout_s=120)
+        assert res.state == "succeeded", (res.reason, manip.read_output()[-3000:])
+        r = res.result
+        assert r.outcome == "succeeded" and r.holding and r.step == "check"
+        assert max(r.left_force_n, r.right_force_n) >= 1.5 and abs(r.lifted_m - 0.10) < 0.01
+        # the referee: the phone is up with the gripper, and still held 2 s later (issue 11's success)
+        t_lift = bus.clock.now()
+        world = await truth.wait_for(lambda w: w.header.stamp_s > t_lift + 2.0, 20)
+        p, _ = _phone(world)
+        assert p[2] > TABLE_1 + 0.08, f"the phone is at {p[2]:.3f} m, not lifted"
+        contacts = {c.finger for c in world.gripper_contacts if c.body == "cellphone"}
+        assert contacts == {"left", "right"}, world.gripper_contacts
+        st = await status.wait_for(lambda s: s.state == "holding", 10)
+        assert st.left_force_n > 1.5 or st.right_force_n > 1.5
+
+        surf = await bus.query(q("perception", "surface"), FeatureRequest(click_m=(*PLACE_XY, TABLE_5),
+                                                                            scan_id=scan.result.scan_id),
+                               SurfaceReply, timeout=10)
+        assert abs(surf.height_m - TABLE_5) < 0.02, surf
+        place = ActionClient(bus, MANIP_PLACE)
+        res = await place.run(PlaceGoal(place_m=(*PLACE_XY, surf.height_m), surface_height_m=surf.height_m), timeout_s=120)
+        assert res.state == "succeeded", (res.reason, manip.read_output()[-3000:])
+        assert res.result.contact_height_m is not None and not res.result.holding
+        t_placed = bus.clock.now()
+        world = await truth.wait_for(lambda w: w.header.stamp_s > t_placed + 1.0, 20)
+        p, quat = _phone(world)
+        tilt_deg = math.degrees(2 * math.acos(min(1.0, abs(float(quat[0]))))) if abs(quat[1]) + abs(quat[2]) > 0 else 0.0
+        assert abs(p[2] - TABLE_5) < 0.03, f"the phone rests at {p[2]:.3f} m, not on the 0.57 m table"
+        assert float(np.hypot(p[0] - PLACE_XY[0], p[1] - PLACE_XY[1])) < 0.03, (p, PLACE_XY)
+        assert not {c.finger for c in world.gripper_contacts if c.body == "cellphone"}
+        st = await status.wait_for(lambda s: s.state == "empty", 10)
+        assert not st.busy
+        await grasp.close()
+        await place.close()
+        await asyncio.sleep(0)
