@@ -131,6 +131,12 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     if g.grasp_m is None or g.finger_yaw_rad is None:
         return {**out, "attempted": False, "reason": f"grasp feature: {g.reason}"}
     out["feature_ok"] = bool(g.ok)
+    out["rule"] = g.rule
+    out["feature_error_m"] = float(math.hypot(g.grasp_m[0] - p0[0], g.grasp_m[1] - p0[1]))
+    out["surface_error_m"] = float(g.surface_height_m - s_h)
+    _, q0 = _obj(world, kind)
+    obj_yaw = 2 * math.atan2(q0[3], q0[0])
+    out["finger_yaw_vs_object_deg"] = float(math.degrees((g.finger_yaw_rad - obj_yaw) % math.pi))
     n_events = len(events)
     t0r, t0w = bus.clock.now(), time.monotonic()
     res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad, surface_height_m=g.surface_height_m,
@@ -229,7 +235,9 @@ async def _main(args) -> dict:
 def _line(t: dict) -> str:
     if not t.get("attempted"):
         return f"  {t['object']:15s} {t['surface']:5s} not attempted: {t.get('reason', '')}"
-    return (f"  {t['object']:15s} {t['surface']:5s} truth {'held' if t['truth'] else 'MISSED':6s} robot says "
+    return (f"  {t['object']:15s} {t['surface']:5s} [feature {100 * t['feature_error_m']:.1f} cm off, surface "
+            f"{1000 * t['surface_error_m']:+.0f} mm, fingers {t['finger_yaw_vs_object_deg']:.0f} deg to the object's x] "
+            f"truth {'held' if t['truth'] else 'MISSED':6s} robot says "
             f"{t['outcome']:9s} ({t['step']}) {t['grasp_robot_s']:5.1f} s robot / {t['grasp_wall_s']:4.1f} s wall"
             + (f"  place {t.get('place_outcome')} truth {t.get('place_truth')} ({100 * t.get('place_error_m', 0):.1f} cm)"
                if "place_outcome" in t else "") + (f"  FALSE ALARMS {t['false_alarms']}" if t.get("false_alarms") else ""))

@@ -281,6 +281,8 @@ class ArmSession:
             s = await self.tick(step)
             zs = self.io.zen.latest
             if abs(s.carriage_m - h) < m.carriage_tolerance_m and zs is not None and not zs.moving:
+                # the carriage's stop rings on the force plate: let it settle before the next motion's tare
+                await self.wait(m.carriage_settle_s, step)
                 return
             if self.io.clock.now() > t_end:
                 raise Abort("timeout", f"the carriage did not reach {h:.3f} m within {m.carriage_timeout_s:.0f} s", step)

@@ -147,6 +147,9 @@ class MotionConfig(_Frozen):
     move_timeout_s: float = Field(20.0, gt=0, description="a joint move not at its target after this fails (robot time)")
     at_target_rad: float = Field(0.02, gt=0, description="a joint move is done within this of its target on every joint")
     carriage_tolerance_m: float = Field(0.01, gt=0, description="the carriage is at its height within this")
+    carriage_settle_s: float = Field(1.0, ge=0, description="not in the papers: after a carriage move, wait this long "
+                                                             "(robot time) before the next motion's monitor tare: the "
+                                                             "carriage's stop rings on the force plate (3.6 N seen)")
     carriage_timeout_s: float = Field(10.0, gt=0, description="robot seconds for the carriage to reach its height")
     lease_ttl_s: float = Field(2.0, gt=0, description="the arm / gripper / zenither leases held during an action")
     state_max_age_s: float = Field(0.2, gt=0, description="arm, gripper and zenither state older than this stops the arm")
