@@ -23,9 +23,9 @@ import numpy as np
 
 from schemas.click import Click, ClickRequest
 from schemas.executive import BehaviourOutcome, ExecutiveState
-from schemas.hw import FingerWrenches
 from schemas.sim import LaserPointerCmd, SnapshotReply, SnapshotRequest, Truth
 from services.common.bus import Bus, Fifo, Latest
+from eval.finger_plot import plot_finger_forces, record_fingers
 from services.executive.cli import format_state
 
 
@@ -122,46 +122,14 @@ async def snapshot(bus: Bus, out: Path, name: str) -> list[str]:
     return [str(shutil.copy2(p, out / f"{name}_{Path(p).name}")) for p in rep.paths]
 
 
-def plot_finger_forces(samples: list[tuple[float, float, float]], path: Path, title: str = "finger forces") -> Path | None:
-    """|F| of each finger over robot time (the 001 grasp's 1 N / 8 N / 1.5 N thresholds drawn)."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return None
-    if not samples:
-        return None
-    a = np.asarray(samples)
-    fig, ax = plt.subplots(figsize=(8, 3.2))
-    ax.plot(a[:, 0] - a[0, 0], a[:, 1], label="left finger |F|", lw=0.8)
-    ax.plot(a[:, 0] - a[0, 0], a[:, 2], label="right finger |F|", lw=0.8)
-    for y, what in ((1.0, "contact 1 N"), (8.0, "squeeze 8 N"), (1.5, "held 1.5 N")):
-        ax.axhline(y, color="grey", lw=0.5, ls="--")
-        ax.text(0, y, what, fontsize=7, va="bottom", color="grey")
-    ax.set_xlabel("robot time (s)")
-    ax.set_ylabel("N")
-    ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
 async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
     """The fetch; ``n`` is the demo's narrator (step / info / check)."""
     k = bus.keys
     user = SimUser(bus)
     states = bus.subscribe(k.service("executive", "state"), ExecutiveState, Latest())
     outcomes = bus.subscribe(k.service("executive", "outcome"), BehaviourOutcome, Fifo(8))
-    forces: list[tuple[float, float, float]] = []
-
-    def on_wrench(w: FingerWrenches) -> None:
-        forces.append((w.header.stamp_s, float(np.linalg.norm(w.left.force_n)), float(np.linalg.norm(w.right.force_n))))
-
-    bus.subscribe(k.fingers_wrench, FingerWrenches, Fifo(256), on_wrench)
+    forces: list = []
+    record_fingers(bus, forces)  # (t, left xyz, right xyz) from hw/fingers/wrench
     world = await user.first_truth()
     phone = next((o for o in world.objects if o.category == "cellphone"), None)
     if not n.check(phone is not None and scenario.person is not None, "the scenario has a phone and a seated person"):
@@ -267,4 +235,7 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
 
 def _write(out: Path, timelines: list[dict], forces: list) -> None:
     (out / "timeline.json").write_text(json.dumps(timelines, indent=1))
-    plot_finger_forces(forces, out / "finger_forces.png", "finger forces during the fetch")
+    events = [(st["started_s"], st["name"]) for tl in timelines for st in tl["steps"]
+              if st["name"] in ("grasp", "hand over", "back away and turn")]
+    if forces:
+        plot_finger_forces(forces, out / "finger_forces.png", events=events)
