@@ -24,6 +24,7 @@ import argparse
 import asyncio
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -237,8 +238,11 @@ async def _scenario(bus: Bus, n: Narrator, out: Path) -> None:
                               viewpoint_xy=rd.laser_in_base(grasp_carriage, 0.0)[:2, 3])
 
     n.step(f"pictures -> {out}")
-    rep = await bus.query(k.sim_snapshot, SnapshotRequest(out_dir=str(out)), SnapshotReply, timeout=60)
-    for p in list(dict.fromkeys(str(f) for f in figs)) + rep.paths:
+    # the sim writes snapshots only into the stack's run folder (or runs/): ask for them there, copy them here
+    st = await bus.query(k.supervisor("status"), Empty(), StackStatus, timeout=5)
+    rep = await bus.query(k.sim_snapshot, SnapshotRequest(out_dir=str(Path(st.run_dir) / "snapshots")), SnapshotReply, timeout=60)
+    shots = [shutil.copy2(p, out / Path(p).name) for p in rep.paths]
+    for p in list(dict.fromkeys(str(f) for f in figs)) + [str(s) for s in shots]:
         n.info(p)
     n.check(any("fig6" in str(f) for f in figs) and any("fig10" in str(f) for f in figs), "001 Fig. 6, 7, 8, 10, 11 written")
 

@@ -1,6 +1,7 @@
 """The ``elle`` command: start and watch stacks, talk to the bus, run benchmarks.
 
     elle up [compose/sim.toml]      start a stack under the supervisor (Ctrl-C stops it all)
+    elle secure init; elle up --secure   the secure stack: mutual TLS, access control
     elle status [--json]            the services of the running stack
     elle down | elle restart NAME
     elle echo elle/hw/base/odom     print decoded messages
@@ -10,7 +11,9 @@
     elle bench bus [--json]         benchmarks (bus, sim, perception, interface)
 
 Commands that talk to a running stack connect to ``$ELLE_CONNECT`` (default
-``tcp/127.0.0.1:7447``, the default stack's router) under ``$ELLE_NAMESPACE`` (default ``elle``).
+``tcp/127.0.0.1:7447``, the default stack's router) under ``$ELLE_NAMESPACE`` (default ``elle``);
+to a secure stack with ``$ELLE_SECURE_DIR`` set and ``ELLE_CONNECT=tls/127.0.0.1:7447``, as
+``$ELLE_IDENTITY`` (default ``operator``).
 """
 
 from __future__ import annotations
@@ -36,17 +39,34 @@ def cmd_up(args: argparse.Namespace) -> int:
     from services.supervisor.stack import load_stack
     from services.supervisor.supervisor import Supervisor
 
+    from services.common.security import SecurityError
+
     setup_logging(os.environ.get("ELLE_LOG_LEVEL", "WARNING"))
     try:
         stack = load_stack(args.stack, listen=args.listen)
         if args.stack_namespace:
             stack.namespace = args.stack_namespace
+        if args.secure or args.secure_dir:  # the secure stack: its router on TLS (tcp/ endpoints become tls/)
+            stack.security.enabled = True
+            if args.secure_dir:
+                stack.security.dir = args.secure_dir
+            stack.zenoh.listen = [("tls/" + e[4:]) if e.startswith("tcp/") else e for e in stack.zenoh.listen]
+        if args.insecure_listen:
+            stack.zenoh.insecure_listen = True
     except (OSError, ValueError) as exc:
         print(f"elle up: cannot load stack {args.stack or 'compose/sim.toml'}: {exc}", file=sys.stderr)
+        return 2
+    try:
+        stack.check_listen()
+    except SecurityError as exc:
+        print(f"elle up: {exc}", file=sys.stderr)
         return 2
     sup = Supervisor(stack, colour=False if args.no_colour else None)
     try:
         return asyncio.run(sup.run())
+    except SecurityError as exc:
+        print(f"elle up: {exc}", file=sys.stderr)
+        return 2
     except Exception as exc:  # the router could not listen: another stack on that port, most often
         reason = str(exc).split(" at /")[0]
         print(f"elle up: cannot start the stack's router on {', '.join(stack.zenoh.listen)}: {reason}\n"
@@ -363,6 +383,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--listen", action="append", help="router endpoint(s), overriding the stack file")
     s.add_argument("--stack-namespace", help="namespace of the stack's keys, overriding the stack file")
     s.add_argument("--no-colour", action="store_true")
+    s.add_argument("--secure", action="store_true",
+                   help="the secure stack: TLS with a certificate per service, access control (see `elle secure init`)")
+    s.add_argument("--secure-dir", help="credentials folder of the secure stack (implies --secure; default "
+                   "$ELLE_SECURE_DIR or ~/.config/elle/secure)")
+    s.add_argument("--insecure-listen", action="store_true",
+                   help="let a stack without security listen beyond loopback (anyone who reaches it can drive the robot)")
     s.set_defaults(fn=cmd_up)
 
     s = sub.add_parser("status", help="services of the running stack")
@@ -418,6 +444,9 @@ def build_parser() -> argparse.ArgumentParser:
     from eval import demo  # plays the user and referees from the sim's truth: evaluation code, in eval/
 
     demo.register(sub)
+    from services.supervisor import secure_cli  # elle secure init
+
+    secure_cli.register(sub)
     for name in SERVICES:  # service-specific subcommands: services.<name>.cli.register(sub)
         try:
             mod = importlib.import_module(f"services.{name}.cli")

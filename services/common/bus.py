@@ -30,6 +30,7 @@ from schemas.common import ErrorReply
 from schemas.keys import DEFAULT_NAMESPACE, Keys
 
 from services.common.aio import within
+from services.common.security import Credentials
 
 log = logging.getLogger("elle.bus")
 M = TypeVar("M", bound=Message)
@@ -57,11 +58,20 @@ class BusOptions(BaseModel):
     connect: list[str] = ["tcp/127.0.0.1:7447"]
     listen: list[str] = []
     connect_timeout_s: float = 10.0
+    credentials: Credentials | None = Field(default_factory=Credentials.from_env, description=(
+        "the certificate this session presents (mutual TLS, services.common.security); default "
+        "$ELLE_SECURE_DIR / $ELLE_IDENTITY, none when unset"))
+    access_control: dict | None = Field(None, description="a router's Zenoh access_control section (the secure stack)")
 
     def zenoh_config(self) -> zenoh.Config:
         import json
 
         conf = zenoh.Config()
+        if self.credentials is not None:  # the secure stack: mTLS, and the router's access control
+            for path, value in self.credentials.zenoh_settings(self.mode).items():
+                conf.insert_json5(path, json.dumps(value))
+        if self.access_control is not None:
+            conf.insert_json5("access_control", json.dumps(self.access_control))
         conf.insert_json5("mode", json.dumps(self.mode))
         conf.insert_json5("connect/endpoints", json.dumps(self.connect))
         if self.mode != "client":

@@ -5,7 +5,9 @@
 
     return asyncio.run(with_bus(args, run))    # in `elle` and its plugins (services.<name>.cli)
 
-It connects to ``$ELLE_CONNECT`` (default ``tcp/127.0.0.1:7447``, the default stack's router).
+It connects to ``$ELLE_CONNECT`` (default ``tcp/127.0.0.1:7447``, the default stack's router);
+with ``$ELLE_SECURE_DIR`` set, over mutual TLS as ``$ELLE_IDENTITY`` (default ``operator``): the
+secure stack (services.common.security).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from schemas.click import Click, ClickSource, ClickStatus
 from schemas.common import Header
 
 from services.common.bus import Bus, BusOptions, Fifo
+from services.common.security import OPERATOR, Credentials
 
 
 def client_options(connect: str | list[str] | None = None, namespace: str | None = None) -> BusOptions:
@@ -31,6 +34,8 @@ def client_options(connect: str | list[str] | None = None, namespace: str | None
         namespace=namespace or os.environ.get("ELLE_NAMESPACE", "elle"),
         connect=endpoints or [os.environ.get("ELLE_CONNECT", "tcp/127.0.0.1:7447")],
         connect_timeout_s=3.0,
+        # the secure stack: $ELLE_SECURE_DIR's certificate of $ELLE_IDENTITY, the operator's by default
+        credentials=Credentials.from_env(default_identity=OPERATOR),
     )
 
 

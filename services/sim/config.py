@@ -31,3 +31,9 @@ class SimServiceConfig(BaseModel):
     camera_encoding: Literal["rgb8", "jpeg", "png"] = "rgb8"
     max_chunk_s: float = Field(0.01, gt=0, description="longest physics chunk between two looks at the bus")
     engine: SimConfig = SimConfig()
+    snapshot_dirs: list[str] = Field(["runs"], description=(
+        "folders `sim/snapshot` may write into (relative to the repository), besides the stack's run folder "
+        "($ELLE_RUN_DIR); any other out_dir is refused with a reason"))
+    scenario_dirs: list[str] = Field([], description=(
+        "folders `sim/reset` may load a scenario file from, besides services/sim/scenarios (names are looked up "
+        "there); any other path is refused with a reason"))

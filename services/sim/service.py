@@ -57,6 +57,28 @@ from services.sim.io import IO
 REPO = Path(__file__).resolve().parents[2]
 
 
+def confined_snapshot_dir(out_dir: str, snapshot_dirs: list[str]) -> Path:
+    """Where a snapshot may go: inside the run folder ($ELLE_RUN_DIR) or a configured folder
+    (relative ones against the repository, like ``out_dir``); ValueError with a reason if not."""
+    import os
+
+    from services.common.security import confine
+
+    roots = [REPO / d for d in snapshot_dirs] + ([Path(os.environ["ELLE_RUN_DIR"])] if os.environ.get("ELLE_RUN_DIR") else [])
+    return confine(out_dir, roots, base=REPO, what="snapshot folder")
+
+
+def confined_scenario(scenario: str, scenario_dirs: list[str]) -> str | Path:
+    """A scenario name (looked up in services/sim/scenarios), or a .toml path inside that folder
+    or a configured one; ValueError with a reason if not."""
+    from services.common.security import confine
+    from services.sim.scenario import SCENARIO_DIR
+
+    if not Path(scenario).suffix:
+        return scenario
+    return confine(scenario, [SCENARIO_DIR] + [REPO / d for d in scenario_dirs], base=REPO, what="scenario file")
+
+
 class _Every:
     """A periodic schedule in sim time."""
 
@@ -219,7 +241,7 @@ class SimService(Service):
 
     async def _on_reset(self, req: ResetRequest) -> Ack:
         try:
-            scenario = load_scenario(req.scenario)
+            scenario = load_scenario(confined_scenario(req.scenario, self.config.scenario_dirs))
         except (OSError, ValueError) as exc:
             raise RequestError(f"cannot load scenario {req.scenario!r}: {exc}") from None
         latched = self.world.estopped
@@ -237,9 +259,10 @@ class SimService(Service):
     async def _on_snapshot(self, req: SnapshotRequest) -> SnapshotReply:
         from services.sim.snapshot import write_snapshots
 
-        out = Path(req.out_dir)
-        if not out.is_absolute():
-            out = REPO / out
+        try:
+            out = confined_snapshot_dir(req.out_dir, self.config.snapshot_dirs)
+        except ValueError as exc:
+            raise RequestError(f"snapshot refused: {exc}") from None
         try:
             paths = write_snapshots(self.world, out, tuple(req.cameras))
         except (KeyError, ValueError, OSError) as exc:

@@ -38,6 +38,9 @@ DEFAULT_STACK = COMPOSE_DIR / "sim.toml"
 class ZenohSection(BaseModel):
     model_config = ConfigDict(extra="forbid")
     listen: list[str] = ["tcp/127.0.0.1:7447"]
+    insecure_listen: bool = Field(False, description=(
+        "let a stack without [security] listen beyond loopback (logged loudly at start); without it such a "
+        "stack refuses to start"))
 
     @field_validator("listen")
     @classmethod
@@ -45,6 +48,33 @@ class ZenohSection(BaseModel):
         if not v:
             raise ValueError("the router needs at least one listen endpoint")
         return v
+
+
+class SecuritySection(BaseModel):
+    """The secure stack (services.common.security): mutual TLS with a certificate per identity
+    from ``dir`` (made by ``elle secure init``), and the router's access control."""
+
+    model_config = ConfigDict(extra="forbid")
+    enabled: bool = False
+    dir: str = Field("", description="the credentials folder (default $ELLE_SECURE_DIR or ~/.config/elle/secure)")
+    remote: list[str] = Field([], description=(
+        "services that run on another host and connect to this router (an off-board computer): the "
+        "supervisor does not start them, the router's access control gives them their rules"))
+
+    @field_validator("remote")
+    @classmethod
+    def _names(cls, v: list[str]) -> list[str]:
+        import re
+
+        for n in v:
+            if not re.match(r"^[A-Za-z0-9_\-]+$", n):
+                raise ValueError(f"remote service {n!r}: letters, digits, '_' and '-' only")
+        return v
+
+    def resolved_dir(self) -> Path:
+        from services.common.security import default_dir
+
+        return Path(self.dir).expanduser() if self.dir else default_dir()
 
 
 class ServiceSpec(BaseModel):
@@ -72,6 +102,7 @@ class Stack(BaseModel):
     name: str = "stack"
     namespace: str = "elle"
     zenoh: ZenohSection = ZenohSection()
+    security: SecuritySection = SecuritySection()
     services: dict[str, ServiceSpec]
     path: str = ""
 
@@ -107,6 +138,14 @@ class Stack(BaseModel):
             visit(n, ())
         return order
 
+    def check_listen(self) -> list[str]:
+        """Raise `SecurityError` if the router may not listen where the stack says (beyond
+        loopback without the secure stack or ``insecure_listen``; a secure stack on anything but
+        ``tls/``); return the warnings to log loudly."""
+        from services.common.security import check_listen
+
+        return check_listen(self.zenoh.listen, secure=self.security.enabled, allow_insecure=self.zenoh.insecure_listen)
+
     @property
     def connect(self) -> list[str]:
         """Where clients connect: the router's endpoints with a wildcard host made loopback."""
@@ -119,10 +158,31 @@ def load_stack(path: str | Path | None = None, *, listen: list[str] | None = Non
         p = COMPOSE_DIR / p
     if not p.exists() and (COMPOSE_DIR / f"{p.name}.toml").exists():
         p = COMPOSE_DIR / f"{p.name}.toml"
-    with open(p, "rb") as fh:
-        data = tomllib.load(fh)
+    data = _load_toml(p)
     data["path"] = str(p)
     stack = Stack.model_validate(data)
     if listen:
         stack.zenoh.listen = listen
     return stack
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _load_toml(p: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A stack file's table; ``extends = "sim.toml"`` (relative to the file) starts from another
+    stack file's and merges this one's tables over it (compose/secure.toml is sim.toml, secured)."""
+    if p.resolve() in seen:
+        raise ValueError(f"stack files extend each other in a cycle: {' -> '.join(str(s) for s in seen + (p,))}")
+    with open(p, "rb") as fh:
+        data = tomllib.load(fh)
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str):
+        raise ValueError(f"{p}: extends must be a stack file name")
+    return _merge(_load_toml(p.parent / parent, seen + (p.resolve(),)), data)

@@ -11,6 +11,11 @@ even a ``kill -9`` of the supervisor leaves orphans.
 
 It serves, under ``<ns>/supervisor/``: ``status`` (`StackStatus`), ``restart`` and ``down``
 (`ServiceRequest` -> `Ack`).
+
+A stack with ``[security] enabled`` (compose/secure.toml, ``elle up --secure``) runs the router
+on TLS with mutual authentication and Zenoh access control, and gives each service its own
+certificate (services.common.security). A plain stack listens on loopback only, unless its
+``[zenoh] insecure_listen`` (``elle up --insecure-listen``) says otherwise, loudly.
 """
 
 from __future__ import annotations
@@ -250,6 +255,12 @@ class Supervisor:
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO_ROOT), env.get("PYTHONPATH", "")]))
         env["ELLE_SERVICE"] = proc.name
+        env["ELLE_RUN_DIR"] = str(self.run_dir)  # the sim confines its snapshots to it (and runs/)
+        env.pop("ELLE_SECURE_DIR", None)
+        env.pop("ELLE_IDENTITY", None)
+        if self.stack.security.enabled:  # each service presents its own certificate (mutual TLS)
+            env["ELLE_SECURE_DIR"] = str(self.stack.security.resolved_dir())
+            env["ELLE_IDENTITY"] = proc.name
         if proc.log_file is None:
             proc.log_file = open(self.run_dir / f"{proc.name}.log", "a", encoding="utf-8")
         cmd = self._command(proc)
@@ -361,7 +372,11 @@ class Supervisor:
                 loop.add_signal_handler(sig, self._stopping.set)
             except (NotImplementedError, RuntimeError):
                 pass
-        opts = BusOptions(namespace=self.stack.namespace, mode="router", connect=[], listen=self.stack.zenoh.listen)
+        for warning in self.stack.check_listen():  # raises SecurityError where it may not listen
+            log.warning("%s", warning)
+            self._print("supervisor", f"*** {warning} ***", "\033[1;91m")
+        opts = BusOptions(namespace=self.stack.namespace, mode="router", connect=[], listen=self.stack.zenoh.listen,
+                          **self._router_security())
         self.bus = Bus(opts, name="supervisor")
         await self.bus.open()
         try:
@@ -393,6 +408,26 @@ class Supervisor:
         failed = [p.name for p in self.procs.values() if p.state == "failed"]
         return 1 if failed else 0
 
+    def _router_security(self) -> dict[str, Any]:
+        """The router's credentials and access control for a secure stack (services.common.security):
+        every service's certificate must be there before anything starts."""
+        from services.common.security import ROUTER, Credentials, SecurityError, access_control
+
+        if not self.stack.security.enabled:
+            return {"credentials": None}
+        d = str(self.stack.security.resolved_dir())
+        problems = []
+        for ident in [ROUTER, *self.procs]:
+            try:
+                Credentials(dir=d, identity=ident).check()
+            except SecurityError as exc:
+                problems.append(str(exc))
+        if problems:
+            raise SecurityError("the secure stack cannot start: " + "; ".join(problems))
+        return {"credentials": Credentials(dir=d, identity=ROUTER),
+                "access_control": access_control(self.stack.namespace, {
+                    n: _service_io(n) for n in [*self.procs, *self.stack.security.remote]})}
+
     async def _start_all(self) -> None:
         for name in self.order:
             proc = self.procs[name]
@@ -416,3 +451,14 @@ class Supervisor:
         # stop dependants before their dependencies, but do not wait one by one longer than needed
         await asyncio.gather(*(self._stop_proc(self.procs[n]) for n in reversed(self.order)))
         self.say("all services stopped")
+
+
+def _service_io(name: str) -> Any:
+    """The `ServiceIO` of the service named ``name`` in a stack (None: the runtime's keys only)."""
+    from services.common.io import service_io
+
+    try:
+        return service_io(name)
+    except Exception as exc:  # an io module that does not import: its keys stay closed
+        log.warning("no key declaration for %s (%r): it may write its heartbeat and liveliness only", name, exc)
+        return None
