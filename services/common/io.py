@@ -56,6 +56,9 @@ class ServiceIO:
     actions: tuple[ActionSpec, ...] = ()  # served
     uses: tuple[ActionSpec, ...] = ()  # called as a client
     notes: tuple[str, ...] = field(default=())
+    eval_only: tuple[str, ...] = ()
+    """Outputs only the evaluation identity may read: the secure stack's access control denies
+    every other identity their subscription, samples and queries (services.common.security)."""
 
     # -- what the bus checks ------------------------------------------------------------------
     def templates(self, kind: Kind) -> list[str]:

@@ -17,8 +17,9 @@ query, declare a liveliness token) is exactly what its ``services/<name>/io.py``
 (`ServiceIO`: outputs, served queries and actions, called queries and actions) plus the runtime's
 own keys (its heartbeat, its liveliness token), so each hardware command, heartbeat and liveliness
 token has one writer: ``hw/base/cmd_vel`` only navigation. Reading (subscribing, receiving
-samples, liveliness) is open to every authenticated identity except the simulator's ground truth
-(``sim/truth/**``), which only ``eval`` may subscribe to, receive or query. The operator (and the
+samples, liveliness) is open to every authenticated identity except the outputs a service
+declares ``eval_only`` (the sim's ground truth), which only ``eval`` may subscribe to, receive or
+query. The operator (and the
 eval, which plays the user) may put clicks, click requests, the interface's listen switch, the
 laser pointer and the estop release, and call the supervisor's and the sim's control queries and
 every query and action a service serves; every identity may *engage* the estop
@@ -224,7 +225,6 @@ OPERATOR_EXCLUDED_CALLS = ("hw/lease",)
 """Served keys the operator may not call: the actuator leases are the services' (a console that
 took the base's lease would lock navigation out)."""
 ESTOP = "hw/estop"
-TRUTH = "sim/truth/**"
 
 
 def access_control(namespace: str, services: Mapping[str, Any]) -> dict:
@@ -239,7 +239,7 @@ def access_control(namespace: str, services: Mapping[str, Any]) -> dict:
     subjects: list[dict] = []
     policies: list[dict] = []
     everyone = list(services) + list(CLIENT_IDENTITIES)
-    # reading, for every authenticated identity; the truth is denied below to all but eval
+    # reading, for every authenticated identity (eval-only outputs are denied below to all others)
     rules.append(_rule("read", READ, ["ingress"], q(["**"])))
     # egress declarations too: a publisher's matching status (the sim renders a camera only while
     # someone subscribes) needs the router to forward the subscriber's declaration
@@ -247,9 +247,13 @@ def access_control(namespace: str, services: Mapping[str, Any]) -> dict:
                                          "declare_liveliness_subscriber", "liveliness_query"], ["egress"], q(["**"])))
     rules.append(_rule("liveliness-read", LIVE_READ, ["ingress"], q(["**"])))
     rules.append(_rule("estop-engage", ["put"], ["ingress"], q([ESTOP])))
-    rules.append(_rule("no-truth", READ + ["query"], ["ingress"], q([TRUTH]), "deny"))
-    rules.append(_rule("no-truth-out", PUT + ["reply"], ["egress"], q([TRUTH]), "deny"))
-    rules.append(_rule("truth", READ + ["query"], ["ingress"], q([TRUTH])))
+    # what services declare eval-only (the sim's ground truth): the eval's, nobody else's, even
+    # through a `**` subscription (denied sample by sample on the way out)
+    secret = sorted({k for io in services.values() if io is not None for k in getattr(io, "eval_only", ())})
+    if secret:
+        rules.append(_rule("not-eval-only", READ + ["query"], ["ingress"], q(secret), "deny"))
+        rules.append(_rule("not-eval-only-out", PUT + ["reply"], ["egress"], q(secret), "deny"))
+        rules.append(_rule("eval-only", READ + ["query"], ["ingress"], q(secret)))
     all_served: list[str] = []
     for name, io in services.items():
         w = writes_of(io, name)
@@ -274,9 +278,10 @@ def access_control(namespace: str, services: Mapping[str, Any]) -> dict:
     policies.append({"id": "operator-policy", "subjects": list(CLIENT_IDENTITIES), "rules": ["operator-put", "operator-call"]})
     policies.append({"id": "everyone", "subjects": everyone,
                      "rules": ["read", "receive", "liveliness-read", "estop-engage"]})
-    policies.append({"id": "truth-eval-only", "subjects": [i for i in everyone if i != EVAL],
-                     "rules": ["no-truth", "no-truth-out"]})
-    policies.append({"id": "truth-eval", "subjects": [EVAL], "rules": ["truth"]})
+    if secret:
+        policies.append({"id": "eval-only-denied", "subjects": [i for i in everyone if i != EVAL],
+                         "rules": ["not-eval-only", "not-eval-only-out"]})
+        policies.append({"id": "eval-only-allowed", "subjects": [EVAL], "rules": ["eval-only"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
 
 

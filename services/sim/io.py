@@ -43,4 +43,5 @@ IO = ServiceIO(
     ),
     serves=(HW_LEASE, SIM_RESET, SIM_SNAPSHOT),
     notes=("sensors nobody subscribes to are neither computed nor sent (Zenoh matching status)",),
+    eval_only=("sim/truth/**",),  # the secure stack: only the eval identity reads the ground truth
 )
