@@ -298,6 +298,7 @@ def build_arg_parser(service_cls: type[Service]) -> argparse.ArgumentParser:
     p.add_argument("--connect", action="append", help="Zenoh endpoint(s) to connect to (default tcp/127.0.0.1:7447)")
     p.add_argument("--listen", action="append", help="Zenoh endpoint(s) to listen on (peer mode only)")
     p.add_argument("--mode", choices=["client", "peer"], default="client", help="Zenoh session mode (default client of the router)")
+    p.add_argument("--insecure-listen", action="store_true", help="let --listen go beyond loopback (no authentication: anyone can reach it)")
     p.add_argument("--namespace", default=os.environ.get("ELLE_NAMESPACE", "elle"))
     p.add_argument("--log-level", default=os.environ.get("ELLE_LOG_LEVEL", "INFO"))
     p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
@@ -355,6 +356,14 @@ def run_service(service_cls: type[Service], argv: list[str] | None = None) -> in
     if args.connect:
         bus_kwargs["connect"] = args.connect
     if args.listen:
+        from services.common.security import SecurityError, check_listen
+
+        try:  # a service's own listener has no access control: loopback only, unless said loudly
+            for warning in check_listen(args.listen, secure=False, allow_insecure=args.insecure_listen):
+                log.warning("%s", warning)
+        except SecurityError as exc:
+            print(f"{service_cls.name}: {exc}", file=sys.stderr)
+            return 2
         bus_kwargs["listen"] = args.listen
     elif args.mode == "peer":
         bus_kwargs["listen"] = ["tcp/127.0.0.1:0"]

@@ -53,15 +53,15 @@ def write_secure_stack(path: Path, *, namespace: str, listen: list[str], creds: 
 class SecureUp:
     """``elle up <stack>`` as a subprocess (optionally inside a network namespace)."""
 
-    def __init__(self, stack: Path, log: Path, *, netns: str | None = None):
-        self.stack, self.log_path, self.netns = stack, log, netns
+    def __init__(self, stack: Path, log: Path, *, netns: str | None = None, args: tuple[str, ...] = ()):
+        self.stack, self.log_path, self.netns, self.args = stack, log, netns, args
         self.proc: subprocess.Popen | None = None
 
     def start(self) -> "SecureUp":
         env = dict(os.environ, PYTHONPATH=str(REPO))
         for k in ("ELLE_SECURE_DIR", "ELLE_IDENTITY"):
             env.pop(k, None)
-        cmd = [sys.executable, "-m", "services.cli", "up", str(self.stack), "--no-colour"]
+        cmd = [sys.executable, "-m", "services.cli", "up", str(self.stack), "--no-colour", *self.args]
         if self.netns:
             cmd = ["ip", "netns", "exec", self.netns, *cmd]
         self._fh = open(self.log_path, "w")

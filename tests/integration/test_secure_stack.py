@@ -12,6 +12,10 @@ so once the marker has arrived at the observer the burst before it has been deci
 from __future__ import annotations
 
 import asyncio
+import os
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -21,7 +25,7 @@ from schemas.sim import LaserPointerCmd, ResetRequest, Truth
 from schemas.supervisor import ServiceRequest, StackStatus
 from services.common.bus import Bus, Fifo, QueryError
 from tests.harness import free_port
-from tests.helpers.secure import SecureUp, identity_bus, make_credentials, write_secure_stack
+from tests.helpers.secure import REPO, SecureUp, identity_bus, make_credentials, write_secure_stack
 
 N = 100
 REMOTE = ["sim", "perception", "navigation", "interface"]
@@ -213,3 +217,29 @@ async def test_truth_reaches_the_eval_only(stack, creds, namespace):
             await m.wait_for(lambda s: s.reason == "truth-sync")
         assert {n: len(s.items) for n, s in subs.items()} == {n: 0 for n in subs}
         assert op.counters.decode_errors > 0, "the operator's `**` subscription received other keys all along"
+
+
+def _up(*args: str, timeout: float = 30) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("ELLE_SECURE_DIR", "ELLE_IDENTITY")}
+    return subprocess.run([sys.executable, "-m", "services.cli", "up", *args, "--no-colour"], capture_output=True,
+                          text=True, timeout=timeout, cwd=REPO, env=dict(env, PYTHONPATH=str(REPO)), stdin=subprocess.DEVNULL)
+
+
+def test_listening_beyond_loopback_needs_the_secure_stack_or_a_loud_flag(tmp_path, namespace):
+    port = free_port()
+    r = _up("compose/placeholders.toml", "--listen", f"tcp/0.0.0.0:{port}")
+    assert r.returncode == 2 and "beyond loopback" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    r = _up("compose/placeholders.toml", "--secure-dir", str(tmp_path / "empty"), "--listen", f"tls/127.0.0.1:{port}")
+    assert r.returncode == 2 and "elle secure init" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    stack = tmp_path / "one.toml"
+    stack.write_text(f'name = "one"\nnamespace = "{namespace}"\n[zenoh]\nlisten = ["tcp/0.0.0.0:{port}"]\n'
+                     '[services.executive]\nmodule = "services.common.placeholder"\nargs = ["executive"]\n')
+    up = SecureUp(stack, tmp_path / "up.log", args=("--insecure-listen",)).start()
+    try:
+        up.wait_listening("127.0.0.1", port)
+        t_end = time.monotonic() + 20
+        while "INSECURE" not in up.output() and time.monotonic() < t_end:
+            time.sleep(0.1)
+        assert "INSECURE: the router listens on tcp/0.0.0.0" in up.output(), up.output()[-2000:]
+    finally:
+        assert up.stop() == 0, up.output()[-2000:]

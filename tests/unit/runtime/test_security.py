@@ -188,3 +188,13 @@ def test_secure_init_writes_a_ca_and_private_certificates(tmp_path):
         Credentials(dir=str(d), identity="sim").check()
     with pytest.raises(SecurityError, match="missing"):
         Credentials(dir=str(d), identity="nobody").check()
+
+
+def test_compose_secure_is_the_sim_stack_secured():
+    from services.supervisor.stack import load_stack
+
+    plain, secure = load_stack("compose/sim.toml"), load_stack("compose/secure.toml")
+    assert secure.security.enabled and secure.zenoh.listen == ["tls/127.0.0.1:7447"]
+    assert secure.services == plain.services and secure.namespace == plain.namespace
+    assert secure.check_listen() == [] and plain.check_listen() == []
+    assert not plain.security.enabled
