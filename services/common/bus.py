@@ -594,7 +594,10 @@ class Bus:
         """Ask the queryable on ``key``; the first good reply wins. `ErrorReply` -> `QueryError`."""
         replies = await self._get(key, request, timeout)
         if not replies:
-            raise QueryTimeout(key, f"no reply within {timeout:.1f} s (is the service running?)")
+            hint = "is the service running?"
+            if self.options.credentials is not None:  # the secure stack's router drops what an identity may not ask
+                hint = f"is the service running, and may identity {self.options.credentials.identity!r} call it?"
+            raise QueryTimeout(key, f"no reply within {timeout:.1f} s ({hint})")
         last_error = "no valid reply"
         for rkey, enc, data, is_err in replies:
             if is_err or enc.endswith(";" + ErrorReply.schema_id()):
