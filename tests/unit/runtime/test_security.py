@@ -71,6 +71,11 @@ def test_each_hardware_command_has_its_owner_only(acl):
         assert writers == declared, (key, writers)
 
 
+def test_only_the_sim_keeps_time_and_publishes_sensors(acl):
+    for key in ("sim/clock", "hw/base/odom", "hw/laser/scan", "hw/cam/omni/image", "hw/estop/state", "sim/truth/state"):
+        assert [w for w in SERVICES + ("operator", "eval") if can_put(acl, w, key)] == ["sim"], key
+
+
 def test_wildcard_puts_and_queries_do_not_slip_past(acl):
     for key in ("hw/base/*", "hw/**", "**", "hw/*/cmd_vel"):
         assert not can_put(acl, "perception", key), key
