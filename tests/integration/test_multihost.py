@@ -25,6 +25,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -53,7 +54,7 @@ class Hosts:
     def __init__(self) -> None:
         s = os.getpid() % 100000
         self.net = 20 + os.getpid() % 200
-        self.a, self.b, self.c = f"elleA{s}", f"elleB{s}", f"elleC{s}"
+        self.a, self.b, self.c = f"elleA{os.getpid()}", f"elleB{os.getpid()}", f"elleC{os.getpid()}"
         self.pairs = [(f"vab{s}", f"vba{s}", self.b, 1), (f"vac{s}", f"vca{s}", self.c, 2), (f"var{s}", f"vra{s}", None, 3)]
         self.made: list[str] = []
 
@@ -63,7 +64,19 @@ class Hosts:
     def ip_peer(self, i: int) -> str:
         return f"10.{self.net}.{i}.2"
 
+    @staticmethod
+    def remove_stale() -> None:
+        """Namespaces a killed test run left behind (its pid is gone): their veth pairs go with them."""
+        import re
+
+        r = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True)
+        for line in r.stdout.splitlines():
+            m = re.match(r"^(elle[ABC](\d+))\b", line)
+            if m and not Path(f"/proc/{m.group(2)}").exists():
+                subprocess.run(["ip", "netns", "del", m.group(1)], capture_output=True)
+
     def create(self) -> None:
+        self.remove_stale()
         for ns in (self.a, self.b, self.c):
             sh("ip", "netns", "add", ns)
             self.made.append(ns)
