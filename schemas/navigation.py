@@ -76,6 +76,13 @@ class DriveGoal(Message):
     speed_mps: Finite | None = Field(None, gt=0.0, le=2.0)
     contact_permitted: bool = False
     contact_reason: str = Field("", max_length=200)
+    known_top_m: Finite | None = Field(None, ge=0.0, le=2.0, description=(
+        "the top of the surface this drive approaches, from a scan (Medium and Fine Navigation): the safety screen "
+        "takes returns up to it as bounded there; otherwise every obstacle may reach the folded gripper's height, "
+        "which the downward-looking line cannot see"))
+    reverse: bool = Field(False, description="drive backward to the position (the rear faces it): backing away "
+                                             "(002 sec 4.5); blind (the laser looks ahead), so at most "
+                                             "motion.max_reverse_m")
 
 
 class DriveFeedback(Message):
@@ -211,6 +218,13 @@ class NavBehaviourResult(Message):
     target_base_m: Vec3 | None = Field(None, description="the target in base where the robot stopped (odometry)")
     scan_id: str = ""
     drive: DriveResult | None = None
+    target_distance_m: Finite | None = Field(None, description="the target's distance from the behaviour's reference "
+                                                               "point where it stopped (robot's estimate): the front "
+                                                               "(follow), the manipulator's mount (person, wall)")
+    target_bearing_rad: Finite | None = Field(None, description="... and its bearing from the heading (0 = facing it)")
+    wall_normal_base_xy: tuple[Finite, Finite] | None = Field(None, description="align_wall: the wall's unit normal "
+                                                                                "(toward the robot) in base where it stopped")
+    rms_m: Finite | None = Field(None, description="align_wall: the wall line's residual")
 
 
 class FollowGoal(Message):

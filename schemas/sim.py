@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import Field
+from typing import Literal
+
+from pydantic import Field, field_validator
 
 from schemas.codec import Message
 from schemas.common import Finite, Header, Pose2D, Pose3D, Struct, Vec3
@@ -69,6 +71,36 @@ class Truth(Message):
         d = np.asarray(p_world[:2], float) - (r.x_m, r.y_m)
         c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
         return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p_world[2])])
+
+
+class SpawnBoxRequest(Message):
+    """Sim only (the evaluation harness and tests): drop a box of ``size_m`` (full lengths along
+    its x, y, z) onto the floor at (``x_m``, ``y_m``) with yaw ``yaw_rad``, while the sim runs.
+    ``frame`` ``world``, or ``base``: relative to the robot's true pose at that instant (a box
+    "in front of the moving robot")."""
+
+    size_m: tuple[Finite, Finite, Finite] = Field(description="full box lengths, m (each 0.005-2.0)")
+    x_m: Finite
+    y_m: Finite
+    yaw_rad: Finite = 0.0
+    frame: Literal["world", "base"] = "world"
+
+    @field_validator("size_m")
+    @classmethod
+    def _size(cls, v):
+        if not all(0.005 <= float(c) <= 2.0 for c in v):
+            raise ValueError("each box length must be 0.005-2.0 m")
+        return v
+
+
+class SpawnBoxReply(Message):
+    """Where the box stands (``world``, its centre on the floor plane at half its height) and
+    the sim time it appeared."""
+
+    name: str
+    pose_world: Pose2D
+    size_m: tuple[Finite, Finite, Finite]
+    sim_time_s: float
 
 
 class SnapshotRequest(Message):

@@ -47,7 +47,7 @@ from schemas.perception import (
     SurfaceReply,
     WallLineReply,
 )
-from schemas.sim import ResetRequest, SnapshotReply, SnapshotRequest
+from schemas.sim import ResetRequest, SnapshotReply, SnapshotRequest, SpawnBoxReply, SpawnBoxRequest
 from schemas.supervisor import ServiceRequest, StackStatus
 
 G = TypeVar("G", bound=BaseModel)
@@ -166,6 +166,9 @@ MANIP_STOW = ActionSpec("manipulation", "stow", StowGoal, ManipFeedback, StowRes
 
 # -- sim only ------------------------------------------------------------------------------------
 SIM_RESET = QuerySpec("sim", "reset", ResetRequest, Ack, "load a scenario (sim only)", path=("sim", "reset"))
+SIM_SPAWN = QuerySpec("sim", "spawn", SpawnBoxRequest, SpawnBoxReply,
+                      "drop a box onto the floor while the sim runs: the pop-up obstacle (sim only; eval and tests only)",
+                      path=("sim", "spawn"))
 SIM_SNAPSHOT = QuerySpec("sim", "snapshot", SnapshotRequest, SnapshotReply, "PNGs of the scene and cameras (sim only)",
                          path=("sim", "snapshot"))
 
@@ -180,5 +183,5 @@ ALL_ACTIONS: tuple[ActionSpec, ...] = (
 )
 ALL_QUERIES: tuple[QuerySpec, ...] = (
     *PERCEPTION_FEATURES.values(), INTERFACE_FACE_NEAR, HW_LEASE, BASE_GATE_STATUS,
-    SIM_RESET, SIM_SNAPSHOT, SUPERVISOR_STATUS, SUPERVISOR_RESTART, SUPERVISOR_DOWN,
+    SIM_RESET, SIM_SPAWN, SIM_SNAPSHOT, SUPERVISOR_STATUS, SUPERVISOR_RESTART, SUPERVISOR_DOWN,
 )

@@ -33,6 +33,12 @@ if TYPE_CHECKING:
     from services.navigation.service import NavigationService
 
 
+def _top(surface_height_m: float) -> float | None:
+    """The surface's top for the safety screen (`DriveGoal.known_top_m`); a floor target has none
+    above the floor worth naming."""
+    return max(0.0, min(2.0, float(surface_height_m))) if math.isfinite(surface_height_m) else None
+
+
 class _DriveContext:
     """What `NavigationService._drive_to` needs of a goal context, for a drive run inside a
     behaviour: its feedback goes out as the behaviour's (phase ``drive``), its deadline is the
@@ -145,12 +151,14 @@ class Behaviours:
     def _base_now(self, p_odom) -> np.ndarray:
         return odom_to_base(p_odom, self.svc._odom.fresh().pose)  # noqa: SLF001
 
-    async def _face(self, ctx, target_odom, text: str) -> DriveResult:
-        """Turn in place to face a point tracked in odom."""
+    async def _face(self, ctx, target_odom, text: str, known_top_m: float | None = None) -> DriveResult:
+        """Turn in place to face a point tracked in odom (``known_top_m``: the surface's top, for
+        the safety screen, `DriveGoal.known_top_m`)."""
         o = self.svc._odom.fresh().pose  # noqa: SLF001
         bearing = math.atan2(target_odom[1] - o.y_m, target_odom[0] - o.x_m)
         ctx.feedback(BehaviourFeedback(phase="face", text=text))
-        return await self.drive(ctx, DriveGoal(x_m=o.x_m, y_m=o.y_m, theta_rad=bearing, frame="odom"), text)
+        return await self.drive(ctx, DriveGoal(x_m=o.x_m, y_m=o.y_m, theta_rad=bearing, frame="odom",
+                                               known_top_m=known_top_m), text)
 
     async def _scan(self, ctx, preset: str, carriage_m: float, target_odom, fail) -> Any:
         """Perception's scan as a child goal, centred on a point tracked in odom; returns the
@@ -202,7 +210,8 @@ class Behaviours:
         info.update(surface_height_m=ap.surface_height_m, edge_point_odom_m=(float(e[0]), float(e[1])), pushed=ap.pushed,
                     goal_odom=Pose2D(x_m=float(g[0]), y_m=float(g[1]),
                                      theta_rad=heading_to_odom(ap.goal_heading_rad, sr.odom_start)))
-        d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom"),
+        top = _top(ap.surface_height_m)
+        d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom", known_top_m=top),
                              "to 40 cm from the front edge along the approach direction")
         info["drive"] = d
         outcome = "reached"
@@ -210,7 +219,7 @@ class Behaviours:
             outcome = "obstacle"  # 001 sec 4.3.2: stop, face the click, go on to Fine Navigation
         elif d.outcome != "reached":
             fail(d.reason, d.outcome)
-        f = await self._face(ctx, click, "facing the click")
+        f = await self._face(ctx, click, "facing the click", top)
         if f.outcome != "reached":
             fail(f"facing the click: {f.reason}", f.outcome)
         return result(outcome, "" if outcome == "reached" else d.reason)
@@ -235,20 +244,22 @@ class Behaviours:
             raise ActionFailed(f"{outcome}: {reason}", result(outcome, reason))
 
         # 1. until 40 cm from the click (the base origin; along the line to it)
+        surface = goal.surface_height_m if goal.surface_height_m is not None else float(click[2])
+        top = _top(surface)
         cb = self._base_now(click)
         dist = float(math.hypot(cb[0], cb[1]))
         if dist > fcfg.fine_approach_m:
             o = svc._odom.fresh().pose  # noqa: SLF001
             u = (click[:2] - np.array([o.x_m, o.y_m])) / dist
             g = click[:2] - fcfg.fine_approach_m * u
-            d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom"), "to 40 cm from the click")
+            d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom", known_top_m=top),
+                                 "to 40 cm from the click")
             if d.outcome not in ("reached", "blocked"):
                 fail(d.reason, d.outcome)
-        f = await self._face(ctx, click, "facing the click")
+        f = await self._face(ctx, click, "facing the click", top)
         if f.outcome != "reached":
             fail(f.reason, f.outcome)
         # 2. the grasp scan, the laser 20 cm above the surface (001 sec 4.3.3)
-        surface = goal.surface_height_m if goal.surface_height_m is not None else float(click[2])
         sr = await self._scan(ctx, "grasp", surface + fcfg.fine_laser_above_surface_m, click, fail)
         info["scan_id"] = sr.scan_id
         carriage = float(np.median(sr.row_carriage_height_m)) if len(sr.row_carriage_height_m) else surface + 0.2
@@ -278,7 +289,7 @@ class Behaviours:
         manip_goal = target - fcfg.manipulator_distance_m * u
         base_goal = manip_goal - manip_off * u
         d = await self.drive(ctx, DriveGoal(x_m=float(base_goal[0]), y_m=float(base_goal[1]), theta_rad=heading,
-                                            frame="odom"), "the manipulator 17 cm from p_close, facing it")
+                                            frame="odom", known_top_m=top), "the manipulator 17 cm from p_close, facing it")
         info["drive"] = d
         # 4. the Fig. 8 workspace on the robot's own estimate
         tb = self._base_now(np.array([target[0], target[1], 0.0]))

@@ -7,6 +7,10 @@ as it goes; Ctrl-C cancels the goal (and so stops the base).
     elle nav coarse 1.6 0.0 0.72                    Coarse Navigation toward a click in base (001 sec 4.3.1)
     elle nav medium 1.1 0.0 0.72                    Medium Navigation (001 sec 4.3.2)
     elle nav fine 0.7 0.0 0.72 --surface 0.715      Fine Navigation (001 sec 4.3.3); --place: the placement variant
+    elle nav follow 1.5 0.3 0.0                     Follow_Laserpoint: the front just reaches the floor point (003 Fig. 8)
+    elle nav back-away [--distance 0.4 --turn 180]  back away 40 cm, turn 180 deg (002 sec 4.5)
+    elle nav approach-person 2.1 0.0 1.3            to 35 cm from the face, facing it (002 sec 4.5)
+    elle nav align-wall 1.5 1.5 0.9                 perpendicular to the wall at the arm's reach (003 sec IV-A)
     elle nav gate                                   the base-command gate: sources, stops
 """
 
@@ -49,6 +53,24 @@ def register(sub: argparse._SubParsersAction) -> None:
             b.add_argument("--surface", type=float, default=None, help="surface height (m), from Medium Navigation")
             b.add_argument("--place", action="store_true", help="the placement variant: approach the click")
         b.set_defaults(fn=_behaviour, behaviour=name)
+    for name, what, point in (
+            ("follow", "Follow_Laserpoint: drive so the front just reaches the floor point (003 Fig. 8)", "floor point"),
+            ("approach-person", "to 35 cm from the face, facing it (002 sec 4.5)", "face"),
+            ("align-wall", "face the wall perpendicular at the arm's reach (003 sec IV-A)", "wall click")):
+        b = ss.add_parser(name, help=what)
+        b.add_argument("x", type=float, help=f"m: the {point}")
+        b.add_argument("y", type=float, help="m")
+        b.add_argument("z", type=float, help="m")
+        b.add_argument("--frame", choices=("base", "odom"), default="base")
+        b.add_argument("--distance", type=float, default=None,
+                       help="m: to the face (approach-person) or the wall (align-wall); default: config")
+        b.add_argument("--timeout", type=float, default=180.0, help="robot seconds")
+        b.set_defaults(fn=_behaviour, behaviour=name)
+    b = ss.add_parser("back-away", help="back away and turn in place (002 sec 4.5)")
+    b.add_argument("--distance", type=float, default=0.40, help="m backward (blind, slow)")
+    b.add_argument("--turn", type=float, default=180.0, help="deg, then")
+    b.add_argument("--timeout", type=float, default=60.0, help="robot seconds")
+    b.set_defaults(fn=_behaviour, behaviour="back-away", x=0.0, y=0.0, z=0.0, frame="base")
     g = ss.add_parser("gate", help="print the base-command gate's status")
     g.set_defaults(fn=_gate)
 
@@ -95,8 +117,12 @@ def _drive(args) -> int:
 
 
 def _behaviour(args) -> int:
-    from schemas.navigation import CoarseGoal, FineGoal, MediumGoal
-    from schemas.specs import NAV_COARSE, NAV_FINE, NAV_MEDIUM
+    from schemas.navigation import (
+        AlignWallGoal, ApproachPersonGoal, BackAwayGoal, CoarseGoal, FineGoal, FollowGoal, MediumGoal,
+    )
+    from schemas.specs import (
+        NAV_ALIGN_WALL, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_FINE, NAV_FOLLOW, NAV_MEDIUM,
+    )
     from services.common.actions import ActionClient
     from services.common.client import with_bus
 
@@ -106,13 +132,21 @@ def _behaviour(args) -> int:
         "medium": lambda: (NAV_MEDIUM, MediumGoal(click_m=click, frame=args.frame)),
         "fine": lambda: (NAV_FINE, FineGoal(click_m=click, frame=args.frame, surface_height_m=args.surface,
                                             place=args.place)),
+        "follow": lambda: (NAV_FOLLOW, FollowGoal(point_m=click, frame=args.frame)),
+        "approach-person": lambda: (NAV_APPROACH_PERSON, ApproachPersonGoal(face_m=click, frame=args.frame,
+                                                                            distance_m=args.distance)),
+        "align-wall": lambda: (NAV_ALIGN_WALL, AlignWallGoal(click_m=click, frame=args.frame, standoff_m=args.distance)),
+        "back-away": lambda: (NAV_BACK_AWAY, BackAwayGoal(distance_m=args.distance, turn_rad=math.radians(args.turn))),
     }[args.behaviour]()
 
     async def run(bus) -> int:
         client = ActionClient(bus, spec)
         try:
             async with client.goal(goal, timeout_s=args.timeout) as h:
-                print(f"{args.behaviour} {h.goal_id}: click ({args.x:.3f}, {args.y:.3f}, {args.z:.3f}) m in {args.frame}")
+                if args.behaviour == "back-away":
+                    print(f"back-away {h.goal_id}: {args.distance:.2f} m back, turn {args.turn:.0f} deg")
+                else:
+                    print(f"{args.behaviour} {h.goal_id}: ({args.x:.3f}, {args.y:.3f}, {args.z:.3f}) m in {args.frame}")
                 res_task = asyncio.ensure_future(h.result())
                 last = ""
                 while not res_task.done():

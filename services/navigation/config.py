@@ -63,6 +63,9 @@ class MotionConfig(BaseModel):
     max_goal_distance_m: float = Field(5.0, gt=0, description="a goal farther than this is refused as unreachable: 001 "
                                                                "sec 2 navigates 1.5-2 m; the safety screen's odometry "
                                                                "tracking is only trusted over short distances (001 sec 4.3)")
+    max_reverse_m: float = Field(0.50, gt=0, description="not in the papers: the longest backward drive; the laser looks "
+                                                          "ahead, so backing up is blind (002 sec 4.5 backs away 40 cm)")
+    reverse_speed_mps: float = Field(0.20, gt=0, description="not in the papers: the speed cap backing up (blind)")
     timeout_margin_s: float = Field(10.0, gt=0, description="a drive's own time bound is its profile's duration plus this")
 
 
@@ -96,6 +99,18 @@ class ScreenConfig(BaseModel):
                                                                  "sets the run length with (min_run)")
     side_margin_m: float = Field(0.05, ge=0, description="not in the papers: the corridor is the footprint's width plus "
                                                           "this on each side")
+    carriage_plate_above_m: float = Field(0.03, ge=0, description="the robot's forward profile (`screen.front_profile`): "
+                                                                   "the carriage plate's underside above the carriage "
+                                                                   "height (the sim's model.py geometry)")
+    carriage_half_length_m: float = Field(0.07, ge=0, description="... the plate's half length ahead of carriage_x_m "
+                                                                   "(model.py): the carriage's front 0.33 m ahead")
+    fingertip_beyond_tcp_m: float = Field(0.02, ge=0, description="... the fingertips beyond the folded arm's TCP "
+                                                                   "(ArmSpec: the TCP is 2 cm above the fingertips)")
+    gripper_half_height_m: float = Field(0.05, ge=0, description="... from the TCP down to the folded gripper's lowest "
+                                                                  "point (palm 6 cm tall, model.py) plus 2 cm")
+    known_top_tolerance_m: float = Field(0.03, ge=0, description="not in the papers: returns up to this above a drive's "
+                                                                  "known surface top (DriveGoal.known_top_m) belong to that "
+                                                                  "surface (3 sigma of the 10 mm range noise)")
     stop_margin_m: float = Field(0.05, ge=0, description="not in the papers: left between the body's front and an "
                                                           "obstacle after braking")
     slow_band_m: float = Field(0.30, ge=0, description="not in the papers (nav2's slowdown zone): an obstacle this much "
@@ -122,6 +137,21 @@ class BehavioursConfig(BaseModel):
     fine_approach_m: float = Field(0.40, gt=0, description="001 sec 4.3.3: first 'until it is 40cm away from' the click")
     fine_laser_above_surface_m: float = Field(0.20, gt=0, description="001 sec 4.3.3: the laser 20 cm above the surface")
     manipulator_distance_m: float = Field(0.17, gt=0, description="001 sec 4.3.3: the manipulator 17 cm from p_close")
+    floor_click_max_height_m: float = Field(0.30, gt=0, description="003 sec III: a click lower than 30 cm above the floor "
+                                                                     "is a floor button (Follow_Laserpoint); higher is refused")
+    person_distance_m: float = Field(0.35, gt=0, description="002 sec 4.5: 'navigate to 35cm from the user'; measured "
+                                                              "horizontally from the robot's nearest part at the face's "
+                                                              "height, the folded gripper's fingertips (the paper names no "
+                                                              "reference point; the arm then holds the object out)")
+    wall_standoff_m: float = Field(0.45, gt=0, description="not in 003 ('at the arm's reach'): the manipulator's mount "
+                                                            "this far from the wall, inside the arm's 0.58 m reach "
+                                                            "(0.19 + 0.21 + 0.18); the folded fingertips (0.33 m ahead "
+                                                            "of the mount) stay 12 cm off the wall, outside the "
+                                                            "screen's turning circle")
+    wall_min_points: int = Field(20, ge=2, description="not in 003: fewer wall returns near the click than this is no "
+                                                        "wall line (perception_failed)")
+    wall_max_rms_m: float = Field(0.03, gt=0, description="not in 003: a wall line whose residual is larger than this "
+                                                           "(a corner, furniture) is refused")
 
 
 class NavigationConfig(BaseModel):

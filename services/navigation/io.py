@@ -3,7 +3,8 @@
 from schemas.hw import BaseCmdVel, EStopState, LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
 from schemas.navigation import BaseGateStatus, BaseStop
 from schemas.specs import (
-    BASE_GATE_STATUS, HW_LEASE, NAV_COARSE, NAV_DRIVE_TO, NAV_FINE, NAV_MEDIUM, PERCEPTION_FEATURES, PERCEPTION_SCAN,
+    BASE_GATE_STATUS, HW_LEASE, NAV_ALIGN_WALL, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_DRIVE_TO, NAV_FINE,
+    NAV_FOLLOW, NAV_MEDIUM, PERCEPTION_FEATURES, PERCEPTION_SCAN,
 )
 
 from services.common.io import Port, ServiceIO
@@ -28,7 +29,8 @@ IO = ServiceIO(
         Port("hw/tilt/cmd", TiltCmd, doc="during a drive, under its lease: the screen's tilt"),
     ),
     serves=(BASE_GATE_STATUS,),
-    calls=(HW_LEASE, PERCEPTION_FEATURES["coarse"], PERCEPTION_FEATURES["approach"], PERCEPTION_FEATURES["fine"]),
-    actions=(NAV_DRIVE_TO, NAV_COARSE, NAV_MEDIUM, NAV_FINE),
+    calls=(HW_LEASE, PERCEPTION_FEATURES["coarse"], PERCEPTION_FEATURES["approach"], PERCEPTION_FEATURES["fine"],
+           PERCEPTION_FEATURES["wall_line"]),
+    actions=(NAV_DRIVE_TO, NAV_COARSE, NAV_MEDIUM, NAV_FINE, NAV_FOLLOW, NAV_BACK_AWAY, NAV_APPROACH_PERSON, NAV_ALIGN_WALL),
     uses=(PERCEPTION_SCAN,),
 )

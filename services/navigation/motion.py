@@ -17,6 +17,9 @@ the base can follow. Phases:
 - ``final_turn``: to the goal heading, if the goal has one;
 - ``done``.
 
+With ``reverse`` the turn and the drive face the goal with the rear and the base drives backward
+(backing away from a table, 002 sec 4.5); the final turn is the same.
+
     from services.navigation.motion import MotionGoal, MotionState, step
     cmd, st = step(MotionState(), MotionGoal(1.0, 0.0), (0.0, 0.0, 0.0), 0.05, MotionConfig())
 """
@@ -39,6 +42,7 @@ class MotionGoal:
     x_m: float
     y_m: float
     theta_rad: float | None = None
+    reverse: bool = False  # drive backward to the position (its rear faces it): backing away (002 sec 4.5)
 
 
 @dataclass(frozen=True)
@@ -95,7 +99,9 @@ def step(state: MotionState, goal: MotionGoal, pose: tuple[float, float, float],
     y += state.linear_mps * cfg.latency_s * math.sin(th)
     dx, dy = goal.x_m - x, goal.y_m - y
     dist = math.hypot(dx, dy)
-    bearing_err = wrap(math.atan2(dy, dx) - th) if dist > 1e-9 else 0.0
+    sgn = -1.0 if goal.reverse else 1.0
+    th_drive = wrap(th + math.pi) if goal.reverse else th  # the direction the base drives in
+    bearing_err = wrap(math.atan2(dy, dx) - th_drive) if dist > 1e-9 else 0.0
     pos_tol = cfg.position_tolerance_m
     head_tol = math.radians(cfg.heading_tolerance_deg)
     phase = state.phase
@@ -112,7 +118,7 @@ def step(state: MotionState, goal: MotionGoal, pose: tuple[float, float, float],
                 phase = "drive"
                 continue
         elif phase == "drive":
-            along = dx * math.cos(th) + dy * math.sin(th)
+            along = dx * math.cos(th_drive) + dy * math.sin(th_drive)
             if dist <= pos_tol or along <= 0.0:
                 phase = "final_turn"
                 continue
@@ -131,8 +137,8 @@ def step(state: MotionState, goal: MotionGoal, pose: tuple[float, float, float],
         w_t = _turn_rate(err, cfg)
     elif phase == "drive":
         err = bearing_err
-        along = dx * math.cos(th) + dy * math.sin(th)
-        v_t = _profile(along, cfg.speed_mps, cfg.max_accel_mps2 * cfg.decel_fraction)
+        along = dx * math.cos(th_drive) + dy * math.sin(th_drive)
+        v_t = sgn * _profile(along, cfg.speed_mps, cfg.max_accel_mps2 * cfg.decel_fraction)
         w_t = max(-cfg.max_yaw_rate_radps, min(cfg.max_yaw_rate_radps, cfg.heading_gain_per_s * err))
     elif phase == "final_turn":
         if goal.theta_rad is not None:

@@ -152,26 +152,80 @@ def detect(points_base: np.ndarray, beam: np.ndarray, laser_origin_base: np.ndar
     return points_base[_runs(high, beam, run)], drops
 
 
+def front_profile(cfg: ScreenConfig, robot: RobotDescription) -> tuple[tuple[float, float, float], ...]:
+    """The robot's forward extent by height while the screen drives (the carriage at
+    ``cfg.carriage_height_m``, the arm folded): ``(z_from_m, front_x_m, half_width_m)`` rows, each
+    holding from its height up to the next row's. Below the carriage the footprint's front; from
+    the carriage plate up, the carriage hanging ahead of the base; from the folded gripper's
+    lowest point up, the fingertips (the home pose's TCP by the arm's kinematics, the fingertips
+    2 cm beyond it, ArmSpec). A wall at the fingers' height is met 0.39 m before the footprint's
+    front would meet it."""
+    from services.common.kinematics import fk_tcp_in_arm_base
+
+    h = cfg.carriage_height_m
+    base_front = robot.base.footprint_length_m / 2
+    half = robot.base.footprint_width_m / 2
+    arm_base = robot.arm_base_in_base(h)[:3, 3]
+    tcp = arm_base + fk_tcp_in_arm_base(robot.arm.q_home_rad, robot.arm)[:3, 3]
+    finger_tip_x = float(tcp[0]) + cfg.fingertip_beyond_tcp_m
+    gripper_low_z = float(tcp[2]) - cfg.gripper_half_height_m
+    carriage_front = max(base_front, robot.zenither.carriage_x_m + cfg.carriage_half_length_m)
+    return ((0.0, base_front, half), (h + cfg.carriage_plate_above_m, carriage_front, half),
+            (gripper_low_z, max(carriage_front, finger_tip_x), half))
+
+
+def _front_at(z: np.ndarray, profile) -> tuple[np.ndarray, np.ndarray]:
+    front = np.full(z.shape, profile[0][1])
+    half = np.full(z.shape, profile[0][2])
+    for z0, f, hw in profile[1:]:
+        front = np.where(z >= z0, f, front)
+        half = np.where(z >= z0, hw, half)
+    return front, half
+
+
 def assess(obstacles_base: np.ndarray, drops_base: np.ndarray, linear_mps: float, angular_radps: float,
-           cfg: ScreenConfig, robot: RobotDescription) -> Verdict:
+           cfg: ScreenConfig, robot: RobotDescription, known_top_m: float | None = None) -> Verdict:
     """stop / slow / clear for the base moving at (``linear_mps``, ``angular_radps``) with these
-    obstacle and drop-off points (``base``) around it."""
-    front = robot.base.footprint_length_m / 2
-    half = robot.base.footprint_width_m / 2 + cfg.side_margin_m
+    obstacle and drop-off points (``base``) around it.
+
+    What the body's front is for a point: the line looks down from the laser, so it never sees
+    above the laser's height and a return on a vertical face (a wall, a person, a cabinet) says
+    nothing of what is above it; such an obstacle may reach the folded gripper, whose fingertips
+    stand 0.39 m ahead of the footprint (`front_profile`). So every obstacle counts against the
+    body's farthest front, unless the drive knows the top of what it approaches
+    (``known_top_m``, a surface height from a scan: Medium and Fine Navigation): returns up to it
+    (+ ``cfg.known_top_tolerance_m``) count against the front at their own height. Drop-offs
+    count against the footprint's front. An obstacle already closer than the fingertips evidently
+    does not reach up to them (or the gripper would be in it): it counts at its own height."""
+    profile = front_profile(cfg, robot)
+    far_front = max(f for _z, f, _h in profile)
+    far_half = max(h for _z, _f, h in profile)
     stop_d = stopping_distance_m(max(linear_mps, 0.0), robot.base.max_accel_mps2, cfg.latency_s) + cfg.stop_margin_m
     best: Verdict = Verdict("clear", "")
     for pts, what in ((obstacles_base, "obstacle"), (drops_base, "drop-off")):
         if len(pts) == 0:
             continue
         x, y = pts[:, 0], pts[:, 1]
+        if what == "drop-off":
+            front, half_w = np.full(x.shape, profile[0][1]), np.full(x.shape, profile[0][2])
+        else:
+            front, half_w = _front_at(pts[:, 2], profile)
+            unbounded = np.ones(x.shape, bool) if known_top_m is None else pts[:, 2] > known_top_m + cfg.known_top_tolerance_m
+            # an obstacle already under the gripper's reach evidently does not reach up to it: its own height's front
+            under = (x > 0.0) & (x < far_front - cfg.stop_margin_m) & (np.abs(y) <= far_half + cfg.side_margin_m)
+            unbounded &= ~under
+            front = np.where(unbounded, far_front, front)
+            half_w = np.where(unbounded, far_half, half_w)
+        half = half_w + cfg.side_margin_m
         ahead = (np.abs(y) <= half) & (x >= front - cfg.stop_margin_m)
-        gap = x[ahead] - front
+        gap = (x - front)[ahead]
         closest = float(gap.min()) if gap.size else math.inf
         if abs(angular_radps) > cfg.turning_yaw_rate_radps:
-            # turning in place sweeps the circle through the footprint's corners
-            radius = math.hypot(front, robot.base.footprint_width_m / 2) + cfg.side_margin_m
-            if np.any(np.hypot(x, y) <= radius):
-                return Verdict("stop", f"{what} within the turning circle ({radius:.2f} m)", closest)
+            # turning in place sweeps the circle through the body's corners at each height
+            radius = np.hypot(front, half_w) + cfg.side_margin_m
+            inside = np.hypot(x, y) <= radius
+            if np.any(inside):
+                return Verdict("stop", f"{what} within the turning circle ({float(radius[inside].min()):.2f} m)", closest)
         if linear_mps > 0.0 and closest <= stop_d:
             return Verdict("stop", f"{what} {closest:.2f} m ahead of the front, inside the stopping "
                                    f"envelope {stop_d:.2f} m", closest)
@@ -216,10 +270,11 @@ class SafetyScreen:
         self.obstacles = [(t, a) for t, a in self.obstacles if now_s - t <= self.cfg.memory_s]
         self.drops = [(t, a) for t, a in self.drops if now_s - t <= self.cfg.memory_s]
 
-    def assess(self, pose_odom: tuple[float, float, float], linear_mps: float, angular_radps: float) -> Verdict:
+    def assess(self, pose_odom: tuple[float, float, float], linear_mps: float, angular_radps: float,
+               known_top_m: float | None = None) -> Verdict:
         obst = _to_base(_stack(self.obstacles), pose_odom)
         drop = _to_base(_stack(self.drops), pose_odom)
-        return assess(obst, drop, linear_mps, angular_radps, self.cfg, self.robot)
+        return assess(obst, drop, linear_mps, angular_radps, self.cfg, self.robot, known_top_m)
 
     def clear(self) -> None:
         self.obstacles.clear()

@@ -28,7 +28,10 @@ from typing import AsyncIterator
 from schemas.common import Pose2D
 from schemas.hw import BaseCmdVel, EStopState, LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
 from schemas.navigation import BaseGateStatus, BaseStop, DriveFeedback, DriveGoal, DriveResult, GateSource
-from schemas.specs import BASE_GATE_STATUS, NAV_COARSE, NAV_DRIVE_TO, NAV_FINE, NAV_MEDIUM
+from schemas.specs import (
+    BASE_GATE_STATUS, NAV_ALIGN_WALL, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_DRIVE_TO, NAV_FINE, NAV_FOLLOW,
+    NAV_MEDIUM,
+)
 
 from services.common.actions import ActionFailed, ActionServer, GoalContext
 from services.common.bus import StaleInput
@@ -43,6 +46,7 @@ from services.navigation.config import NavigationConfig
 from services.navigation.gate import BaseGate, GateOutput
 from services.navigation.io import IO
 from services.navigation.motion import MotionGoal, MotionState, step, wrap
+from services.navigation.point_behaviours import PointBehaviours
 from services.navigation.screen import SafetyScreen, Verdict
 
 SOURCE = "navigation"
@@ -82,12 +86,17 @@ class NavigationService(Service):
         self.robot = rd
         self._laser = None  # subscribed while a drive runs with the screen on
         self._screen_on = False
+        self._known_top: float | None = None  # the running drive's DriveGoal.known_top_m
         self.verdict = Verdict("clear", "")
         self.drive_server = ActionServer(bus, NAV_DRIVE_TO, self._drive_to, clock=self.clock, preempt=True)
         self.behaviours = Behaviours(self)
         self.coarse_server = ActionServer(bus, NAV_COARSE, self.behaviours.coarse, clock=self.clock)
         self.medium_server = ActionServer(bus, NAV_MEDIUM, self.behaviours.medium, clock=self.clock)
         self.fine_server = ActionServer(bus, NAV_FINE, self.behaviours.fine, clock=self.clock)
+        self.points = PointBehaviours(self.behaviours)
+        self.point_servers = [ActionServer(bus, spec, fn, clock=self.clock) for spec, fn in (
+            (NAV_FOLLOW, self.points.follow), (NAV_BACK_AWAY, self.points.back_away),
+            (NAV_APPROACH_PERSON, self.points.approach_person), (NAV_ALIGN_WALL, self.points.align_wall))]
         self.spawn(self._keep_lease(), name="lease")
         self.spawn(self._run(), name="gate")
 
@@ -150,7 +159,14 @@ class NavigationService(Service):
                       f"{mcfg.max_goal_distance_m:.2f} m (odometry-tracked drives are short, 001 sec 4.3)")
             raise ActionFailed(reason, DriveResult(outcome="refused", reason=reason, pose=odom.pose, goal=target,
                                                    distance_to_goal_m=dist0))
+        if goal.reverse and dist0 > mcfg.max_reverse_m:
+            reason = (f"unreachable: {dist0:.2f} m backward is beyond motion.max_reverse_m = {mcfg.max_reverse_m:.2f} m "
+                      f"(the laser looks ahead: backing up is blind)")
+            raise ActionFailed(reason, DriveResult(outcome="refused", reason=reason, pose=odom.pose, goal=target,
+                                                   distance_to_goal_m=dist0))
         speed = mcfg.speed_mps if goal.speed_mps is None else min(goal.speed_mps, mcfg.speed_mps)
+        if goal.reverse:
+            speed = min(speed, mcfg.reverse_speed_mps)
         if goal.contact_permitted:
             if not goal.contact_reason.strip():
                 reason = "refused: contact_permitted needs a contact_reason (it turns the safety screen off for this goal)"
@@ -165,7 +181,7 @@ class NavigationService(Service):
         mcfg = self.config.motion
         gx, gy, gth = g
         dist0 = math.hypot(gx - start[0], gy - start[1])
-        mgoal = MotionGoal(float(gx), float(gy), None if gth is None else float(gth))
+        mgoal = MotionGoal(float(gx), float(gy), None if gth is None else float(gth), reverse=goal.reverse)
         # the drive's own bound: its profile at cruise speed plus a margin (a stuck base ends it)
         bound_s = dist0 / cfg.speed_mps + 2 * math.pi / cfg.max_yaw_rate_radps + mcfg.timeout_margin_s
         t0 = self.now()
@@ -274,6 +290,7 @@ class NavigationService(Service):
                 raise ActionFailed(reason, DriveResult(outcome="stale_input", reason=reason)) from None
             self._laser = self.bus.subscribe(self.keys.laser_scan, LaserScan, Latest(), self._on_line,
                                              max_age_s=scfg.line_max_age_s)
+            self._known_top = goal.known_top_m
             self._screen_on = True
             self.gate.set_stop(SCREEN, False)
             t_end = self.now() + scfg.ready_timeout_s  # the first lines screened before the base moves
@@ -316,7 +333,7 @@ class NavigationService(Service):
         src = self.gate.sources[SOURCE]
         v = max(src.linear_mps, o.linear_mps)
         w = src.angular_radps if abs(src.angular_radps) > abs(o.angular_radps) else o.angular_radps
-        self._engage(self.screen.assess(pose, v, w))
+        self._engage(self.screen.assess(pose, v, w, self._known_top))
 
     def _check_laser_fresh(self) -> None:
         if self._laser is None:
@@ -389,6 +406,8 @@ class NavigationService(Service):
         self.pub_status.put(self._status())
 
     async def teardown(self) -> None:
+        for server in self.point_servers:
+            await server.close()
         await self.fine_server.close()
         await self.medium_server.close()
         await self.coarse_server.close()

@@ -6,7 +6,7 @@ from schemas.hw import (
     LaserScan, Odometry, PalmIR, PanTiltCmd, PanTiltState, TiltCmd, TiltState, ZenitherCmd, ZenitherState,
 )
 from schemas.sim import Clock, LaserPointerCmd, Truth
-from schemas.specs import HW_LEASE, SIM_RESET, SIM_SNAPSHOT
+from schemas.specs import HW_LEASE, SIM_RESET, SIM_SNAPSHOT, SIM_SPAWN
 
 from services.common.io import Port, ServiceIO
 
@@ -41,6 +41,6 @@ IO = ServiceIO(
         Port("hw/cam/*/image", Image, doc="omni, stereo_left, stereo_right, hand: 10 Hz, only while subscribed"),
         Port("sim/truth/state", Truth, doc="ground truth: the evaluation harness and tests only; 10 Hz while subscribed"),
     ),
-    serves=(HW_LEASE, SIM_RESET, SIM_SNAPSHOT),
+    serves=(HW_LEASE, SIM_RESET, SIM_SPAWN, SIM_SNAPSHOT),
     notes=("sensors nobody subscribes to are neither computed nor sent (Zenoh matching status)",),
 )

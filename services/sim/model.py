@@ -44,6 +44,7 @@ POSTIT_SIZE_M = 0.076          # 3 in Post-it note (003's touch targets)
 # The green spot is drawn as a small emissive sphere centred on the hit point: a saturating laser
 # spot blooms over a few pixels whatever the viewing angle, which a flat disc would not do.
 SPOT_RADIUS_M = 0.015
+POPUP_SLOTS = 4                # sim-only pop-up boxes (SIM_SPAWN): mocap bodies parked below the floor until spawned
 
 ARM_KP = (150.0, 400.0, 300.0, 80.0, 30.0)    # position servo gains, N m / rad
 ARM_DAMPING = (6.0, 12.0, 8.0, 2.5, 1.0)       # joint damping, N m s / rad
@@ -295,6 +296,10 @@ def build_world(sc: Scenario, rd: RobotDescription | None = None, timestep_s: fl
         world.append(object_body_xml(reg, o.name, OBJECTS[o.kind], o.pos_m, (math.cos(o.yaw_rad / 2), 0, 0, math.sin(o.yaw_rad / 2))))
     world.append('<body name="laser_spot" mocap="true" pos="0 0 -5">\n'
                  f'  <geom name="laser_spot" class="marker" type="sphere" size="{fmt(SPOT_RADIUS_M)}" material="mat_spot" rgba="0.3 1 0.3 1"/>\n</body>')
+    for i in range(POPUP_SLOTS):  # resized and moved into the world by SimWorld.spawn_box
+        world.append(f'<body name="popup{i}" mocap="true" pos="{fmt(-50.0 - i, -50.0, -5.0)}">\n  '
+                     + reg.geom(f"popup{i}", Material.DIFFUSE, 'type="box" size="0.05 0.05 0.05" rgba="0.95 0.45 0.1 1"')
+                     + '\n</body>')
     floor_tex = ('<texture name="floor_tex" type="2d" builtin="checker" width="256" height="256" rgb1="0.82 0.82 0.8" rgb2="0.72 0.72 0.7"/>'
                  if floor_mat == Material.TILE else
                  '<texture name="floor_tex" type="2d" builtin="flat" mark="random" random="0.3" width="256" height="256" rgb1="0.45 0.38 0.33" markrgb="0.35 0.3 0.25"/>')

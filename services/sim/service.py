@@ -13,6 +13,7 @@ status). Sim-only keys: ``sim/clock``, ``sim/reset`` (query), ``sim/laser_pointe
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 from pathlib import Path
 
@@ -42,9 +43,12 @@ from schemas.hw import (
     ZenitherCmd,
     ZenitherState,
 )
-from schemas.sim import Clock, ContactTruth, LaserPointerCmd, ObjectTruth, ResetRequest, SnapshotReply, SnapshotRequest, Truth
+from schemas.sim import (
+    Clock, ContactTruth, LaserPointerCmd, ObjectTruth, ResetRequest, SnapshotReply, SnapshotRequest, SpawnBoxReply,
+    SpawnBoxRequest, Truth,
+)
 
-from schemas.specs import HW_LEASE, SIM_RESET, SIM_SNAPSHOT
+from schemas.specs import HW_LEASE, SIM_RESET, SIM_SNAPSHOT, SIM_SPAWN
 
 from services.common.bus import Fifo, Latest, RequestError
 from services.common.lease import LeaseTable
@@ -120,6 +124,7 @@ class SimService(Service):
         bus.watch_liveliness(k.live("*"), self._on_live)
         bus.answer(SIM_RESET, self._on_reset)
         bus.answer(SIM_SNAPSHOT, self._on_snapshot)
+        bus.answer(SIM_SPAWN, self._on_spawn)
         self._schedules()
         self.rtf = 0.0
         self.spawn(self._run(), name="physics")
@@ -233,6 +238,21 @@ class SimService(Service):
         seed = self.world.scenario.seed
         self.log.info("reset to scenario %s seed %d", scenario.name, seed)
         return Ack(ok=True, reason=f"loaded {scenario.name} (seed {seed})")
+
+    async def _on_spawn(self, req: SpawnBoxRequest) -> SpawnBoxReply:
+        """A pop-up box (sim only): in ``world``, or relative to the robot's true pose now."""
+        x, y, yaw = req.x_m, req.y_m, req.yaw_rad
+        if req.frame == "base":
+            rx, ry, rth = self.world.robot_pose_world()
+            c, s = math.cos(rth), math.sin(rth)
+            x, y, yaw = rx + c * req.x_m - s * req.y_m, ry + s * req.x_m + c * req.y_m, rth + req.yaw_rad
+        try:
+            name = self.world.spawn_box(req.size_m, x, y, yaw)
+        except ValueError as exc:
+            raise RequestError(f"cannot spawn the box: {exc}") from None
+        self.log.info("spawned %s %s at (%.3f, %.3f, %.3f) in world", name, req.size_m, x, y, yaw)
+        return SpawnBoxReply(name=name, pose_world=Pose2D(x_m=x, y_m=y, theta_rad=math.atan2(math.sin(yaw), math.cos(yaw))),
+                             size_m=req.size_m, sim_time_s=self.world.time_s)
 
     async def _on_snapshot(self, req: SnapshotRequest) -> SnapshotReply:
         from services.sim.snapshot import write_snapshots

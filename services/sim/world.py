@@ -171,6 +171,7 @@ class SimWorld:
         self._pointer_sigma_rad = math.radians(n.laser_aim_sigma_deg)
         self._pointer_next_jitter = 0.0
         self._pointer_hit: np.ndarray | None = None
+        self._popups = 0  # pop-up boxes spawned (spawn_box)
         self._hide_spot()
         self._control()
 
@@ -496,6 +497,30 @@ class SimWorld:
         hit = hand + dist * ray
         self._pointer_hit = hit
         self.d.mocap_pos[self._spot_mocap] = hit
+
+    def spawn_box(self, size_m, x_m: float, y_m: float, yaw_rad: float = 0.0) -> str:
+        """Sim only (the pop-up obstacle of issue 10's benchmark): a box of ``size_m`` (full
+        lengths x, y, z) standing on the floor at (``x_m``, ``y_m``) in ``world`` with yaw
+        ``yaw_rad``, from now on. One of `POPUP_SLOTS` fixed (mocap) boxes is resized and moved;
+        the oldest is reused when all are out. Returns its body name."""
+        from services.sim.model import POPUP_SLOTS
+
+        half = np.asarray(size_m, dtype=float).reshape(3) / 2.0
+        if not (np.isfinite(half).all() and (half > 0.0).all() and np.isfinite([x_m, y_m, yaw_rad]).all()):
+            raise ValueError("a box needs a finite, positive size and a finite pose")
+        slot = self._popups % POPUP_SLOTS
+        self._popups += 1
+        name = f"popup{slot}"
+        m, d = self.m, self.d
+        gid = m.geom(name).id
+        m.geom_size[gid] = half
+        m.geom_rbound[gid] = float(np.linalg.norm(half))
+        m.geom_aabb[gid] = (0.0, 0.0, 0.0, *half)
+        mid = int(m.body_mocapid[m.body(name).id])
+        d.mocap_pos[mid] = (x_m, y_m, half[2])
+        d.mocap_quat[mid] = (math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2))
+        mujoco.mj_kinematics(m, d)  # the laser's next rays see it
+        return name
 
     def robot_pose_world(self) -> tuple[float, float, float]:
         q = self.d.qpos

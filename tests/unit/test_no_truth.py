@@ -12,7 +12,8 @@ module under ``services/`` except ``services/sim`` (the sim owns its truth). Not
   ``/``-separated parts include ``truth`` (``"sim/truth/state"``, ``keys.sim("truth")``, the
   constant parts of an f-string);
 - names a truth message of ``schemas.sim`` (``Truth``, ``ObjectTruth``, ``ContactTruth``), by
-  import or as an attribute (``schemas.sim.Truth``);
+  import or as an attribute (``schemas.sim.Truth``), or the pop-up box query the evaluator plays
+  the world with (``SIM_SPAWN``, ``SpawnBoxRequest``, ``SpawnBoxReply``);
 - calls a ``.truth()`` method (``SimWorld(...).truth()``).
 
 ``elle echo KEY`` (services/cli/main.py) is no violation: it subscribes to whatever key the user
@@ -34,7 +35,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-TRUTH_MESSAGES = {"Truth", "ObjectTruth", "ContactTruth"}
+TRUTH_MESSAGES = {"Truth", "ObjectTruth", "ContactTruth", "SIM_SPAWN", "SpawnBoxRequest", "SpawnBoxReply"}
 TRUTH_KEY = re.compile(r"(^|/)truth(/|$)")
 SIM = "services.sim"
 

@@ -79,3 +79,22 @@ def test_a_goal_at_the_pose_is_done_at_once():
 def test_stopping_distance():
     assert stopping_distance_m(0.5, 1.0, 0.0) == pytest.approx(0.125)
     assert stopping_distance_m(0.5, 1.0, 0.1) == pytest.approx(0.175)
+
+
+def test_reverse_backs_straight_to_a_goal_behind_without_turning():
+    """Backing away (002 sec 4.5): the goal 0.4 m behind is reached backward, no turn in place."""
+    (x, y, th), trace = run(MotionGoal(-0.4, 0.0, 0.0, reverse=True))
+    assert trace[-1][0].done
+    assert math.hypot(-0.4 - x, y) <= CFG.position_tolerance_m + 1e-9
+    assert abs(wrap(th)) <= math.radians(CFG.heading_tolerance_deg)
+    assert all(c.linear_mps <= 1e-12 for c, _ in trace), "drove forward"
+    assert min(c.linear_mps for c, _ in trace) < -0.1
+    assert max(abs(c.angular_radps) for c, _ in trace) < 0.05, "turned while backing straight"
+
+
+def test_reverse_to_a_goal_ahead_turns_its_rear_to_it():
+    (x, y, th), trace = run(MotionGoal(0.5, 0.0, None, reverse=True))
+    assert math.hypot(0.5 - x, y) <= CFG.position_tolerance_m + 1e-9
+    drive = [c for c, _ in trace if c.phase == "drive"]
+    assert drive and all(c.linear_mps <= 1e-12 for c in drive)
+    assert abs(wrap(th - math.pi)) < math.radians(5), "the rear faced the goal"

@@ -149,3 +149,26 @@ def test_assess_is_clear_with_nothing_and_when_standing():
     wall = np.array([[0.35, 0.0, 0.5]])
     assert assess(wall, empty, 0.5, 0.0, CFG, RD).kind == "stop"
     assert assess(wall, empty, 0.0, 0.0, CFG, RD).kind == "clear", "standing still is not a collision"
+
+
+def test_the_folded_gripper_sets_the_front_unless_the_obstacle_top_is_known():
+    """The line looks down from the laser: a return on a wall 0.5 m up says nothing of what is at
+    the folded gripper's height (1.12-1.2 m), whose fingertips stand ~0.39 m ahead of the
+    footprint. Unknown tops count against the fingertips; a drive that knows the surface's top
+    (Medium, Fine: a table at 0.72 m) counts the edge at the footprint's front."""
+    from services.navigation.screen import front_profile
+
+    prof = front_profile(CFG, RD)
+    fingertips = prof[-1][1]
+    assert prof[0][1] == RD.base.footprint_length_m / 2 and fingertips > 0.5
+    empty = np.zeros((0, 3))
+    wall = np.array([[fingertips + 0.03, 0.0, 0.5]])        # 3 cm ahead of the fingertips
+    assert assess(wall, empty, 0.2, 0.0, CFG, RD).kind == "stop"
+    edge = np.array([[0.45, 0.0, 0.72]])                    # a table edge 25 cm ahead of the footprint
+    assert assess(edge, empty, 0.2, 0.0, CFG, RD, known_top_m=0.72).kind != "stop"
+    assert assess(edge, empty, 0.0, 0.8, CFG, RD, known_top_m=0.72).kind == "clear", "turning under the known top"
+    far_edge = np.array([[fingertips + 0.03, 0.0, 0.72]])
+    assert assess(far_edge, empty, 0.2, 0.0, CFG, RD).kind == "stop", "no known top: the edge may be a wall"
+    # turning in place: the fingertips sweep a circle of ~0.62 m radius
+    beside = np.array([[0.0, 0.5, 0.5]])
+    assert assess(beside, empty, 0.0, 0.8, CFG, RD).kind == "stop"

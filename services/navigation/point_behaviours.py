@@ -1,0 +1,227 @@
+"""The point behaviours of 002 and 003 as actions of the navigation service: each drives to a
+3D point (a click, a face) tracked in ``odom``, with the service's turn-drive-turn drive and the
+safety screen on; the base goals are pure geometry (`goals.py`).
+
+- ``follow`` (003 sec III, Fig. 8, Follow_Laserpoint): drive so that the front of the robot just
+  reaches the floor point; a click higher than 30 cm is no floor button and is refused.
+- ``back_away`` (002 sec 4.5): back away 40 cm (blind: the laser looks ahead; at most
+  ``motion.max_reverse_m``, at ``motion.reverse_speed_mps``), then turn 180 deg in place.
+- ``approach_person`` (002 sec 4.5): to 35 cm from the face (horizontally, from the robot's
+  nearest part at that height: the folded gripper's fingertips, `screen.front_profile`), facing it.
+- ``align_wall`` (003 sec IV-A, Reachout_And_Touch): face the click, a scan aimed at it,
+  perception's ``wall_line`` (least squares), then stand on the wall's normal through the click
+  with the manipulator's mount ``behaviours.wall_standoff_m`` from the wall, facing it
+  perpendicular. Contact is not permitted (the screen stays on).
+
+Every result is a `NavBehaviourResult`: the outcome and reason, the target in odom and in base
+where it stopped, and how far and at what bearing the target is from the reference point.
+
+    elle nav follow 1.5 0.3 0.0
+    elle nav back-away
+    elle nav approach-person 2.1 0.0 1.3
+    elle nav align-wall 1.5 1.5 0.9
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from schemas.navigation import (
+    AlignWallGoal, ApproachPersonGoal, BackAwayGoal, BehaviourFeedback, DriveGoal, DriveResult, FollowGoal,
+    NavBehaviourResult,
+)
+from schemas.perception import FeatureRequest, ScanGoal, WallLineReply
+from schemas.specs import PERCEPTION_FEATURES
+
+from services.common.actions import ActionFailed, GoalContext
+from services.common.bus import QueryError, StaleInput
+from services.common.frames import base_to_odom, heading_to_odom, odom_to_base
+from services.navigation.goals import BaseGoal, reference_to_target, standoff_goal, wall_goal
+from services.navigation.motion import wrap
+from services.navigation.screen import front_profile
+
+if TYPE_CHECKING:
+    from services.navigation.behaviours import Behaviours
+
+
+class _Run:
+    """One goal's bookkeeping: the target tracked in odom, the reference point, the result."""
+
+    def __init__(self, pb: "PointBehaviours", target_odom: np.ndarray | None, ref_x_m: float):
+        self.pb, self.target, self.ref_x_m = pb, target_odom, ref_x_m
+        self.info: dict[str, Any] = {}
+
+    def result(self, outcome: str, reason: str = "") -> NavBehaviourResult:
+        svc = self.pb.svc
+        kw: dict[str, Any] = dict(self.info)
+        if self.target is not None:
+            kw["target_odom_m"] = tuple(float(v) for v in self.target)
+            try:
+                o = svc._odom.fresh().pose  # noqa: SLF001
+                kw["target_base_m"] = tuple(float(v) for v in odom_to_base(self.target, o))
+                d, b = reference_to_target(self.target, (o.x_m, o.y_m, o.theta_rad), self.ref_x_m)
+                kw.update(target_distance_m=d, target_bearing_rad=b)
+                if "wall_normal_odom" in kw:
+                    n = kw["wall_normal_odom"]
+                    c, s = math.cos(o.theta_rad), math.sin(o.theta_rad)
+                    kw["wall_normal_base_xy"] = (float(c * n[0] + s * n[1]), float(-s * n[0] + c * n[1]))
+            except StaleInput:
+                pass
+        kw.pop("wall_normal_odom", None)
+        return NavBehaviourResult(header=svc.header("odom"), outcome=outcome, reason=reason, **kw)
+
+    def fail(self, reason: str, outcome: str = "refused") -> None:
+        raise ActionFailed(f"{outcome}: {reason}", self.result(outcome, reason))
+
+    def check(self, d: DriveResult, what: str) -> None:
+        """A drive that did not reach its goal ends the behaviour with the drive's outcome."""
+        self.info["drive"] = d
+        if d.outcome != "reached":
+            self.fail(f"{what}: {d.reason}", d.outcome)
+
+
+class PointBehaviours:
+    """follow, back_away, approach_person, align_wall (the service owns bus, drive and screen)."""
+
+    def __init__(self, behaviours: "Behaviours"):
+        self.b = behaviours
+        self.svc = behaviours.svc
+
+    def _pose(self):
+        try:
+            return self.svc._odom.fresh().pose  # noqa: SLF001
+        except StaleInput as exc:
+            raise ActionFailed(f"stale_input: {exc.reason}", NavBehaviourResult(outcome="stale_input",
+                                                                                reason=exc.reason)) from None
+
+    def _point_odom(self, p, frame: str) -> np.ndarray:
+        o = self._pose()
+        return base_to_odom(p, o) if frame == "base" else np.asarray(p, dtype=float)
+
+    def _manipulator_x_m(self) -> float:
+        """The manipulator's mount ahead of the base origin (at the screen's carriage height: the
+        carriage moves vertically only)."""
+        return float(self.svc.robot.arm_base_in_base(self.svc.config.screen.carriage_height_m)[0, 3])
+
+    async def _go(self, ctx, run: _Run, g: BaseGoal, text: str) -> None:
+        """Turn, drive, turn to the base goal (odom) facing the target."""
+        o = self._pose()
+        if g.distance_m <= self.svc.config.motion.position_tolerance_m:
+            ctx.feedback(BehaviourFeedback(phase="face", text=text))
+            d = await self.b.drive(ctx, DriveGoal(x_m=o.x_m, y_m=o.y_m, theta_rad=g.heading_rad, frame="odom"), text)
+        else:
+            ctx.feedback(BehaviourFeedback(phase="drive", text=f"{text}: {g.distance_m:.2f} m"))
+            d = await self.b.drive(ctx, DriveGoal(x_m=g.x_m, y_m=g.y_m, theta_rad=g.heading_rad, frame="odom"), text)
+        run.check(d, text)
+
+    # -- Follow_Laserpoint (003 sec III, Fig. 8) --------------------------------------------------------
+    async def follow(self, goal: FollowGoal, ctx: GoalContext[BehaviourFeedback]) -> NavBehaviourResult:
+        """Drive so that the front of the robot just reaches the floor point."""
+        cfg = self.svc.config.behaviours
+        front = self.svc.robot.base.footprint_length_m / 2
+        p = self._point_odom(goal.point_m, goal.frame)
+        run = _Run(self, p, front)
+        if float(p[2]) > cfg.floor_click_max_height_m:
+            run.fail(f"not a floor point: {float(p[2]):.2f} m above the floor, higher than "
+                     f"behaviours.floor_click_max_height_m = {cfg.floor_click_max_height_m:.2f} m (003 sec III)")
+        o = self._pose()
+        try:
+            g = standoff_goal(p[:2], (o.x_m, o.y_m), 0.0, front)
+        except ValueError as exc:
+            run.fail(str(exc))
+        await self._go(ctx, run, g, "the front to the floor point")
+        return run.result("reached")
+
+    # -- back away and turn (002 sec 4.5) -----------------------------------------------------------------
+    async def back_away(self, goal: BackAwayGoal, ctx: GoalContext[BehaviourFeedback]) -> NavBehaviourResult:
+        """Straight back by ``distance_m`` (blind, slow), then turn in place by ``turn_rad``."""
+        o = self._pose()
+        run = _Run(self, None, 0.0)
+        if goal.distance_m > 0.0:
+            g = base_to_odom((-goal.distance_m, 0.0), o)
+            ctx.feedback(BehaviourFeedback(phase="drive", text=f"backing away {goal.distance_m:.2f} m"))
+            d = await self.b.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), theta_rad=o.theta_rad, frame="odom",
+                                                  reverse=True), f"back {goal.distance_m:.2f} m")
+            run.check(d, "backing away")
+        if abs(goal.turn_rad) > 1e-6:
+            o = self._pose()
+            turn = goal.turn_rad
+            ctx.feedback(BehaviourFeedback(phase="face", text=f"turning {math.degrees(turn):.0f} deg"))
+            # the motion primitive turns the short way; a turn past 180 deg goes in two halves
+            steps = max(1, math.ceil(abs(turn) / (math.pi - 0.05)))
+            for k in range(1, steps + 1):
+                d = await self.b.drive(ctx, DriveGoal(x_m=o.x_m, y_m=o.y_m, theta_rad=wrap(o.theta_rad + turn * k / steps),
+                                                      frame="odom"), f"turn {math.degrees(turn):.0f} deg")
+                run.check(d, "turning")
+        return run.result("reached")
+
+    # -- the delivery approach (002 sec 4.5) --------------------------------------------------------------
+    async def approach_person(self, goal: ApproachPersonGoal, ctx: GoalContext[BehaviourFeedback]) -> NavBehaviourResult:
+        """To ``distance_m`` (35 cm) from the face, the folded fingertips to the face, facing it."""
+        cfg = self.svc.config.behaviours
+        dist = cfg.person_distance_m if goal.distance_m is None else float(goal.distance_m)
+        face = self._point_odom(goal.face_m, goal.frame)
+        ref = front_profile(self.svc.config.screen, self.svc.robot)[-1][1]
+        run = _Run(self, face, ref)
+        o = self._pose()
+        try:
+            g = standoff_goal(face[:2], (o.x_m, o.y_m), dist, ref)
+        except ValueError as exc:
+            run.fail(str(exc))
+        await self._go(ctx, run, g, f"to {dist * 100:.0f} cm from the face")
+        return run.result("reached")
+
+    # -- wall alignment for Reachout_And_Touch (003 sec IV-A) ---------------------------------------------
+    async def align_wall(self, goal: AlignWallGoal, ctx: GoalContext[BehaviourFeedback]) -> NavBehaviourResult:
+        """Face the click, scan it, fit the wall line (perception), stand perpendicular to the
+        wall with the manipulator's mount at the arm's reach from it."""
+        svc, rd = self.svc, self.svc.robot
+        cfg = svc.config.behaviours
+        standoff = cfg.wall_standoff_m if goal.standoff_m is None else float(goal.standoff_m)
+        click = self._point_odom(goal.click_m, goal.frame)
+        ref = self._manipulator_x_m()
+        run = _Run(self, click, ref)
+        o = self._pose()
+        if math.hypot(click[0] - o.x_m, click[1] - o.y_m) < 1e-6:
+            run.fail("the click is at the robot's own position")
+        f = await self.b._face(ctx, click, "facing the click")  # noqa: SLF001
+        run.check(f, "facing the click")
+        # a scan aimed at the click: the carriage at its height, the tilt window centred on it
+        carriage = min(max(float(click[2]), rd.zenither.min_height_m), rd.zenither.max_height_m)
+        cb = self.b._base_now(click)  # noqa: SLF001
+        laser = rd.laser_in_base(carriage, 0.0)[:3, 3]
+        tilt_deg = math.degrees(math.atan2(laser[2] - float(click[2]), max(float(math.hypot(cb[0], cb[1])) - laser[0], 0.1)))
+        tilt_deg = max(-20.0, min(60.0, tilt_deg))
+        ctx.feedback(BehaviourFeedback(phase="scan", text=f"scan of the wall, carriage {carriage:.2f} m, tilt {tilt_deg:.0f} deg"))
+        res = await ctx.run(self.b.scan_client, ScanGoal(preset="edge", carriage_height_m=carriage, tilt_center_deg=tilt_deg,
+                                                         azimuth_rad=max(-2.3, min(2.3, math.atan2(cb[1], cb[0])))),
+                            timeout_s=180)
+        if res.state != "succeeded" or res.result is None or res.result.odom_start is None:
+            run.fail(f"the wall scan {res.state}: {res.reason or 'no odometry pose'}", "perception_failed")
+        sr = res.result
+        run.info["scan_id"] = sr.scan_id
+        ctx.feedback(BehaviourFeedback(phase="feature", text="the wall line (least squares)"))
+        try:
+            wl: WallLineReply = await svc.bus.ask(PERCEPTION_FEATURES["wall_line"], FeatureRequest(
+                click_m=tuple(float(v) for v in odom_to_base(click, sr.odom_start)), scan_id=sr.scan_id), timeout=20)
+        except QueryError as exc:
+            run.fail(f"no wall line near the click: {exc.reason}", "perception_failed")
+        run.info["rms_m"] = float(wl.rms_m)
+        if wl.n_points < cfg.wall_min_points:
+            run.fail(f"only {wl.n_points} returns near the click (behaviours.wall_min_points = {cfg.wall_min_points}): "
+                     f"no wall there", "perception_failed")
+        if wl.rms_m > cfg.wall_max_rms_m:
+            run.fail(f"the returns near the click are no straight wall (residual {wl.rms_m * 100:.1f} cm > "
+                     f"behaviours.wall_max_rms_m = {cfg.wall_max_rms_m * 100:.1f} cm)", "perception_failed")
+        foot = base_to_odom(wl.point_xy_m, sr.odom_start)[:2]
+        th = heading_to_odom(math.atan2(wl.normal_xy[1], wl.normal_xy[0]), sr.odom_start)
+        n = np.array([math.cos(th), math.sin(th)])
+        run.info["wall_normal_odom"] = (float(n[0]), float(n[1]))
+        o = self._pose()
+        g, target = wall_goal(click[:2], foot, n, (o.x_m, o.y_m), standoff, ref)
+        run.target = np.array([target[0], target[1], float(click[2])])
+        await self._go(ctx, run, g, f"perpendicular to the wall, {standoff * 100:.0f} cm from it")
+        return run.result("reached")
