@@ -79,11 +79,13 @@ class SpawnBoxRequest(Message):
     ``frame`` ``world``, or ``base``: relative to the robot's true pose at that instant (a box
     "in front of the moving robot")."""
 
-    size_m: tuple[Finite, Finite, Finite] = Field(description="full box lengths, m (each 0.005-2.0)")
-    x_m: Finite
-    y_m: Finite
+    size_m: tuple[Finite, Finite, Finite] = Field((0.10, 0.10, 0.10), description="full box lengths, m (each 0.005-2.0)")
+    x_m: Finite = 0.0
+    y_m: Finite = 0.0
     yaw_rad: Finite = 0.0
     frame: Literal["world", "base"] = "world"
+    clear: bool = Field(False, description="remove every pop-up box first")
+    clear_only: bool = Field(False, description="only remove every pop-up box (size and pose unused)")
 
     @field_validator("size_m")
     @classmethod

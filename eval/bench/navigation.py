@@ -1,28 +1,60 @@
-"""``elle bench navigation``: the safety screen's false stops on clear floors (a first part of
-issue 10's benchmark; the approach trials and the pop-up obstacles are still to come).
+"""``elle bench navigation [--json]``: issue 10's navigation benchmark on the sim, seeded.
 
-SimWorld in-process (the evaluation harness may), the screen's carriage height and tilt, the
-base turning away from the scene's objects (180 deg at 0.8 rad/s) and then driving 0.5 m/s over
-the empty floor for ``--seconds``; every laser line goes through `SafetyScreen` (the service's
-pure screen) and every verdict is counted. On a clear floor every stop is a false stop.
+1. **False stops** (in-process: SimWorld, the service's pure `SafetyScreen`): the screen's
+   carriage and tilt, the base turning 180 deg away from the scene's objects and driving 0.5 m/s
+   over the empty carpet and tiled floors; every verdict is counted; on a clear floor every stop
+   is a false stop.
+2. **Pop-up obstacles** (sim + navigation on a private loopback router, `local_stack`): the base
+   drives 2.5 m at 0.5 m/s through navigation's ``drive_to`` (the safety screen on); once it
+   cruises, the evaluator drops a box (random height 3-15 cm, 10 x 20 cm, random yaw, +-10 cm
+   off the path) 1.3-1.8 m ahead of the base's centre with the sim's ``sim/spawn`` query. The
+   line meets the floor ~1.2 m ahead: a box dropped closer than that is never seen by a
+   downward-tilted line (README, "what the screen cannot see"), so the distances are beyond it.
+   Per trial, from the sim's truth: stopped before contact (``popup_stopped`` of
+   ``popup_trials``), the stopping margin (the box's nearest corner to the footprint's front,
+   and to the folded fingertips), and the robot time from the screen's first verdict on the box
+   (slow or stop, on ``navigation/gate``) to zero velocity (``time_to_stop_p50_s``).
+3. **Approach trials** (sim + perception + navigation, one stack per trial): a Table 1 surface
+   or floor (001 Table 1) with the cordless phone 5-15 cm behind the edge, the robot 1.2-2.0 m
+   from it (within +-25 deg of the surface's normal) with a random heading; the perfect user's
+   click on the phone (the truth); Coarse, Medium, Fine Navigation. Success: the phone's centre
+   inside the Fig. 8 workspace (10-35 cm from the manipulator, +-45 deg) after Fine, by the truth.
+   ``approach_error_p50_m``: the distance between Fine's final estimate of its target (p_close,
+   tracked by odometry) and the phone's true centre, both in base (it includes p_close's offset
+   from the centre, up to half the phone's width); the robot time and wall time per approach.
 
-    MUJOCO_GL=egl python -m eval.bench.navigation [--scenarios table1_carpet_floor,table1_tiled_floor] [--json]
+    elle bench navigation --json                      # default: 2 approach trials, 4 pop-ups (a few minutes)
+    elle bench navigation --trials 12 --popups 20     # more
+    elle bench navigation --skip approach             # only false stops and pop-ups
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import math
 import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from services.navigation.config import ScreenConfig  # noqa: E402
-from services.navigation.screen import SafetyScreen  # noqa: E402
+from services.navigation.screen import SafetyScreen, front_profile  # noqa: E402
 from services.sim.world import SimWorld  # noqa: E402
 
+APPROACH_SCENARIOS = ("table1_rect_table_1", "table1_tiled_floor", "table1_kitchen_counter", "table1_carpet_floor",
+                      "table1_round_table_1", "table1_rect_table_2", "table1_curved_edge_table", "table1_drawers_top",
+                      "table1_rect_table_3", "table1_round_table_2", "table1_rect_table_4", "table1_rect_table_5")
+POPUP_SCENARIOS = ("table1_tiled_floor", "table1_carpet_floor")
+TARGET_APPROACH = 1.0  # issue 10: 100 % on the phone trials (001: 24 of 24)
 
+
+# -- 1. false stops -----------------------------------------------------------------------------------
 def clear_floor_run(scenario: str, seconds: float, cfg: ScreenConfig) -> dict:
     w = SimWorld(scenario)
     try:
@@ -50,21 +82,273 @@ def clear_floor_run(scenario: str, seconds: float, cfg: ScreenConfig) -> dict:
         w.close()
 
 
+def _p50(xs: list[float]) -> float | None:
+    return float(np.median(xs)) if xs else None
+
+
+# -- 2. pop-up obstacles ------------------------------------------------------------------------------
+async def popup_trials(scenario: str, n: int, seed: int, verbose: bool) -> list[dict]:
+    from schemas.hw import Odometry
+    from schemas.navigation import BaseGateStatus, DriveGoal
+    from schemas.sim import SpawnBoxRequest, Truth
+    from schemas.specs import NAV_DRIVE_TO, SIM_SPAWN
+    from services.common.actions import ActionClient
+    from services.common.bus import Fifo, Latest
+    from services.common.local_stack import local_stack
+    from services.common.robot import RobotDescription
+
+    rd = RobotDescription.default()
+    front = rd.base.footprint_length_m / 2
+    fingertips = front_profile(ScreenConfig(), rd)[-1][1]
+    rng = np.random.default_rng(seed)
+    out: list[dict] = []
+    async with local_stack({"sim": {"speed": 1.0, "scenario": scenario}, "navigation": {}}) as bus:
+        k = bus.keys
+        odom = bus.subscribe(k.base_odom, Odometry, Fifo(4096))
+        status = bus.subscribe(k.base_gate_status, BaseGateStatus, Fifo(4096))
+        truth = bus.subscribe(k.sim_truth("state"), Truth, Latest())
+        await status.wait_for(lambda s: s.lease_held, 60)
+        client = ActionClient(bus, NAV_DRIVE_TO)
+        for i in range(n):
+            await bus.ask(SIM_SPAWN, SpawnBoxRequest(clear_only=True), timeout=5)
+            o = (await odom.get(timeout=5)).pose
+            heading = math.pi if i % 2 == 0 else 0.0  # back and forth over the open floor behind the start
+            h_box = float(rng.uniform(0.03, 0.15))
+            ahead, lateral, yaw = float(rng.uniform(1.3, 1.8)), float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-0.5, 0.5))
+            size = (0.10, 0.20, h_box)
+            t_wall = time.monotonic()
+            box = None
+            async with client.goal(DriveGoal(x_m=o.x_m + 2.5 * math.cos(heading), y_m=o.y_m, frame="odom"),
+                                   timeout_s=60) as h:
+                await odom.wait_for(lambda m: m.linear_mps > 0.45, 30)
+                box = await bus.ask(SIM_SPAWN, SpawnBoxRequest(size_m=size, x_m=ahead, y_m=lateral, yaw_rad=yaw,
+                                                               frame="base"), timeout=5)
+                res = await h.result()
+            # the screen's first verdict on the box, then zero velocity (robot time)
+            t_seen = t_zero = t_stop = None
+            while (s := status.get_nowait()) is not None:
+                if t_seen is None and s.header.stamp_s >= box.sim_time_s and any("safety_screen" in r for r in s.reasons):
+                    t_seen = s.header.stamp_s
+                if t_stop is None and s.header.stamp_s >= box.sim_time_s and any("stop by safety_screen" in r for r in s.reasons):
+                    t_stop = s.header.stamp_s
+            while (m := odom.get_nowait()) is not None:
+                if t_seen is not None and t_zero is None and m.header.stamp_s >= t_seen and abs(m.linear_mps) < 0.01:
+                    t_zero = m.header.stamp_s
+            if t_zero is None and t_seen is not None:
+                m = await odom.wait_for(lambda m: abs(m.linear_mps) < 0.01, 5)
+                t_zero = m.header.stamp_s
+            t = await truth.get(timeout=5)
+            r, b = t.robot, box.pose_world
+            c, s_ = math.cos(b.theta_rad), math.sin(b.theta_rad)
+            corners = [(b.x_m + c * dx - s_ * dy, b.y_m + s_ * dx + c * dy)
+                       for dx in (-size[0] / 2, size[0] / 2) for dy in (-size[1] / 2, size[1] / 2)]
+            rc, rs = math.cos(r.theta_rad), math.sin(r.theta_rad)
+            nearest = min((x - r.x_m) * rc + (y - r.y_m) * rs for x, y in corners)
+            trial = {"scenario": scenario, "box_height_m": round(h_box, 3), "dropped_ahead_m": round(ahead, 3),
+                     "outcome": res.result.outcome if res.result is not None else res.state,
+                     "stopped": bool(res.result is not None and res.result.outcome == "blocked" and nearest - front > 0.0),
+                     "margin_front_m": round(nearest - front, 3), "margin_fingertips_m": round(nearest - fingertips, 3),
+                     "time_to_stop_s": None if t_seen is None or t_zero is None else round(t_zero - t_seen, 3),
+                     "stop_order_to_zero_s": None if t_stop is None or t_zero is None else round(t_zero - t_stop, 3),
+                     "wall_s": round(time.monotonic() - t_wall, 1), "reason": res.reason}
+            if verbose:
+                print(json.dumps(trial))
+            out.append(trial)
+        await client.close()
+    return out
+
+
+# -- 3. approach trials -------------------------------------------------------------------------------
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(type(v))
+
+
+def _toml(d: dict) -> str:
+    """The subset of TOML a scenario needs (scalars, tables, arrays of tables)."""
+    head, tables = [], []
+    for key, v in d.items():
+        if v is None:
+            continue
+        if isinstance(v, dict):
+            tables.append(f"[{key}]\n" + "".join(f"{k} = {_toml_value(x)}\n" for k, x in v.items() if x is not None))
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for item in v:
+                tables.append(f"[[{key}]]\n" + "".join(f"{k} = {_toml_value(x)}\n" for k, x in item.items() if x is not None))
+        else:
+            head.append(f"{key} = {_toml_value(v)}\n")
+    return "".join(head) + "\n" + "\n".join(tables)
+
+
+def approach_scenario(base: str, rng: np.random.Generator, out_dir: Path, i: int) -> tuple[Path, dict]:
+    """The Table 1 scenario with only the cordless phone, 5-15 cm behind the edge, and the robot
+    1.2-2.0 m from it with a random heading."""
+    from services.sim.scenario import load, resolve_objects
+
+    sc = load(base)
+    phone = next(o for o in sc.objects if o.kind == "cordless_phone")
+    behind = float(rng.uniform(0.05, 0.15))
+    phone = phone.model_copy(update={"behind_edge_m": behind, "lateral_m": float(rng.uniform(-0.10, 0.10)), "jitter_m": 0.0})
+    sc = sc.model_copy(update={"objects": [phone], "seed": int(sc.seed * 100 + i), "name": f"{sc.name}_approach{i}"})
+    pos = resolve_objects(sc)[0].pos_m
+    d, a = float(rng.uniform(1.2, 2.0)), float(rng.uniform(-math.radians(25), math.radians(25)))
+    heading = float(rng.uniform(-180.0, 180.0))
+    robot = sc.robot.model_copy(update={"x_m": float(pos[0] - d * math.cos(a)), "y_m": float(pos[1] - d * math.sin(a)),
+                                        "yaw_deg": heading})
+    sc = sc.model_copy(update={"robot": robot})
+    path = out_dir / f"{sc.name}.toml"
+    path.write_text(_toml(sc.model_dump(mode="json")))
+    return path, {"surface": base.removeprefix("table1_"), "behind_edge_m": round(behind, 3), "start_distance_m": round(d, 3),
+                  "start_heading_deg": round(heading, 1)}
+
+
+async def approach_trial(path: Path, info: dict, verbose: bool) -> dict:
+    from schemas.navigation import BaseGateStatus, CoarseGoal, FineGoal, MediumGoal
+    from schemas.sim import Clock, Truth
+    from schemas.specs import NAV_COARSE, NAV_FINE, NAV_MEDIUM
+    from services.common.actions import ActionClient
+    from services.common.bus import Latest
+    from services.common.local_stack import local_stack
+    from services.common.robot import RobotDescription
+
+    rd = RobotDescription.default()
+    trial = dict(info, success=False)
+    async with local_stack({"sim": {"speed": 1.0, "scenario": str(path)}, "perception": {}, "navigation": {}}) as bus:
+        k = bus.keys
+        status = bus.subscribe(k.base_gate_status, BaseGateStatus, Latest())
+        truth = bus.subscribe(k.sim_truth("state"), Truth, Latest())
+        clock = bus.subscribe(k.sim_clock, Clock, Latest())
+        await status.wait_for(lambda s: s.lease_held, 60)
+        t0 = await truth.get(timeout=10)
+        phone = next(o for o in t0.objects if o.category == "cordless_phone")
+        click = tuple(float(v) for v in t0.world_to_base(phone.pose.position_m))
+        clients = [ActionClient(bus, s) for s in (NAV_COARSE, NAV_MEDIUM, NAV_FINE)]
+        coarse, medium, fine = clients
+        sim0, wall0 = (await clock.get(timeout=5)).sim_time_s, time.monotonic()
+        try:
+            c = await coarse.run(CoarseGoal(click_m=click), timeout_s=240)
+            trial["coarse"] = c.result.outcome if c.result is not None else c.state
+            if c.state != "succeeded":
+                trial["reason"] = f"coarse: {c.reason}"
+                return trial
+            m = await medium.run(MediumGoal(click_m=c.result.click_odom_m, frame="odom"), timeout_s=240)
+            trial["medium"] = m.result.outcome if m.result is not None else m.state
+            if m.state != "succeeded":
+                trial["reason"] = f"medium: {m.reason}"
+                return trial
+            trial["medium_surface_m"] = round(m.result.surface_height_m, 3)
+            f = await fine.run(FineGoal(click_m=c.result.click_odom_m, frame="odom",
+                                        surface_height_m=m.result.surface_height_m), timeout_s=300)
+            trial["fine"] = f.result.outcome if f.result is not None else f.state
+            trial["robot_s"] = round((await clock.get(timeout=5)).sim_time_s - sim0, 1)
+            trial["wall_s"] = round(time.monotonic() - wall0, 1)
+            t1 = await truth.get(timeout=5)
+            p = t1.world_to_base(phone.pose.position_m)
+            ax = float(rd.arm_base_in_base(ScreenConfig().carriage_height_m)[0, 3])
+            r, ang = math.hypot(p[0] - ax, p[1]), math.degrees(math.atan2(p[1], p[0] - ax))
+            trial.update(truth_radius_m=round(r, 3), truth_angle_deg=round(ang, 1))
+            if f.result is not None:
+                est = (ax + f.result.target_radius_m * math.cos(f.result.target_angle_rad),
+                       f.result.target_radius_m * math.sin(f.result.target_angle_rad))
+                trial["error_m"] = round(math.hypot(est[0] - p[0], est[1] - p[1]), 4)
+                trial["in_workspace_estimate"] = f.result.in_workspace
+            trial["success"] = bool(rd.arm.workspace_radius_min_m <= r <= rd.arm.workspace_radius_max_m and abs(ang) <= 45)
+            if f.state != "succeeded":
+                trial["reason"] = f"fine: {f.reason}"
+        finally:
+            for cl in clients:
+                await cl.close()
+            if verbose:
+                print(json.dumps(trial))
+    return trial
+
+
+# -- the whole -------------------------------------------------------------------------------------------
+async def _measure(a) -> dict:
+    out: dict = {}
+    if "popup" not in a.skip:
+        popups: list[dict] = []
+        per = [a.popups // len(POPUP_SCENARIOS) + (1 if i < a.popups % len(POPUP_SCENARIOS) else 0)
+               for i in range(len(POPUP_SCENARIOS))]
+        for i, (sc, n) in enumerate(zip(POPUP_SCENARIOS, per)):
+            if n:
+                popups += await popup_trials(sc, n, a.seed + i, a.verbose)
+        stops = [p["time_to_stop_s"] for p in popups if p["time_to_stop_s"] is not None]
+        out.update(popup_trials=len(popups), popup_stopped=sum(p["stopped"] for p in popups),
+                   time_to_stop_p50_s=_p50(stops), time_to_stop_max_s=max(stops) if stops else None,
+                   stop_order_to_zero_p50_s=_p50([p["stop_order_to_zero_s"] for p in popups
+                                                  if p["stop_order_to_zero_s"] is not None]),
+                   popup_margin_front_p50_m=_p50([p["margin_front_m"] for p in popups]),
+                   popup_margin_front_min_m=min((p["margin_front_m"] for p in popups), default=None),
+                   popup_margin_fingertips_min_m=min((p["margin_fingertips_m"] for p in popups), default=None),
+                   popups=popups)
+    if "approach" not in a.skip:
+        rng = np.random.default_rng(a.seed)
+        trials: list[dict] = []
+        with tempfile.TemporaryDirectory(prefix="navbench-") as tmp:
+            for i in range(a.trials):
+                path, info = approach_scenario(APPROACH_SCENARIOS[i % len(APPROACH_SCENARIOS)], rng, Path(tmp), i)
+                try:
+                    trials.append(await approach_trial(path, info, a.verbose))
+                except Exception as exc:  # noqa: BLE001 - a trial that breaks is a failed trial, with why
+                    trials.append(dict(info, success=False, reason=f"{type(exc).__name__}: {exc}"))
+        ok = [t for t in trials if t["success"]]
+        out.update(approach_trials=len(trials), approach_successes=len(ok),
+                   approach_success_rate=len(ok) / len(trials) if trials else None,
+                   approach_error_p50_m=_p50([t["error_m"] for t in trials if "error_m" in t]),
+                   approach_robot_s_p50=_p50([t["robot_s"] for t in trials if "robot_s" in t]),
+                   approach_wall_s_p50=_p50([t["wall_s"] for t in trials if "wall_s" in t]),
+                   approaches=trials)
+    return out
+
+
 def run(argv: list[str]) -> dict:
-    ap = argparse.ArgumentParser(prog="elle bench navigation", description="the safety screen's false stops")
-    ap.add_argument("--scenarios", default="table1_carpet_floor,table1_tiled_floor")
-    ap.add_argument("--seconds", type=float, default=3.0, help="robot seconds of straight driving per scenario")
+    ap = argparse.ArgumentParser(prog="elle bench navigation", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenarios", default="table1_carpet_floor,table1_tiled_floor", help="false-stop floors")
+    ap.add_argument("--seconds", type=float, default=3.0, help="robot seconds of straight driving per false-stop floor")
+    ap.add_argument("--trials", type=int, default=2, help="approach trials (cycling over the Table 1 surfaces)")
+    ap.add_argument("--popups", type=int, default=4, help="pop-up obstacle trials (tile and carpet)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: popup, approach")
+    ap.add_argument("--verbose", action="store_true", help="print every trial as it ends")
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     a = ap.parse_args(argv)
+    a.skip = set(filter(None, a.skip.split(",")))
     cfg = ScreenConfig()
     runs = [clear_floor_run(s, a.seconds, cfg) for s in a.scenarios.split(",") if s]
-    return {
+    out = {
         "false_stops": sum(r["false_stops"] for r in runs),
         "false_slows": sum(r["false_slows"] for r in runs),
         "screen_lines": sum(r["lines"] for r in runs),
         "runs": runs,
-        "not_yet": ["approach_success_rate", "approach_error_p50_m", "popup_stopped", "popup_trials", "time_to_stop_p50_s"],
     }
+    out.update(asyncio.run(_measure(a)))
+    return out
+
+
+def report(r: dict) -> str:
+    lines = [f"false stops {r['false_stops']} (slows {r['false_slows']}) over {r['screen_lines']} screened lines on clear floors"]
+    if "popup_trials" in r:
+        t = r["time_to_stop_p50_s"]
+        lines.append(f"pop-up boxes: stopped before contact in {r['popup_stopped']} of {r['popup_trials']}; "
+                     f"time from the screen's first verdict to zero velocity p50 {t if t is None else f'{t:.2f} s'}; "
+                     f"margin to the footprint's front p50 {r['popup_margin_front_p50_m']} m, min "
+                     f"{r['popup_margin_front_min_m']} m (to the folded fingertips min {r['popup_margin_fingertips_min_m']} m)")
+    if "approach_trials" in r:
+        lines.append(f"approaches: {r['approach_successes']} of {r['approach_trials']} with the phone inside the Fig. 8 "
+                     f"workspace (target {TARGET_APPROACH:.0%}); error p50 {r['approach_error_p50_m']} m; robot time p50 "
+                     f"{r['approach_robot_s_p50']} s, wall p50 {r['approach_wall_s_p50']} s")
+        for t in r["approaches"]:
+            if not t["success"]:
+                lines.append(f"  failed: {t['surface']}: {t.get('reason', '')}")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -246,6 +246,10 @@ class SimService(Service):
             rx, ry, rth = self.world.robot_pose_world()
             c, s = math.cos(rth), math.sin(rth)
             x, y, yaw = rx + c * req.x_m - s * req.y_m, ry + s * req.x_m + c * req.y_m, rth + req.yaw_rad
+        if req.clear or req.clear_only:
+            self.world.clear_boxes()
+        if req.clear_only:
+            return SpawnBoxReply(name="", pose_world=Pose2D(), size_m=req.size_m, sim_time_s=self.world.time_s)
         try:
             name = self.world.spawn_box(req.size_m, x, y, yaw)
         except ValueError as exc:

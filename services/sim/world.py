@@ -522,6 +522,16 @@ class SimWorld:
         mujoco.mj_kinematics(m, d)  # the laser's next rays see it
         return name
 
+    def clear_boxes(self) -> None:
+        """Park every pop-up box below the floor again (the world as loaded)."""
+        from services.sim.model import POPUP_SLOTS
+
+        for i in range(POPUP_SLOTS):
+            mid = int(self.m.body_mocapid[self.m.body(f"popup{i}").id])
+            self.d.mocap_pos[mid] = (-50.0 - i, -50.0, -5.0)
+        self._popups = 0
+        mujoco.mj_kinematics(self.m, self.d)
+
     def robot_pose_world(self) -> tuple[float, float, float]:
         q = self.d.qpos
         return float(q[self._qadr["base_x"]]), float(q[self._qadr["base_y"]]), float(q[self._qadr["base_yaw"]])
