@@ -78,8 +78,8 @@ class DriveGoal(Message):
     contact_reason: str = Field("", max_length=200)
     known_top_m: Finite | None = Field(None, ge=0.0, le=2.0, description=(
         "the top of the surface this drive approaches, from a scan (Medium and Fine Navigation): the safety screen "
-        "takes returns up to it as bounded there; otherwise every obstacle may reach the folded gripper's height, "
-        "which the downward-looking line cannot see"))
+        "then takes its obstacles as that surface and what stands on it, each at its own height; otherwise every "
+        "obstacle may reach the folded gripper's height, which the downward-looking line cannot see"))
     reverse: bool = Field(False, description="drive backward to the position (the rear faces it): backing away "
                                              "(002 sec 4.5); blind (the laser looks ahead), so at most "
                                              "motion.max_reverse_m")

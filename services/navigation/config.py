@@ -108,9 +108,6 @@ class ScreenConfig(BaseModel):
                                                                    "(ArmSpec: the TCP is 2 cm above the fingertips)")
     gripper_half_height_m: float = Field(0.05, ge=0, description="... from the TCP down to the folded gripper's lowest "
                                                                   "point (palm 6 cm tall, model.py) plus 2 cm")
-    known_top_tolerance_m: float = Field(0.03, ge=0, description="not in the papers: returns up to this above a drive's "
-                                                                  "known surface top (DriveGoal.known_top_m) belong to that "
-                                                                  "surface (3 sigma of the 10 mm range noise)")
     stop_margin_m: float = Field(0.05, ge=0, description="not in the papers: left between the body's front and an "
                                                           "obstacle after braking")
     slow_band_m: float = Field(0.30, ge=0, description="not in the papers (nav2's slowdown zone): an obstacle this much "

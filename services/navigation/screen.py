@@ -192,11 +192,11 @@ def assess(obstacles_base: np.ndarray, drops_base: np.ndarray, linear_mps: float
     above the laser's height and a return on a vertical face (a wall, a person, a cabinet) says
     nothing of what is above it; such an obstacle may reach the folded gripper, whose fingertips
     stand 0.39 m ahead of the footprint (`front_profile`). So every obstacle counts against the
-    body's farthest front, unless the drive knows the top of what it approaches
-    (``known_top_m``, a surface height from a scan: Medium and Fine Navigation): returns up to it
-    (+ ``cfg.known_top_tolerance_m``) count against the front at their own height. Drop-offs
-    count against the footprint's front. An obstacle already closer than the fingertips evidently
-    does not reach up to them (or the gripper would be in it): it counts at its own height."""
+    body's farthest front, unless the drive approaches a surface whose top it knows from a scan
+    (``known_top_m``: Medium and Fine Navigation): then the obstacles are that surface and what
+    stands on it, each counted against the front at its own height. An obstacle straight ahead
+    already closer than the fingertips evidently does not reach up to them (or the gripper would
+    be in it): it counts at its own height too. Drop-offs count against the footprint's front."""
     profile = front_profile(cfg, robot)
     far_front = max(f for _z, f, _h in profile)
     far_half = max(h for _z, _f, h in profile)
@@ -210,7 +210,7 @@ def assess(obstacles_base: np.ndarray, drops_base: np.ndarray, linear_mps: float
             front, half_w = np.full(x.shape, profile[0][1]), np.full(x.shape, profile[0][2])
         else:
             front, half_w = _front_at(pts[:, 2], profile)
-            unbounded = np.ones(x.shape, bool) if known_top_m is None else pts[:, 2] > known_top_m + cfg.known_top_tolerance_m
+            unbounded = np.full(x.shape, known_top_m is None)
             # an obstacle already under the gripper's reach evidently does not reach up to it: its own height's front
             under = (x > 0.0) & (x < far_front - cfg.stop_margin_m) & (np.abs(y) <= far_half + cfg.side_margin_m)
             unbounded &= ~under
