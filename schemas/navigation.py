@@ -200,6 +200,12 @@ class FineResult(Message):
     target_radius_m: Finite = 0.0
     target_angle_rad: Finite = 0.0
     drive: DriveResult | None = None
+    surface_height_m: Finite | None = Field(None, description="the surface height Fine used: the grasp scan's own "
+                                                              "(authoritative) when it could be measured")
+    surface_source: str = Field("", description="grasp_scan, medium or click (and why the grasp scan's failed)")
+    place_moved: bool = Field(False, description="place: perception moved the target behind the edge (001 sec 4.5)")
+    place_ok: bool | None = Field(None, description="place: perception's placement pre-conditions (flat, clear above)")
+    place_reason: str = ""
 
 
 # -- the 2008 and Clickable-World behaviours (issue 10 items 3-4; the executive's contract) -------------

@@ -133,7 +133,10 @@ class Behaviours:
                          sr.odom_start)
         text = (f"{cr.drive_distance_m:.2f} m ahead ({cr.free_distance_m:.2f} m free, stop 0.5 m short of the "
                 f"{'obstacle' if cr.obstacle_m is not None else 'click'})")
-        d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom"), text)
+        # the drive approaches the clicked surface (its top at about the click's height; the scan's
+        # corridor keeps 0.5 m from anything else): the screen counts obstacles at their own height
+        d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom",
+                                            known_top_m=_top(float(click_odom[2]))), text)
         res = result(d.outcome, d.reason, scan_id=sr.scan_id, free_distance_m=cr.free_distance_m,
                      drive_distance_m=cr.drive_distance_m, obstacle_odom_m=obstacle, drive=d)
         if d.outcome != "reached":
@@ -245,6 +248,11 @@ class Behaviours:
 
         # 1. until 40 cm from the click (the base origin; along the line to it)
         surface = goal.surface_height_m if goal.surface_height_m is not None else float(click[2])
+        # Medium's edge scan can under-read a high counter (the laser at most 6.5 cm above it sees
+        # its front face and edge, hardly the top): its height only places the laser for the
+        # grasp scan, and never lower than the click (on the object or the surface) allows
+        surface = max(surface, float(click[2]) - fcfg.fine_max_click_above_surface_m)
+        info["surface_height_m"], info["surface_source"] = surface, "medium" if goal.surface_height_m is not None else "click"
         top = _top(surface)
         cb = self._base_now(click)
         dist = float(math.hypot(cb[0], cb[1]))
@@ -266,9 +274,25 @@ class Behaviours:
         manip_at_scan = rd.arm_base_in_base(carriage)[:2, 3]
         ctx.feedback(BehaviourFeedback(phase="feature", text="the object closest to the click, p_close"))
         click_scan = odom_to_base(click, sr.odom_start)
+        # the grasp scan's surface height is authoritative (001 sec 4.2.1 on the scan taken for it)
+        try:
+            sf = await svc.bus.ask(PERCEPTION_FEATURES["surface"], FeatureRequest(
+                click_m=tuple(float(v) for v in click_scan), scan_id=sr.scan_id), timeout=20)
+            info["surface_height_m"], info["surface_source"] = float(sf.height_m), "grasp_scan"
+            top = _top(float(sf.height_m))
+        except QueryError as exc:
+            info["surface_source"] += f" (the grasp scan's surface failed: {exc.reason})"
         if goal.place:
-            p_close = click_scan[:2]
+            # 001 sec 4.5: the placement point, moved 10 cm behind the edge when the click is too close to it
+            try:
+                pr = await svc.bus.ask(PERCEPTION_FEATURES["place"], FeatureRequest(
+                    click_m=tuple(float(v) for v in click_scan), scan_id=sr.scan_id,
+                    manipulator_xy_m=tuple(float(v) for v in manip_at_scan)), timeout=20)
+            except QueryError as exc:
+                fail(exc.reason)
+            p_close = np.asarray(pr.target_xy_m, float)
             used = False
+            info.update(place_moved=bool(pr.moved), place_ok=bool(pr.ok), place_reason=pr.reason)
         else:
             try:
                 fr: FineReply = await svc.bus.ask(PERCEPTION_FEATURES["fine"], FeatureRequest(

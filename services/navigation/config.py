@@ -134,6 +134,10 @@ class BehavioursConfig(BaseModel):
     fine_approach_m: float = Field(0.40, gt=0, description="001 sec 4.3.3: first 'until it is 40cm away from' the click")
     fine_laser_above_surface_m: float = Field(0.20, gt=0, description="001 sec 4.3.3: the laser 20 cm above the surface")
     manipulator_distance_m: float = Field(0.17, gt=0, description="001 sec 4.3.3: the manipulator 17 cm from p_close")
+    fine_max_click_above_surface_m: float = Field(0.10, gt=0, description=(
+        "not in the papers: Fine's laser height uses Medium's surface height, raised to the click's height less this "
+        "(the click lies on the object or the surface): an under-read counter (the issue's -35 and -102 mm) still puts "
+        "the laser >= 10 cm above the surface; the grasp scan's own surface height is authoritative after"))
     floor_click_max_height_m: float = Field(0.30, gt=0, description="003 sec III: a click lower than 30 cm above the floor "
                                                                      "is a floor button (Follow_Laserpoint); higher is refused")
     person_distance_m: float = Field(0.35, gt=0, description="002 sec 4.5: 'navigate to 35cm from the user'; measured "
