@@ -149,6 +149,12 @@ class BehavioursConfig(BaseModel):
                                                             "(0.19 + 0.21 + 0.18); the folded fingertips (0.33 m ahead "
                                                             "of the mount) stay 12 cm off the wall, outside the "
                                                             "screen's turning circle")
+    wall_refine_scans: int = Field(1, ge=0, le=3, description="not in 003: scans of the wall again from the goal and "
+                                                               "corrects (the odometry's heading drifts by degrees over "
+                                                               "the approach's turns; measured 1-3 deg with none)")
+    wall_refine_turn_only_m: float = Field(0.05, ge=0, description="not in 003: a refinement this close to the goal "
+                                                                    "only turns in place (a sideways drive of a few cm "
+                                                                    "would turn 90 deg twice next to the wall)")
     wall_min_points: int = Field(20, ge=2, description="not in 003: fewer wall returns near the click than this is no "
                                                         "wall line (perception_failed)")
     wall_max_rms_m: float = Field(0.03, gt=0, description="not in 003: a wall line whose residual is larger than this "

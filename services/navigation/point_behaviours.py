@@ -7,7 +7,9 @@ safety screen on; the base goals are pure geometry (`goals.py`).
 - ``back_away`` (002 sec 4.5): back away 40 cm (blind: the laser looks ahead; at most
   ``motion.max_reverse_m``, at ``motion.reverse_speed_mps``), then turn 180 deg in place.
 - ``approach_person`` (002 sec 4.5): to 35 cm from the face (horizontally, from the robot's
-  nearest part at that height: the folded gripper's fingertips, `screen.front_profile`), facing it.
+  nearest part at that height: the folded gripper's fingertips, `screen.front_profile`), facing it;
+  stopped short by the safety screen (a seated person's knees stand ~30 cm ahead of the face and
+  their top is unknown to the line): outcome ``obstacle``, a success, with the distance reached.
 - ``align_wall`` (003 sec IV-A, Reachout_And_Touch): face the click, a scan aimed at it,
   perception's ``wall_line`` (least squares), then stand on the wall's normal through the click
   with the manipulator's mount ``behaviours.wall_standoff_m`` from the wall, facing it
@@ -171,7 +173,15 @@ class PointBehaviours:
             g = standoff_goal(face[:2], (o.x_m, o.y_m), dist, ref)
         except ValueError as exc:
             run.fail(str(exc))
-        await self._go(ctx, run, g, f"to {dist * 100:.0f} cm from the face")
+        try:
+            await self._go(ctx, run, g, f"to {dist * 100:.0f} cm from the face")
+        except ActionFailed:
+            d = run.info.get("drive")
+            if d is None or d.outcome != "blocked" or "safety_screen" not in d.reason:
+                raise
+            # the person's knees (or anything of unknown top: it may reach the folded gripper)
+            # stopped the base short: as close as the screen allows, facing the face
+            return run.result("obstacle", f"stopped short by the safety screen: {d.reason}")
         return run.result("reached")
 
     # -- wall alignment for Reachout_And_Touch (003 sec IV-A) ---------------------------------------------
@@ -189,13 +199,33 @@ class PointBehaviours:
             run.fail("the click is at the robot's own position")
         f = await self.b._face(ctx, click, "facing the click")  # noqa: SLF001
         run.check(f, "facing the click")
-        # a scan aimed at the click: the carriage at its height, the tilt window centred on it
+        # scan, fit, stand on the normal; then again from there (behaviours.wall_refine_scans):
+        # the odometry's heading drifts by degrees over the approach's turns
+        for k in range(1 + cfg.wall_refine_scans):
+            foot, n = await self._wall_fit(ctx, run, click, "the wall" if k == 0 else "the wall again, from the goal")
+            o = self._pose()
+            g, target = wall_goal(click[:2], foot, n, (o.x_m, o.y_m), standoff, ref)
+            run.target = np.array([target[0], target[1], float(click[2])])
+            herr = abs(wrap(g.heading_rad - o.theta_rad))
+            if k > 0 and g.distance_m <= svc.config.motion.position_tolerance_m and \
+                    herr <= math.radians(svc.config.motion.heading_tolerance_deg):
+                break
+            if k > 0 and g.distance_m <= cfg.wall_refine_turn_only_m:
+                g = BaseGoal(o.x_m, o.y_m, g.heading_rad, 0.0)  # close enough: square up by a turn in place
+            await self._go(ctx, run, g, f"perpendicular to the wall, {standoff * 100:.0f} cm from it")
+        return run.result("reached")
+
+    async def _wall_fit(self, ctx, run: _Run, click: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+        """A scan aimed at the click and perception's least-squares wall line near it, in odom:
+        (a point of the line, its unit normal toward the robot)."""
+        svc, rd = self.svc, self.svc.robot
+        cfg = svc.config.behaviours
         carriage = min(max(float(click[2]), rd.zenither.min_height_m), rd.zenither.max_height_m)
         cb = self.b._base_now(click)  # noqa: SLF001
         laser = rd.laser_in_base(carriage, 0.0)[:3, 3]
         tilt_deg = math.degrees(math.atan2(laser[2] - float(click[2]), max(float(math.hypot(cb[0], cb[1])) - laser[0], 0.1)))
         tilt_deg = max(-20.0, min(60.0, tilt_deg))
-        ctx.feedback(BehaviourFeedback(phase="scan", text=f"scan of the wall, carriage {carriage:.2f} m, tilt {tilt_deg:.0f} deg"))
+        ctx.feedback(BehaviourFeedback(phase="scan", text=f"scan of {what}, carriage {carriage:.2f} m, tilt {tilt_deg:.0f} deg"))
         res = await ctx.run(self.b.scan_client, ScanGoal(preset="edge", carriage_height_m=carriage, tilt_center_deg=tilt_deg,
                                                          azimuth_rad=max(-2.3, min(2.3, math.atan2(cb[1], cb[0])))),
                             timeout_s=180)
@@ -220,8 +250,4 @@ class PointBehaviours:
         th = heading_to_odom(math.atan2(wl.normal_xy[1], wl.normal_xy[0]), sr.odom_start)
         n = np.array([math.cos(th), math.sin(th)])
         run.info["wall_normal_odom"] = (float(n[0]), float(n[1]))
-        o = self._pose()
-        g, target = wall_goal(click[:2], foot, n, (o.x_m, o.y_m), standoff, ref)
-        run.target = np.array([target[0], target[1], float(click[2])])
-        await self._go(ctx, run, g, f"perpendicular to the wall, {standoff * 100:.0f} cm from it")
-        return run.result("reached")
+        return foot, n
