@@ -4,11 +4,11 @@ only: no service may subscribe to it (tests/unit/test_no_truth.py enforces it)."
 from __future__ import annotations
 
 import math
+from typing import Annotated, Literal
 
 import numpy as np
-from typing import Literal
-
-from pydantic import Field, field_validator
+from annotated_types import Ge, Le
+from pydantic import Field
 
 from schemas.codec import Message
 from schemas.common import Finite, Header, Pose2D, Pose3D, Struct, Vec3
@@ -73,26 +73,22 @@ class Truth(Message):
         return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p_world[2])])
 
 
+BoxLength = Annotated[Finite, Ge(0.005), Le(2.0)]
+
+
 class SpawnBoxRequest(Message):
     """Sim only (the evaluation harness and tests): drop a box of ``size_m`` (full lengths along
     its x, y, z) onto the floor at (``x_m``, ``y_m``) with yaw ``yaw_rad``, while the sim runs.
     ``frame`` ``world``, or ``base``: relative to the robot's true pose at that instant (a box
     "in front of the moving robot")."""
 
-    size_m: tuple[Finite, Finite, Finite] = Field((0.10, 0.10, 0.10), description="full box lengths, m (each 0.005-2.0)")
+    size_m: tuple[BoxLength, BoxLength, BoxLength] = Field((0.10, 0.10, 0.10), description="full box lengths, m (each 0.005-2.0)")
     x_m: Finite = 0.0
     y_m: Finite = 0.0
     yaw_rad: Finite = 0.0
     frame: Literal["world", "base"] = "world"
     clear: bool = Field(False, description="remove every pop-up box first")
     clear_only: bool = Field(False, description="only remove every pop-up box (size and pose unused)")
-
-    @field_validator("size_m")
-    @classmethod
-    def _size(cls, v):
-        if not all(0.005 <= float(c) <= 2.0 for c in v):
-            raise ValueError("each box length must be 0.005-2.0 m")
-        return v
 
 
 class SpawnBoxReply(Message):

@@ -34,7 +34,7 @@ async def test_a_box_popping_up_ahead_stops_the_base_before_it(router, namespace
                                                                      frame="base"), timeout=5)
             raise AssertionError("a box of negative size was spawned")
         except QueryError as exc:
-            assert "0.005-2.0" in exc.reason, exc.reason
+            assert "0.005" in exc.reason, exc.reason  # the validation's reason: each length 0.005-2.0 m
         client = ActionClient(bus, NAV_DRIVE_TO)
         # away from the chair: 2.5 m along -x of the start (open floor), the screen on
         async with client.goal(DriveGoal(x_m=-2.5, y_m=0.0, frame="base"), timeout_s=60) as h:
