@@ -11,6 +11,7 @@ as it goes; Ctrl-C cancels the goal (and so stops the base).
     elle nav back-away [--distance 0.4 --turn 180]  back away 40 cm, turn 180 deg (002 sec 4.5)
     elle nav approach-person 2.1 0.0 1.3            to 35 cm from the face, facing it (002 sec 4.5)
     elle nav align-wall 1.5 1.5 0.9                 perpendicular to the wall at the arm's reach (003 sec IV-A)
+    elle nav dock 1.2 0 0.72 | approach2008 1.5 0 0   (002 sec 4.5, 4.3.1) not built yet: the refusal says what is missing
     elle nav gate                                   the base-command gate: sources, stops
 """
 
@@ -66,6 +67,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="m: to the face (approach-person) or the wall (align-wall); default: config")
         b.add_argument("--timeout", type=float, default=180.0, help="robot seconds")
         b.set_defaults(fn=_behaviour, behaviour=name)
+    for name, what in (("dock", "dock to a table edge (002 sec 4.5): not built yet, answered with what it needs"),
+                       ("approach2008", "the 2008 two-step approach (002 sec 4.3.1): not built yet, answered with what it needs")):
+        b = ss.add_parser(name, help=what)
+        b.add_argument("x", type=float, help="m: the click")
+        b.add_argument("y", type=float, help="m")
+        b.add_argument("z", type=float, help="m")
+        b.add_argument("--frame", choices=("base", "odom"), default="base")
+        if name == "approach2008":
+            b.add_argument("--second-click", action="store_true", help="the second step (after the second click)")
+        b.add_argument("--timeout", type=float, default=180.0, help="robot seconds")
+        b.set_defaults(fn=_behaviour, behaviour=name)
     b = ss.add_parser("back-away", help="back away and turn in place (002 sec 4.5)")
     b.add_argument("--distance", type=float, default=0.40, help="m backward (blind, slow)")
     b.add_argument("--turn", type=float, default=180.0, help="deg, then")
@@ -118,10 +130,12 @@ def _drive(args) -> int:
 
 def _behaviour(args) -> int:
     from schemas.navigation import (
-        AlignWallGoal, ApproachPersonGoal, BackAwayGoal, CoarseGoal, FineGoal, FollowGoal, MediumGoal,
+        AlignWallGoal, Approach2008Goal, ApproachPersonGoal, BackAwayGoal, CoarseGoal, DockGoal, FineGoal, FollowGoal,
+        MediumGoal,
     )
     from schemas.specs import (
-        NAV_ALIGN_WALL, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_FINE, NAV_FOLLOW, NAV_MEDIUM,
+        NAV_ALIGN_WALL, NAV_APPROACH_2008, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_DOCK, NAV_FINE, NAV_FOLLOW,
+        NAV_MEDIUM,
     )
     from services.common.actions import ActionClient
     from services.common.client import with_bus
@@ -136,6 +150,9 @@ def _behaviour(args) -> int:
         "approach-person": lambda: (NAV_APPROACH_PERSON, ApproachPersonGoal(face_m=click, frame=args.frame,
                                                                             distance_m=args.distance)),
         "align-wall": lambda: (NAV_ALIGN_WALL, AlignWallGoal(click_m=click, frame=args.frame, standoff_m=args.distance)),
+        "dock": lambda: (NAV_DOCK, DockGoal(click_m=click, frame=args.frame)),
+        "approach2008": lambda: (NAV_APPROACH_2008, Approach2008Goal(click_m=click, frame=args.frame,
+                                                                     second_click=args.second_click)),
         "back-away": lambda: (NAV_BACK_AWAY, BackAwayGoal(distance_m=args.distance, turn_rad=math.radians(args.turn))),
     }[args.behaviour]()
 

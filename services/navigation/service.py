@@ -29,8 +29,8 @@ from schemas.common import Pose2D
 from schemas.hw import BaseCmdVel, EStopState, LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
 from schemas.navigation import BaseGateStatus, BaseStop, DriveFeedback, DriveGoal, DriveResult, GateSource
 from schemas.specs import (
-    BASE_GATE_STATUS, NAV_ALIGN_WALL, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_DRIVE_TO, NAV_FINE, NAV_FOLLOW,
-    NAV_MEDIUM,
+    BASE_GATE_STATUS, NAV_ALIGN_WALL, NAV_APPROACH_2008, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_DOCK, NAV_DRIVE_TO,
+    NAV_FINE, NAV_FOLLOW, NAV_MEDIUM,
 )
 
 from services.common.actions import ActionFailed, ActionServer, GoalContext
@@ -96,7 +96,8 @@ class NavigationService(Service):
         self.points = PointBehaviours(self.behaviours)
         self.point_servers = [ActionServer(bus, spec, fn, clock=self.clock) for spec, fn in (
             (NAV_FOLLOW, self.points.follow), (NAV_BACK_AWAY, self.points.back_away),
-            (NAV_APPROACH_PERSON, self.points.approach_person), (NAV_ALIGN_WALL, self.points.align_wall))]
+            (NAV_APPROACH_PERSON, self.points.approach_person), (NAV_ALIGN_WALL, self.points.align_wall),
+            (NAV_DOCK, self.points.dock), (NAV_APPROACH_2008, self.points.approach_2008))]
         self.spawn(self._keep_lease(), name="lease")
         self.spawn(self._run(), name="gate")
 

@@ -44,3 +44,20 @@ async def test_stale_odometry_stops_the_drive(router, namespace):
         assert res.state == "failed" and res.result.outcome == "stale_input", res
         assert "stale" in res.reason and "hw/base/odom" in res.reason
         await client.close()
+
+
+async def test_dock_and_approach_2008_are_refused_with_what_they_need(router, namespace):
+    """Declared for the executive but not built yet: answered at once, the reason names what is
+    missing (never a silent timeout)."""
+    from schemas.navigation import Approach2008Goal, DockGoal
+    from schemas.specs import NAV_APPROACH_2008, NAV_DOCK
+
+    async with router.bus(namespace) as bus, ServiceUnderTest("navigation", router, namespace):
+        for spec, goal, needs in ((NAV_DOCK, DockGoal(click_m=(1.2, 0.0, 0.72)), "zenither sweep"),
+                                  (NAV_APPROACH_2008, Approach2008Goal(click_m=(1.5, 0.0, 0.0), second_click=True),
+                                   "potential-field")):
+            client = ActionClient(bus, spec)
+            res = await client.run(goal, timeout_s=10)
+            assert res.state == "failed" and res.result.outcome == "refused", res
+            assert "not built yet" in res.reason and needs in res.reason, res.reason
+            await client.close()
