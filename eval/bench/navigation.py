@@ -120,10 +120,20 @@ async def popup_trials(scenario: str, n: int, seed: int, verbose: bool) -> list[
             box = None
             async with client.goal(DriveGoal(x_m=o.x_m + 2.5 * math.cos(heading), y_m=o.y_m, frame="odom"),
                                    timeout_s=60) as h:
-                await odom.wait_for(lambda m: m.linear_mps > 0.45, 30)
+                result = asyncio.ensure_future(h.result())
+                cruising = asyncio.ensure_future(odom.wait_for(lambda m: m.linear_mps > 0.45, 30))
+                await asyncio.wait({result, cruising}, return_when=asyncio.FIRST_COMPLETED)
+                if result.done() or cruising.exception() is not None:
+                    cruising.cancel()
+                    res = await result
+                    # the drive ended (or never cruised) before a box was dropped: no test of the screen
+                    out.append({"scenario": scenario, "invalid": True, "reason": f"no cruise before the drop: {res.reason}"})
+                    if verbose:
+                        print(json.dumps(out[-1]))
+                    continue
                 box = await bus.ask(SIM_SPAWN, SpawnBoxRequest(size_m=size, x_m=ahead, y_m=lateral, yaw_rad=yaw,
                                                                frame="base"), timeout=5)
-                res = await h.result()
+                res = await result
             # the screen's first verdict on the box, then zero velocity (robot time)
             t_seen = t_zero = t_stop = None
             while (s := status.get_nowait()) is not None:
@@ -280,8 +290,11 @@ async def _measure(a) -> dict:
         for i, (sc, n) in enumerate(zip(POPUP_SCENARIOS, per)):
             if n:
                 popups += await popup_trials(sc, n, a.seed + i, a.verbose)
+        invalid = [p for p in popups if p.get("invalid")]
+        popups = [p for p in popups if not p.get("invalid")]
         stops = [p["time_to_stop_s"] for p in popups if p["time_to_stop_s"] is not None]
         out.update(popup_trials=len(popups), popup_stopped=sum(p["stopped"] for p in popups),
+                   popup_invalid=len(invalid), popup_invalid_reasons=[p["reason"] for p in invalid],
                    time_to_stop_p50_s=_p50(stops), time_to_stop_max_s=max(stops) if stops else None,
                    stop_order_to_zero_p50_s=_p50([p["stop_order_to_zero_s"] for p in popups
                                                   if p["stop_order_to_zero_s"] is not None]),
