@@ -90,7 +90,7 @@ def _p50(xs: list[float]) -> float | None:
 async def popup_trials(scenario: str, n: int, seed: int, verbose: bool) -> list[dict]:
     from schemas.hw import Odometry
     from schemas.navigation import BaseGateStatus, DriveGoal
-    from schemas.sim import SpawnBoxRequest, Truth
+    from schemas.sim import Clock, SpawnBoxRequest, Truth
     from schemas.specs import NAV_DRIVE_TO, SIM_SPAWN
     from services.common.actions import ActionClient
     from services.common.bus import Fifo, Latest
@@ -105,14 +105,30 @@ async def popup_trials(scenario: str, n: int, seed: int, verbose: bool) -> list[
     async with local_stack({"sim": {"speed": 1.0, "scenario": scenario}, "navigation": {}}) as bus:
         k = bus.keys
         odom = bus.subscribe(k.base_odom, Odometry, Fifo(4096))
-        status = bus.subscribe(k.base_gate_status, BaseGateStatus, Fifo(4096))
+        odom_now = bus.subscribe(k.base_odom, Odometry, Latest())
+        # the screen's verdicts, stamped with the sim time of the odometry the bench holds when they
+        # arrive (navigation's own stamps follow its clock, which lags the sim under load)
+        seen: dict[str, float] = {}
+
+        def on_status(s) -> None:
+            if "spawned" not in seen or odom_now.latest is None:
+                return
+            t = odom_now.latest.header.stamp_s
+            if any("safety_screen" in r for r in s.reasons):
+                seen.setdefault("verdict", t)
+            if any("stop by safety_screen" in r for r in s.reasons):
+                seen.setdefault("stop", t)
+
+        status = bus.subscribe(k.base_gate_status, BaseGateStatus, Fifo(4096), on_status)
         truth = bus.subscribe(k.sim_truth("state"), Truth, Latest())
         await status.wait_for(lambda s: s.lease_held, 60)
         client = ActionClient(bus, NAV_DRIVE_TO)
+        clock = bus.subscribe(k.sim_clock, Clock, Latest())
+        valid = 0
         for i in range(n):
             await bus.ask(SIM_SPAWN, SpawnBoxRequest(clear_only=True), timeout=5)
             o = (await odom.get(timeout=5)).pose
-            heading = math.pi if i % 2 == 0 else 0.0  # back and forth over the open floor behind the start
+            heading = math.pi if valid % 2 == 0 else 0.0  # back and forth over the open floor behind the start
             h_box = float(rng.uniform(0.03, 0.15))
             ahead, lateral, yaw = float(rng.uniform(1.3, 1.8)), float(rng.uniform(-0.1, 0.1)), float(rng.uniform(-0.5, 0.5))
             size = (0.10, 0.20, h_box)
@@ -130,17 +146,20 @@ async def popup_trials(scenario: str, n: int, seed: int, verbose: bool) -> list[
                     out.append({"scenario": scenario, "invalid": True, "reason": f"no cruise before the drop: {res.reason}"})
                     if verbose:
                         print(json.dumps(out[-1]))
+                    # the screen remembers obstacles in odom for memory_s: let the last box's returns expire
+                    t_now = (await clock.get(timeout=5)).sim_time_s
+                    await clock.wait_for(lambda c: c.sim_time_s > t_now + ScreenConfig().memory_s, 60)
                     continue
+                seen.clear()
                 box = await bus.ask(SIM_SPAWN, SpawnBoxRequest(size_m=size, x_m=ahead, y_m=lateral, yaw_rad=yaw,
                                                                frame="base"), timeout=5)
+                seen["spawned"] = box.sim_time_s
                 res = await result
             # the screen's first verdict on the box, then zero velocity (robot time)
-            t_seen = t_zero = t_stop = None
-            while (s := status.get_nowait()) is not None:
-                if t_seen is None and s.header.stamp_s >= box.sim_time_s and any("safety_screen" in r for r in s.reasons):
-                    t_seen = s.header.stamp_s
-                if t_stop is None and s.header.stamp_s >= box.sim_time_s and any("stop by safety_screen" in r for r in s.reasons):
-                    t_stop = s.header.stamp_s
+            t_zero = None
+            t_seen, t_stop = seen.get("verdict"), seen.get("stop")
+            while status.get_nowait() is not None:
+                pass
             while (m := odom.get_nowait()) is not None:
                 if t_seen is not None and t_zero is None and m.header.stamp_s >= t_seen and abs(m.linear_mps) < 0.01:
                     t_zero = m.header.stamp_s
@@ -164,6 +183,7 @@ async def popup_trials(scenario: str, n: int, seed: int, verbose: bool) -> list[
             if verbose:
                 print(json.dumps(trial))
             out.append(trial)
+            valid += 1
         await client.close()
     return out
 
