@@ -119,7 +119,8 @@ async def popup_trials(scenario: str, n: int, seed: int, verbose: bool) -> list[
             if any("stop by safety_screen" in r for r in s.reasons):
                 seen.setdefault("stop", t)
 
-        status = bus.subscribe(k.base_gate_status, BaseGateStatus, Fifo(4096), on_status)
+        bus.subscribe(k.base_gate_status, BaseGateStatus, Fifo(4096), on_status)
+        status = bus.subscribe(k.base_gate_status, BaseGateStatus, Fifo(4096))
         truth = bus.subscribe(k.sim_truth("state"), Truth, Latest())
         await status.wait_for(lambda s: s.lease_held, 60)
         client = ActionClient(bus, NAV_DRIVE_TO)
