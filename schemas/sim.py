@@ -4,8 +4,10 @@ only: no service may subscribe to it (tests/unit/test_no_truth.py enforces it)."
 from __future__ import annotations
 
 import math
+from typing import Annotated, Literal
 
 import numpy as np
+from annotated_types import Ge, Le
 from pydantic import Field
 
 from schemas.codec import Message
@@ -69,6 +71,34 @@ class Truth(Message):
         d = np.asarray(p_world[:2], float) - (r.x_m, r.y_m)
         c, s = math.cos(r.theta_rad), math.sin(r.theta_rad)
         return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], float(p_world[2])])
+
+
+BoxLength = Annotated[Finite, Ge(0.005), Le(2.0)]
+
+
+class SpawnBoxRequest(Message):
+    """Sim only (the evaluation harness and tests): drop a box of ``size_m`` (full lengths along
+    its x, y, z) onto the floor at (``x_m``, ``y_m``) with yaw ``yaw_rad``, while the sim runs.
+    ``frame`` ``world``, or ``base``: relative to the robot's true pose at that instant (a box
+    "in front of the moving robot")."""
+
+    size_m: tuple[BoxLength, BoxLength, BoxLength] = Field((0.10, 0.10, 0.10), description="full box lengths, m (each 0.005-2.0)")
+    x_m: Finite = 0.0
+    y_m: Finite = 0.0
+    yaw_rad: Finite = 0.0
+    frame: Literal["world", "base"] = "world"
+    clear: bool = Field(False, description="remove every pop-up box first")
+    clear_only: bool = Field(False, description="only remove every pop-up box (size and pose unused)")
+
+
+class SpawnBoxReply(Message):
+    """Where the box stands (``world``, its centre on the floor plane at half its height) and
+    the sim time it appeared."""
+
+    name: str
+    pose_world: Pose2D
+    size_m: tuple[Finite, Finite, Finite]
+    sim_time_s: float
 
 
 class SnapshotRequest(Message):
