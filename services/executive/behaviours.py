@@ -272,11 +272,13 @@ class ClickRun:
                               self.action(NAV_MEDIUM, MediumGoal(click_m=self.click_odom_t(), frame="odom"),
                                           self.svc.config.timeouts.navigation_s, "approach the edge of the surface"))
         self.surface_height_m = float(med.surface_height_m) if med.surface_height_m else float(self.click_odom[2])
-        await self.step("Fine Navigation", 0.45,
+        fine = await self.step("Fine Navigation", 0.45,
                         self.action(NAV_FINE, FineGoal(click_m=self.click_odom_t(), frame="odom",
                                                        surface_height_m=self.surface_height_m, place=place),
                                     self.svc.config.timeouts.navigation_s, "get close to the object" if not place
                                     else "get close to where you pointed"))
+        if getattr(fine, "surface_height_m", None):  # Fine's grasp scan is authoritative (navigation README)
+            self.surface_height_m = float(fine.surface_height_m)
 
     async def _grasp_here(self) -> None:
         """001 sec 4.4: the grasp scan from where Fine Navigation stopped (the base does not move
@@ -316,11 +318,12 @@ class ClickRun:
                                     self.svc.config.timeouts.navigation_s, "drive to the point"))
 
     async def reachout_and_touch(self) -> None:
-        await self.step("face the wall", 0.4,
-                        self.action(NAV_ALIGN_WALL, AlignWallGoal(click_m=self.click_odom_t(), frame="odom"),
-                                    self.svc.config.timeouts.navigation_s, "line up with the wall"))
+        aligned = await self.step("face the wall", 0.4,
+                                  self.action(NAV_ALIGN_WALL, AlignWallGoal(click_m=self.click_odom_t(), frame="odom"),
+                                              self.svc.config.timeouts.navigation_s, "line up with the wall"))
+        normal = tuple(getattr(aligned, "wall_normal_base_xy", None) or (-1.0, 0.0))
         await self.step("touch", 0.7,
-                        self.action(MANIP_TOUCH, TouchGoal(point_m=self.click_base(), normal_xy=(-1.0, 0.0)),
+                        self.action(MANIP_TOUCH, TouchGoal(point_m=self.click_base(), normal_xy=normal),
                                     self.svc.config.timeouts.touch_s, "touch the point"))
         await self.step("stow the arm", 0.95, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
                                                           "fold the arm"))
