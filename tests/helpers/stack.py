@@ -33,7 +33,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 class FullStack:
-    def __init__(self, tmp_path: Path, scenario: str, *, speed: str = "max", sets: tuple[str, ...] = ()):
+    def __init__(self, tmp_path: Path, scenario: str, *, speed: str = "2", sets: tuple[str, ...] = ()):
         self.port = free_port()
         self.ns = f"fs{os.getpid()}x{self.port}"
         self.log = tmp_path / "stack.log"
