@@ -34,9 +34,9 @@ import numpy as np
 from services.common.robot import RobotDescription
 from services.sim.materials import RENDER_MATERIAL_XML, Material
 from services.sim.mjcf import Registry, fmt, xyaxes_looking_along, yaw_quat
-from services.sim.objects import OBJECTS, object_body_xml
-from services.sim.scenario import ResolvedObject, Scenario, resolve_objects
-from services.sim.surfaces import SURFACES, surface_body_xml
+from services.sim.objects import object_body_xml
+from services.sim.scenario import ResolvedObject, Scenario, parse_material, resolve_objects
+from services.sim.surfaces import surface_body_xml
 
 TIMESTEP_S = 0.002
 FACE_TEX_PX = 256
@@ -276,14 +276,21 @@ def build_world(sc: Scenario, rd: RobotDescription | None = None, timestep_s: fl
     rd = rd or RobotDescription.default()
     reg = Registry()
     objs = resolve_objects(sc)
-    floor_mat = Material.parse(sc.floor)
+    floor_mat = parse_material(sc.floor)
     bodies, actuators, sensors = robot_xml(rd)
     world: list[str] = []
     floor = reg.geom("floor", floor_mat, 'type="plane" size="30 30 0.1" rgba="1 1 1 1"')
     floor = floor.replace(f'material="mat_{floor_mat.name.lower()}"', 'material="mat_floor"')
     world.append(floor)
     for s in sc.surfaces:
-        world.append(surface_body_xml(reg, s.name, SURFACES[s.kind], s.x_m, s.y_m, math.radians(s.yaw_deg)))
+        world.append(surface_body_xml(reg, s.name, s.spec(), s.x_m, s.y_m, math.radians(s.yaw_deg)))
+    for i, r in enumerate(sc.floor_regions):
+        mat = parse_material(r.material)
+        rgba = r.rgba or {Material.CARPET: (0.5, 0.3, 0.25, 1.0), Material.TILE: (0.85, 0.85, 0.82, 1.0)}.get(mat, (0.6, 0.6, 0.6, 1.0))
+        yaw = math.radians(r.yaw_deg)
+        world.append(reg.geom(f"floor_region{i}", mat,
+                              f'type="box" size="{fmt(r.size_m[0] / 2, r.size_m[1] / 2, r.thickness_m / 2)}" '
+                              f'pos="{fmt(r.x_m, r.y_m, r.thickness_m / 2)}" quat="{yaw_quat(yaw)}" rgba="{fmt(*rgba)}"'))
     for i, w in enumerate(sc.walls):
         world.append(_wall_xml(reg, f"wall{i}", w))
     if sc.person is not None:
@@ -292,7 +299,7 @@ def build_world(sc: Scenario, rd: RobotDescription | None = None, timestep_s: fl
     for i, c in enumerate(sc.chairs):
         world.append(_person_xml(reg, f"chair{i}", c.x_m, c.y_m, math.radians(c.yaw_deg), False))
     for o in objs:
-        world.append(object_body_xml(reg, o.name, OBJECTS[o.kind], o.pos_m, (math.cos(o.yaw_rad / 2), 0, 0, math.sin(o.yaw_rad / 2))))
+        world.append(object_body_xml(reg, o.name, o.object_spec(), o.pos_m, o.quat_wxyz))
     world.append('<body name="laser_spot" mocap="true" pos="0 0 -5">\n'
                  f'  <geom name="laser_spot" class="marker" type="sphere" size="{fmt(SPOT_RADIUS_M)}" material="mat_spot" rgba="0.3 1 0.3 1"/>\n</body>')
     floor_tex = ('<texture name="floor_tex" type="2d" builtin="checker" width="256" height="256" rgb1="0.82 0.82 0.8" rgb2="0.72 0.72 0.7"/>'

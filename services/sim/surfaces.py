@@ -65,6 +65,11 @@ _CATALOG: tuple[SurfaceSpec, ...] = (
 
 SURFACES: dict[str, SurfaceSpec] = {s.name: s for s in _CATALOG}
 TABLE1_SURFACES: tuple[str, ...] = tuple(s.name for s in _CATALOG)
+# A scenario may also name a shape and give its own height and size (issue 13: 0.45, 0.52, 0.80 or
+# 0.95 m tables); the template is the shape's first catalog entry.
+SURFACE_SHAPES: dict[str, SurfaceSpec] = {}
+for _s in _CATALOG:
+    SURFACE_SHAPES.setdefault(_s.kind, _s.model_copy(update={"name": _s.kind}))
 
 
 def surface_body_xml(reg: Registry, instance: str, spec: SurfaceSpec, x: float, y: float, yaw_rad: float) -> str:

@@ -484,6 +484,10 @@ class SimWorld:
         u = u / np.linalg.norm(u) if np.linalg.norm(u) > 1e-6 else np.array([1.0, 0.0, 0.0])
         v = np.cross(aim, u)
         a, b = self.rng.normal(0.0, sig, 2)
+        # the user's constant aiming error (scenario noise.laser_aim_bias_deg: right, up); u is the
+        # aim's right and v its down for any aim that is not vertical
+        bias_right, bias_up = self.scenario.noise.laser_aim_bias_deg
+        a, b = a + math.radians(bias_right), b - math.radians(bias_up)
         ray = aim + a * u + b * v
         ray /= np.linalg.norm(ray)
         gid = np.zeros(1, np.int32)

@@ -13,6 +13,7 @@ only for a deliberate change of the world (say why in the commit):
 from __future__ import annotations
 
 import hashlib
+import math
 import json
 import sys
 from pathlib import Path
@@ -81,3 +82,89 @@ if __name__ == "__main__" and "--record" in sys.argv:
     out = {f"{n}@{'file' if s is None else s}": world_digest(all_scenarios()[0].parent / n, s) for n, s in _cases()}
     DATA.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     print(f"{len(out)} digests -> {DATA}")
+
+
+# --- the extensions: what a lab varies -------------------------------------------------------------
+
+LAB = Path(__file__).parent / "data" / "lab_variations.toml"
+
+
+def _geoms_of(m, body: str) -> list[int]:
+    b = m.body(body).id
+    return [g for g in range(m.ngeom) if m.geom_bodyid[g] == b]
+
+
+def test_a_lab_scene_gives_its_heights_sizes_and_materials():
+    from services.sim.materials import Material
+    from services.sim.objects import OBJECTS
+
+    sc = load(LAB)
+    bw = build_world(sc)
+    m = bw.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = bw.home_qpos
+    mujoco.mj_forward(m, d)
+    top = m.geom("glass_table_top").id
+    assert d.geom_xpos[top][2] + m.geom_size[top][2] == pytest.approx(0.52, abs=1e-6)
+    assert tuple(2 * m.geom_size[top][:2]) == pytest.approx((0.5, 0.9))
+    assert bw.geom_material[top] == Material.TRANSPARENT
+    assert bw.geom_material[m.geom("counter_top").id] == Material.SPECULAR
+    assert d.geom_xpos[m.geom("counter_top").id][2] + 0.015 == pytest.approx(0.95, abs=1e-6)
+    assert {int(bw.geom_material[g]) for g in _geoms_of(m, "phone")} == {Material.SPECULAR}
+    assert OBJECTS["cellphone"].material == Material.DARK          # the catalog is untouched
+    # half-size cup: an eighth of the mass
+    cup_mass = sum(m.body_mass[b] for b in [m.body("cup").id])
+    assert cup_mass == pytest.approx(OBJECTS["cup"].mass_kg / 8, rel=1e-3)
+    assert bw.geom_material[m.geom("floor_region0").id] == Material.CARPET
+    by = {o.name: o for o in bw.objects}
+    assert by["slipper"].pos_m[2] == pytest.approx(0.005 + 0.0005)     # on the rug, not in it
+    assert sc.target == "phone"
+
+
+def test_a_bottle_on_its_side_rests_on_the_table_and_stays():
+    from services.sim.world import SimWorld
+
+    w = SimWorld(LAB)
+    p0, _ = w.object_pose_world("bottle")
+    assert p0[2] == pytest.approx(0.52 + 0.0325 + 0.0005, abs=1e-4)   # its radius above the top
+    w.step_for(1.0)
+    p1, q1 = w.object_pose_world("bottle")
+    assert w.warnings() == {}
+    assert np.linalg.norm(p1 - p0) < 0.01
+    axis = np.zeros(9)
+    mujoco.mju_quat2Mat(axis, q1)
+    assert abs(axis.reshape(3, 3)[2, 2]) < 0.05                         # its axis is horizontal
+    w.close()
+
+
+def test_the_users_aim_bias_moves_the_spot():
+    from services.sim.world import SimWorld
+
+    w = SimWorld(LAB)
+    phone = np.array(w.object_pose_world("phone")[0])
+    w.set_laser_pointer(True, phone)
+    w.step(5)
+    hit = w.laser_spot_world()
+    assert hit is not None
+    # 2 deg up from the hand: the spot lands beyond the phone on the table, not on it
+    hand = w.user_hand_world()
+    aim = phone - hand
+    ray = hit - hand
+    elev = lambda v: math.degrees(math.atan2(v[2], math.hypot(v[0], v[1])))   # noqa: E731
+    assert elev(ray) - elev(aim) == pytest.approx(2.0, abs=0.05)
+    w.close()
+
+
+@pytest.mark.parametrize("bad,why", [
+    ({"target": "nothing"}, "target"),
+    ({"surfaces": [{"name": "t", "kind": "rectangular_table", "x_m": 1, "y_m": 0, "material": "velvet"}]}, "material"),
+    ({"surfaces": [{"name": "t", "kind": "sofa", "x_m": 1, "y_m": 0}]}, "surface kind"),
+    ({"floor": "lava"}, "material"),
+])
+def test_bad_extensions_are_refused_with_the_reason(bad, why):
+    from pydantic import ValidationError
+
+    from services.sim.scenario import Scenario
+
+    with pytest.raises(ValidationError, match=why):
+        Scenario.model_validate({"name": "x", **bad})
