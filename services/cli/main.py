@@ -418,6 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
     from eval import demo  # plays the user and referees from the sim's truth: evaluation code, in eval/
 
     demo.register(sub)
+    from eval.harness import run as eval_run  # `elle eval`: the papers' experiments (issue 13)
+
+    eval_run.register(sub)
     for name in SERVICES:  # service-specific subcommands: services.<name>.cli.register(sub)
         try:
             mod = importlib.import_module(f"services.{name}.cli")

@@ -239,6 +239,8 @@ class Scenario(_M):
     user_hand_m: tuple[float, float, float] = (-0.8, -0.8, 1.2)
     # The trial's target: an object instance name (an evaluation protocol aims the laser at it).
     target: str = ""
+    # ... or a world point (a floor point to drive to, a spot on a wall), when the trial has no object.
+    target_point_m: tuple[float, float, float] | None = None
     format: int = Field(FORMAT_VERSION, ge=1, le=FORMAT_VERSION)
 
     @model_validator(mode="after")

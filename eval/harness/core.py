@@ -1,0 +1,293 @@
+"""The evaluation harness's pure parts: trials, stage verdicts, failure classes, the papers' numbers.
+
+A *trial* is one run of a protocol (a scenario file, its seed, the target the simulated user
+points at, what the user does next). Each trial has *stages* (the paper's columns: approach,
+segmentation, grasp, delivery...) judged from the sim's truth; a failed trial gets one *failure
+class* (issue 13 item 4). A software fault (a missing behaviour, an exception, a service restart, a
+timeout of the harness) is never counted as a paper-like failure: the tables count it apart.
+
+No bus, no MuJoCo here (tests/unit imports it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[2]
+PAPER_FILE_CANDIDATES = (REPO.parent / "shared" / "eval" / "paper_results.yaml", Path("/work/shared/eval/paper_results.yaml"))
+
+# -- failure classes (issue 13 item 4) ------------------------------------------------------------
+PERCEPTION = ("perception: click", "perception: surface", "perception: segmentation", "perception: wrong object")
+NAVIGATION = ("navigation: blocked", "navigation: timeout", "navigation: off target")
+GRASP = ("grasp: miss", "grasp: slip", "grasp: false verdict")
+MANIPULATION = ("manipulation: place", "manipulation: delivery", "manipulation: touch")
+SOFTWARE_PREFIX = "software: "
+
+
+def is_software(failure: str) -> bool:
+    return failure.startswith(SOFTWARE_PREFIX)
+
+
+@dataclass
+class Aim:
+    """What the simulated user points the laser at: an object instance, a world point, the
+    seated person's face, a Post-it (wall index, target index)."""
+
+    kind: str                                   # object | point | face | postit
+    name: str = ""
+    point_m: tuple[float, float, float] | None = None
+    wall: int = 0
+    index: int = 0
+
+
+@dataclass
+class TrialSpec:
+    protocol: str
+    index: int                                  # 0-based; `--trial N` replays one
+    seed: int                                   # the sim's seed for this trial (all noise)
+    scenario: str                               # path of the scenario file
+    case: str                                   # e.g. "cordless_phone on rect_table_1"
+    group: str                                  # the paper's row: phone / pill, floor / table, drive / place ...
+    stages: list[str]
+    aims: list[Aim]                             # the first click, then each second click / next click
+    target: str = ""                            # the object instance the trial is about ("" for drive/touch)
+    surface: str = ""                           # the surface instance the object lies on
+    surface_height_m: float | None = None       # truth, from the scenario
+    expect_behaviour: str = ""                  # what the executive should choose (003 Fig. 2)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Stage:
+    name: str
+    ok: bool | None = None                      # None: not reached (an earlier stage failed or it could not run)
+    detail: str = ""
+    failure: str = ""                           # the failure class when not ok
+    values: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class TrialResult:
+    spec: TrialSpec
+    stages: list[Stage]
+    success: bool = False
+    failure: str = ""                           # the class of the first failed stage (or a software fault)
+    failure_detail: str = ""
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+    outcome: dict[str, Any] | None = None       # the executive's BehaviourOutcome, when it ran
+    snapshot: list[str] = field(default_factory=list)
+
+    def stage(self, name: str) -> Stage:
+        return next(s for s in self.stages if s.name == name)
+
+    @property
+    def paper_like(self) -> bool:
+        """Counts in the paper-like table: succeeded, or failed for a reason the robot has (not our software)."""
+        return self.success or not is_software(self.failure)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["paper_like"] = self.paper_like
+        return d
+
+
+def finish(result: TrialResult) -> TrialResult:
+    """The trial's verdict from its stages: success when every stage succeeded; else the first
+    failed (or unreached, with a software reason) stage's class."""
+    result.success = all(s.ok for s in result.stages)
+    if not result.success and not result.failure:
+        bad = next((s for s in result.stages if s.ok is False), None) or next((s for s in result.stages if s.ok is None), None)
+        if bad is not None:
+            result.failure = bad.failure or f"{SOFTWARE_PREFIX}stage {bad.name} not run"
+            result.failure_detail = bad.detail
+    return result
+
+
+# -- classification from the executive's timeline ---------------------------------------------------
+_SERVICE_OF_STEP = {"Coarse Navigation": "navigation", "Medium Navigation": "navigation", "Fine Navigation": "navigation",
+                    "grasp scan": "perception", "place scan": "perception", "zenither sweep": "perception",
+                    "grasp": "manipulation", "place": "manipulation", "hand over": "manipulation", "touch": "manipulation",
+                    "stow the arm": "manipulation", "back away and turn": "navigation", "drive to the point": "navigation",
+                    "face the wall": "navigation", "approach the person": "navigation", "dock to the edge": "navigation",
+                    "approach (potential field)": "navigation", "drive toward the point": "navigation"}
+
+
+def classify_text(text: str, step: str = "") -> str:
+    """A failure class from the words of an executive's reason or a step's detail (its
+    BehaviourFailed reasons are written for a person; these are the ones it uses)."""
+    t = text.lower()
+    m = re.search(r"(\w+)/(\w+) is not available", t)
+    if m:
+        return f"{SOFTWARE_PREFIX}{m.group(1)}/{m.group(2)} not available"
+    if "unknown action" in t:
+        return f"{SOFTWARE_PREFIX}{_SERVICE_OF_STEP.get(step, 'a service')}: {step or 'an action'} not available"
+    m = re.search(r"the (\w+) service is not running", t)
+    if m:
+        return f"{SOFTWARE_PREFIX}{m.group(1)} not running"
+    if ("robot state" in t and "unknown" in t) or "gripper status" in t or "gripper state" in t:
+        return f"{SOFTWARE_PREFIX}robot state unknown (no gripper state from manipulation)"
+    if "went wrong in my software" in t or "exception" in t or "error:" in t:
+        return f"{SOFTWARE_PREFIX}exception"
+    if "hung" in t or "heartbeat" in t or "restart" in t:
+        return f"{SOFTWARE_PREFIX}service restart"
+    if "timed_out" in t or "timed out" in t or "timeout" in t or "no result within" in t:
+        svc = _SERVICE_OF_STEP.get(step, "")
+        return "navigation: timeout" if svc == "navigation" else f"{SOFTWARE_PREFIX}timeout"
+    if "blocked" in t or "obstacle" in t or "outside the grasp workspace" in t:
+        return "navigation: blocked"
+    if "surface" in t and ("no " in t or "not find" in t or "could not" in t):
+        return "perception: surface"
+    if "object" in t and ("no " in t or "not find" in t or "segment" in t):
+        return "perception: segmentation"
+    if "second click" in t:
+        return "perception: click"
+    if "grasp" in t:
+        return "grasp: miss"
+    svc = _SERVICE_OF_STEP.get(step, "")
+    if svc == "navigation":
+        return "navigation: blocked"
+    if svc == "perception":
+        return "perception: segmentation"
+    return f"{SOFTWARE_PREFIX}unclassified ({text[:80]})"
+
+
+def failed_step(outcome: dict[str, Any]) -> dict[str, Any] | None:
+    """The step of a BehaviourOutcome (as a dict) that ended the behaviour, if any."""
+    for s in reversed(outcome.get("steps", [])):
+        if s.get("outcome") in ("failed", "error", "cancelled"):
+            return s
+    return None
+
+
+def classify_outcome(outcome: dict[str, Any]) -> str:
+    """A failed or refused BehaviourOutcome's class: its failed step's detail, else its reason."""
+    st = failed_step(outcome)
+    if st is not None and st.get("outcome") == "error":
+        return f"{SOFTWARE_PREFIX}exception"
+    if st is not None:
+        c = classify_text(f"{st.get('detail', '')} {outcome.get('reason', '')}", st.get("name", ""))
+        return c
+    return classify_text(outcome.get("reason", ""))
+
+
+# -- geometry of the referee (truth) ---------------------------------------------------------------
+def world_to_base(robot_xyt: tuple[float, float, float], p_world) -> tuple[float, float, float]:
+    x, y, th = robot_xyt
+    dx, dy = p_world[0] - x, p_world[1] - y
+    c, s = math.cos(th), math.sin(th)
+    return (c * dx + s * dy, -s * dx + c * dy, float(p_world[2]))
+
+
+def in_workspace(target_base_xy, manip_x_m: float, r_min_m: float, r_max_m: float, half_angle_deg: float) -> tuple[bool, float, float]:
+    """001 Fig. 8: the target 10-35 cm from the manipulator, within +-45 deg of straight ahead."""
+    rx, ry = target_base_xy[0] - manip_x_m, target_base_xy[1]
+    r, a = math.hypot(rx, ry), math.atan2(ry, rx)
+    return (r_min_m <= r <= r_max_m and abs(a) <= math.radians(half_angle_deg)), r, a
+
+
+# -- the papers' numbers ----------------------------------------------------------------------------
+def paper_file() -> Path:
+    for p in PAPER_FILE_CANDIDATES:
+        if p.exists():
+            return p
+    raise FileNotFoundError(f"paper_results.yaml not found in {[str(p) for p in PAPER_FILE_CANDIDATES]}")
+
+
+def _scalar(v: str) -> Any:
+    v = v.strip()
+    if v.startswith('"') and v.endswith('"'):
+        return v[1:-1]
+    try:
+        return float(v) if "." in v else int(v)
+    except ValueError:
+        return v
+
+
+def parse_paper(text: str) -> dict[str, Any]:
+    """The subset of YAML paper_results.yaml uses: nested mappings by indentation, scalars,
+    one-line ``{k: v, ...}`` mappings; block lists and ``[...]`` lists are kept as raw text."""
+    root: dict[str, Any] = {}
+    stack: list[tuple[int, dict]] = [(-1, root)]
+    for raw in text.splitlines():
+        line = re.sub(r"\s+#.*$", "", raw) if not raw.lstrip().startswith("#") else ""
+        if not line.strip() or line.lstrip().startswith("- "):
+            continue
+        indent = len(line) - len(line.lstrip())
+        m = re.match(r"\s*([A-Za-z0-9_]+):\s*(.*)$", line)
+        if not m:
+            continue
+        key, val = m.group(1), m.group(2).strip()
+        while stack[-1][0] >= indent:
+            stack.pop()
+        parent = stack[-1][1]
+        if not val:
+            parent[key] = {}
+            stack.append((indent, parent[key]))
+        elif val.startswith("{") and val.endswith("}"):
+            parent[key] = {k.strip(): _scalar(v) for k, v in (kv.split(":", 1) for kv in re.split(r",\s*(?=\w+:)", val[1:-1]))}
+        else:
+            parent[key] = _scalar(val)
+    return root
+
+
+_PAPER: dict[str, Any] | None = None
+
+
+def paper() -> dict[str, Any]:
+    global _PAPER
+    if _PAPER is None:
+        _PAPER = parse_paper(paper_file().read_text())
+    return _PAPER
+
+
+def fraction(s: str) -> tuple[int, int]:
+    """'12/12' -> (12, 12)."""
+    a, b = str(s).split("/")
+    return int(a), int(b)
+
+
+def fmt_ratio(k: int, n: int) -> str:
+    return f"{k}/{n}" if n else "-"
+
+
+# -- the stack the harness starts ----------------------------------------------------------------------
+TRUTH_HZ = 60.0
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v)} to TOML")
+
+
+def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None = None, speed: float | str = "max") -> str:
+    """compose/sim.toml with the sim at ``speed`` on ``scenario``, truth at 60 Hz, and
+    ``executive`` settings (dotted keys allowed: ``{"pipeline": "2008"}``)."""
+    lines = base.read_text().splitlines()
+    try:
+        a = lines.index("[services.sim.config]")
+    except ValueError:
+        raise ValueError(f"{base} has no [services.sim.config] table") from None
+    b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("[")), len(lines))
+    body = ["[services.sim.config]", f"scenario = {_toml_value(scenario)}", f"speed = {_toml_value(speed)}",
+            f"rates = {{ truth_hz = {TRUTH_HZ} }}", ""]
+    text = "\n".join(lines[:a] + body + lines[b:]) + "\n"
+    if executive:
+        if "[services.executive.config]" in text:
+            raise ValueError("the base compose file already configures the executive")
+        text = text.rstrip() + "\n[services.executive.config]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in executive.items())
+    return text

@@ -1,0 +1,178 @@
+"""``elle eval PROTOCOL``: run a protocol's trials on a stack, write the report.
+
+    elle eval table1                              # 24 generated trials (seed 0), executive driver
+    elle eval table1 --seed 7 --trial 3           # replay one trial of seed 7's set
+    elle eval table1 --via stages --stop-after approach
+    elle eval table3 --scenario-dir my_home/      # a lab's own scenes
+    elle eval table1 --json                       # one JSON object on stdout
+    elle eval generate table1 --seed 5 --out DIR  # the scenario files only
+    elle eval report --update-readme              # README "Evaluation" from the latest runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from eval.harness.core import REPO, TrialResult, TrialSpec, fmt_ratio
+
+RUNS = REPO / "runs" / "eval"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="reproduce the papers' experiments: elle eval table1|table3|retrieval2008|clickable|fetch; "
+                                    "elle eval generate ...; elle eval report")
+    p.add_argument("protocol", help="table1, table3, retrieval2008, clickable, fetch; or `generate`, `report`")
+    p.add_argument("rest", nargs="*", help="generate: the protocol")
+    p.add_argument("--seed", type=int, default=0, help="the generated trial set (and every trial's seed)")
+    p.add_argument("--trial", type=int, action="append", help="run only these trial indices (repeatable)")
+    p.add_argument("--trials", type=int, default=None, help="run only the first N trials")
+    p.add_argument("--scenario-dir", help="run over these scenario files instead of generated ones")
+    p.add_argument("--scenario-file", action="append", help="run over this scenario file (repeatable)")
+    p.add_argument("--via", choices=("executive", "stages"), default=None,
+                   help="executive: the full stack decides (default); stages: the harness sequences 001's stages itself")
+    p.add_argument("--stop-after", help="stages driver: stop after this stage (e.g. surface, approach)")
+    p.add_argument("--speed", default="1.0",
+                   help="the sim's real-time factor: 1.0 (default) or max; at max on a loaded 2-core machine the "
+                        "services fall behind the sim and fail closed on stale odometry (a software fault)")
+    p.add_argument("--out", help="run folder (default runs/eval/<protocol>-<time>); generate: where the files go")
+    p.add_argument("--timeout", type=float, default=None, help="wall seconds per trial")
+    p.add_argument("--json", action="store_true", help="print one JSON object (the summary)")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--no-snapshots", action="store_true")
+    p.add_argument("--update-readme", action="store_true", help="report: rewrite README's Evaluation section")
+    p.set_defaults(fn=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.protocol == "generate":
+        return _generate(args)
+    if args.protocol == "report":
+        from eval.harness.report import update_readme
+
+        path = update_readme(write=args.update_readme)
+        print(path.read_text() if not args.update_readme else f"updated {path}")
+        return 0
+    from eval.protocols import get
+
+    try:
+        protocol = get(args.protocol)
+    except KeyError as exc:
+        print(f"elle eval: {exc.args[0]}", file=sys.stderr)
+        return 2
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(args.out) if args.out else RUNS / f"{protocol.name}-{stamp}"
+    if not run_dir.is_absolute():
+        run_dir = REPO / run_dir
+    run_dir.mkdir(parents=True, exist_ok=True)
+    specs = trial_specs(protocol, args, run_dir)
+    if not specs:
+        print("elle eval: no trials selected", file=sys.stderr)
+        return 2
+    via = args.via or protocol.default_via
+    log = sys.stderr if args.json else sys.stdout
+    print(f"elle eval {protocol.name}: {len(specs)} trial(s) via the {via} driver, sim speed {args.speed} -> {run_dir}",
+          file=log, flush=True)
+    t0 = time.monotonic()
+    results = asyncio.run(run_trials(protocol, specs, via, run_dir, args, log))
+    wall = time.monotonic() - t0
+    from eval.harness.report import write_report
+
+    summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots)
+    if args.json:
+        print(json.dumps(summary["json"]))
+    else:
+        print((run_dir / "report.md").read_text())
+    return 0
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from eval.harness.generate import GENERATORS, write
+
+    if not args.rest or args.rest[0] not in GENERATORS:
+        print(f"usage: elle eval generate {{{','.join(GENERATORS)}}} --seed N --out DIR", file=sys.stderr)
+        return 2
+    out = Path(args.out or f"runs/eval/scenarios-{args.rest[0]}-{args.seed}")
+    paths = write(args.rest[0], args.seed, out)
+    print(f"{len(paths)} scenario files -> {out}")
+    return 0
+
+
+def trial_specs(protocol, args, run_dir: Path) -> list[TrialSpec]:
+    """The trials: generated from the seed (written into the run folder), or the given files."""
+    if args.scenario_file or args.scenario_dir:
+        files = [Path(f) for f in (args.scenario_file or [])]
+        if args.scenario_dir:
+            files += sorted(Path(args.scenario_dir).glob("*.toml"))
+        specs = [protocol.spec(i, f.resolve()) for i, f in enumerate(files)]
+    else:
+        from eval.harness.generate import write
+
+        files = write(protocol.name, args.seed, run_dir / "scenarios")
+        specs = [protocol.spec(i, f) for i, f in enumerate(files)]
+    if args.trial:
+        specs = [s for s in specs if s.index in set(args.trial)]
+    if args.trials is not None:
+        specs = specs[:args.trials]
+    if args.stop_after:
+        for s in specs:
+            if args.stop_after in s.stages:
+                s.stages = s.stages[:s.stages.index(args.stop_after) + 1]
+    return specs
+
+
+def progress_line(done: list[TrialResult], total: int, t0: float) -> str:
+    ok = sum(r.success for r in done)
+    sw = sum(not r.paper_like for r in done)
+    el = time.monotonic() - t0
+    eta = el / len(done) * (total - len(done)) if done else 0.0
+    bar = "#" * len(done) + "." * (total - len(done))
+    last = done[-1]
+    verdict = "ok" if last.success else (last.failure or "failed")
+    return (f"[{bar[:48]}] {len(done)}/{total}  successes {ok}  software faults {sw}  "
+            f"{el / 60:.1f} min, ~{eta / 60:.1f} min left | trial {last.spec.index} {last.spec.case}: {verdict} ({last.wall_s:.0f} s)")
+
+
+async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, args, log) -> list[TrialResult]:
+    from eval.harness.drivers import run_trial
+    from eval.harness.stack import EvalStack, TruthLog
+
+    speed = args.speed if args.speed == "max" else float(args.speed)
+    stack = EvalStack(run_dir, specs[0].scenario, protocol.executive_config, speed=speed)
+    results: list[TrialResult] = []
+    t0 = time.monotonic()
+    timeout = args.timeout or protocol.trial_timeout_s
+    try:
+        await stack.start()
+        truth = TruthLog(stack.bus)
+        for spec in specs:
+            why = await stack.health()
+            if why:
+                print(f"  the stack is not healthy ({why}): restarting it", file=log, flush=True)
+                await stack.restart()
+                truth = TruthLog(stack.bus)
+            snap = None if args.no_snapshots else run_dir / "snapshots" / f"trial{spec.index:02d}"
+            r = await run_trial(stack, truth, protocol, spec, via, timeout, snapshot_dir=snap)
+            results.append(r)
+            (run_dir / "results.partial.json").write_text(json.dumps([x.to_json() for x in results], default=str))
+            print(progress_line(results, len(specs), t0), file=log, flush=True)
+    finally:
+        await stack.stop()
+    return results
+
+
+def tally(results: list[TrialResult]) -> str:
+    return fmt_ratio(sum(r.success for r in results), sum(r.paper_like for r in results))
+
+
+__all__ = ["register", "main", "trial_specs", "run_trials", "progress_line"]
+
+
+def _json_default(o: Any) -> Any:
+    return str(o)

@@ -1,0 +1,228 @@
+"""The harness's side of the bus: a stack under the supervisor, the sim's truth over time, and the
+simulated user with the laser pointer.
+
+``EvalStack`` starts ``elle up`` on a free loopback port (as ``elle demo`` does) from a compose
+file written into the run folder: compose/sim.toml with the sim at ``speed = "max"``, truth at
+60 Hz (so a click can be refereed against the spot at its own timestamp) and the protocol's
+executive settings. Per trial it resets the sim to the trial's scenario and seed (``sim/reset``);
+a stack whose services died or restarted is restarted before the next trial.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import bisect
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval
+from schemas.click import Click, ClickRequest
+from schemas.common import Empty
+from schemas.sim import LaserPointerCmd, ResetRequest, Truth
+from schemas.supervisor import StackStatus
+from services.common.bus import Bus, BusOptions, Fifo, QueryError
+from services.common.local_stack import free_port
+
+
+
+class TruthLog:
+    """Every Truth sample (sim time) of the run, to look up the world at a robot timestamp."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.samples: deque[Truth] = deque(maxlen=int(TRUTH_HZ * 1200))
+        self.sub = bus.subscribe(bus.keys.sim_truth("state"), Truth, Fifo(4096), callback=self.samples.append)
+        self.changed = asyncio.Event()
+
+    @property
+    def latest(self) -> Truth | None:
+        return self.samples[-1] if self.samples else None
+
+    def at(self, t_s: float) -> Truth | None:
+        """The last sample at or before ``t_s`` (sim time), else the first after it."""
+        if not self.samples:
+            return None
+        stamps = [s.header.stamp_s for s in self.samples]
+        i = bisect.bisect_right(stamps, t_s) - 1
+        return self.samples[max(i, 0)]
+
+    async def wait(self, predicate, timeout_s: float) -> Truth:
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            s = self.latest
+            if s is not None and predicate(s):
+                return s
+            await asyncio.sleep(0.05)
+        raise asyncio.TimeoutError("no truth sample matched in time")
+
+    def clear(self) -> None:
+        self.samples.clear()
+
+
+class User:
+    """The simulated user: aims the laser at what a trial names, until the robot takes the click."""
+
+    def __init__(self, bus: Bus, truth: TruthLog, object_heights_m: dict[str, float] | None = None) -> None:
+        self.bus = bus
+        self.truth = truth
+        self.heights = object_heights_m or {}
+        self.clicks = bus.subscribe(bus.keys.click, Click, Fifo(16))
+
+    def target_world(self, aim: Aim, scenario) -> np.ndarray:
+        """Where the user aims: an object's centre (its bottom centre + half its height), a point,
+        the seated person's face, a Post-it."""
+        if aim.kind == "point":
+            return np.asarray(aim.point_m, float)
+        if aim.kind == "object":
+            tr = self.truth.latest
+            o = next((o for o in tr.objects if o.name == aim.name), None)
+            if o is None:
+                raise KeyError(f"no object {aim.name!r} in the sim's truth")
+            return np.asarray(o.pose.position_m) + (0.0, 0.0, self.heights.get(aim.name, 0.0) / 2)
+        if aim.kind == "face":
+            p = scenario.person
+            yaw = math.radians(p.yaw_deg)
+            return np.array([p.x_m + 0.05 * math.cos(yaw), p.y_m + 0.05 * math.sin(yaw), 1.15])
+        if aim.kind == "postit":
+            w = scenario.walls[aim.wall]
+            s, zt = w.targets_m[aim.index]
+            d = np.subtract(w.end_m, w.start_m)
+            length = float(np.hypot(*d))
+            u = d / length
+            nrm = np.array([-u[1], u[0]])                     # the front is on the left of start -> end
+            xy = np.asarray(w.start_m) + u * s + nrm * (w.thickness_m / 2 + 0.001)
+            return np.array([xy[0], xy[1], zt])
+        raise ValueError(f"unknown aim {aim.kind!r}")
+
+    async def click(self, aim: Aim, scenario, *, ask: bool, timeout_s: float = 90.0) -> tuple[Click | None, np.ndarray, str]:
+        """Shine the laser at the aim until the interface publishes a click (or the timeout).
+        ``ask``: the user first asks the robot to watch (a ClickRequest, as the demo does); a
+        second click answers the robot's own request. Returns (click or None, aimed world point, why not)."""
+        k = self.bus.keys
+        while self.clicks.get_nowait() is not None:
+            pass
+        target = self.target_world(aim, scenario)
+        if ask:
+            self.bus.publish(k.click_request, ClickRequest(reason="the evaluation's user points", timeout_s=timeout_s))
+            await asyncio.sleep(0.1)
+        self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target)))
+        try:
+            click = await self.clicks.get(timeout=timeout_s)
+            return click, target, ""
+        except asyncio.TimeoutError:
+            return None, target, f"no click within {timeout_s:.0f} s of the laser on"
+        finally:
+            self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=False))
+
+
+class EvalStack:
+    """A whole stack under the supervisor, for one protocol run."""
+
+    def __init__(self, run_dir: Path, scenario: str, executive: dict[str, Any] | None = None,
+                 base: Path = REPO / "compose" / "sim.toml", speed: float | str = "max") -> None:
+        self.speed = speed
+        self.run_dir = run_dir
+        self.scenario = scenario
+        self.executive = executive or {}
+        self.base = base
+        self.proc: subprocess.Popen | None = None
+        self.bus: Bus | None = None
+        self.starts = 0
+        self.restarts_seen: dict[str, int] = {}
+
+    async def start(self, timeout_s: float = 120.0) -> StackStatus:
+        self.port = free_port()
+        self.ns = f"eval{os.getpid()}x{self.starts}"
+        self.starts += 1
+        compose = self.run_dir / "stack.toml"
+        compose.write_text(compose_for_eval(self.base, self.scenario, self.executive, self.speed))
+        self.log = open(self.run_dir / f"stack{self.starts}.log", "w")
+        env = dict(os.environ, PYTHONPATH=str(REPO), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+        self.proc = subprocess.Popen([sys.executable, "-m", "services.cli", "up", str(compose), "--no-colour",
+                                      "--listen", f"tcp/127.0.0.1:{self.port}", "--stack-namespace", self.ns],
+                                     stdout=self.log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, cwd=REPO)
+        t_end = time.monotonic() + 30
+        while True:
+            try:
+                bus = Bus(BusOptions(namespace=self.ns, connect=[f"tcp/127.0.0.1:{self.port}"], connect_timeout_s=2), name="eval")
+                await bus.open()
+                break
+            except Exception:
+                if time.monotonic() > t_end or self.proc.poll() is not None:
+                    raise RuntimeError(f"the supervisor's router did not come up (see {self.log.name})") from None
+                await asyncio.sleep(0.3)
+        self.bus = bus
+        st = await self.wait_alive(timeout_s)
+        self.restarts_seen = {s.name: s.restarts for s in st.services}
+        return st
+
+    async def status(self) -> StackStatus:
+        return await self.bus.query(self.bus.keys.supervisor("status"), Empty(), StackStatus, timeout=5)
+
+    async def wait_alive(self, timeout_s: float) -> StackStatus:
+        t_end = time.monotonic() + timeout_s
+        last: StackStatus | None = None
+        while time.monotonic() < t_end:
+            try:
+                last = await self.status()
+                if all(s.alive for s in last.services):
+                    return last
+            except QueryError:
+                pass
+            if self.proc.poll() is not None:
+                break
+            await asyncio.sleep(0.25)
+        dead = [s.name for s in last.services if not s.alive] if last else ["(no status)"]
+        raise RuntimeError(f"the stack was not alive within {timeout_s:.0f} s: {', '.join(dead)}")
+
+    async def health(self) -> str:
+        """'' when every service is alive and none restarted since the last look; else why not."""
+        try:
+            st = await self.status()
+        except QueryError as exc:
+            return f"the supervisor does not answer ({exc})"
+        bad = [f"{s.name} ({s.state})" for s in st.services if not s.alive]
+        restarted = [s.name for s in st.services if s.restarts > self.restarts_seen.get(s.name, 0)]
+        self.restarts_seen = {s.name: s.restarts for s in st.services}
+        if bad:
+            return "not alive: " + ", ".join(bad)
+        if restarted:
+            return "restarted: " + ", ".join(restarted)
+        return ""
+
+    async def reset(self, scenario: str, seed: int) -> str:
+        from schemas.common import Ack
+
+        ack = await self.bus.query(self.bus.keys.sim_reset, ResetRequest(scenario=scenario, seed=seed), Ack, timeout=60)
+        return ack.reason
+
+    async def stop(self) -> None:
+        if self.bus is not None:
+            try:
+                await self.bus.close()
+            except Exception:
+                pass
+            self.bus = None
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                await asyncio.to_thread(self.proc.wait, 30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        if self.proc is not None:
+            self.log.close()
+        self.proc = None
+
+    async def restart(self) -> StackStatus:
+        await self.stop()
+        return await self.start()

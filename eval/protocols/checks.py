@@ -1,0 +1,130 @@
+"""Stage checks shared by the protocols: each takes (ctx, outcomes) and returns
+(ok | None, detail, failure class, values); None = the stage is not in the timeline."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from eval.harness.core import world_to_base
+from eval.protocols.base import step_any, step_done
+
+
+def surface(ctx, outcomes):
+    """Surface detection (001 sec 4.3.2): Medium Navigation found the edge (elevated), or the
+    floor was taken for the floor (Coarse Navigation reached, the floor cascade)."""
+    elevated = (ctx.spec.surface_height_m or 0.0) > 0.3
+    name = "Medium Navigation" if elevated else "Coarse Navigation"
+    s = step_done(outcomes, name)
+    if s is not None:
+        chose = outcomes[0].get("behaviour", "") if outcomes else ""
+        right = ("Table" in chose) == elevated or not chose
+        return right, f"{name}: done; the executive chose {chose or '(none yet)'}", "perception: surface", {}
+    s = step_any(outcomes, name)
+    return None, f"{name}: {s.get('outcome')} {s.get('detail', '')}" if s else f"{name} not in the timeline", "", {}
+
+
+def approach(ctx, outcomes):
+    """Fine Navigation done and, by truth at its end, the target inside the 001 Fig. 8 workspace."""
+    s = step_done(outcomes, "Fine Navigation")
+    if s is None:
+        s = step_any(outcomes, "Fine Navigation")
+        return None, f"Fine Navigation: {s.get('outcome')} {s.get('detail', '')}" if s else "Fine Navigation not in the timeline", "", {}
+    tr = ctx.truth.at(s.get("ended_s") or s.get("started_s"))
+    inside, r, a = ctx.target_in_workspace(tr)
+    return inside, f"truth at its end: the target {r * 100:.1f} cm, {math.degrees(a):.0f} deg from the manipulator", \
+        "navigation: off target", {"target_radius_m": r, "target_angle_deg": math.degrees(a)}
+
+
+def grasp(ctx, outcomes):
+    """The grasp step done and the object held by truth (both fingers on it, 3 cm above where it lay)."""
+    s = step_any(outcomes, "grasp")
+    if s is None:
+        return None, "grasp not in the timeline", "", {}
+    held, how = ctx.held(ctx.start_z[ctx.spec.target])
+    said = s.get("outcome") == "done"
+    if held and said:
+        return True, f"truth: {how}", "", {}
+    if held != said:
+        return False, f"truth: {how}; the grasp step {s.get('outcome')}", "grasp: false verdict", {}
+    if s.get("outcome") in ("failed",) and ("not available" in s.get("detail", "") or "not running" in s.get("detail", "")):
+        return None, s.get("detail", ""), "", {}
+    tr = ctx.truth.latest
+    o = ctx.object_truth(ctx.spec.target, tr)
+    moved = math.dist(o.pose.position_m[:2], _start_xy(ctx))
+    return False, f"truth: {how}", "grasp: slip" if moved > 0.03 else "grasp: miss", {}
+
+
+def _start_xy(ctx) -> tuple[float, float]:
+    return ctx.start_xy[ctx.spec.target] if hasattr(ctx, "start_xy") else (0.0, 0.0)
+
+
+def delivered(ctx, outcomes):
+    """Deliver_To_Person ended succeeded, and by truth the object is out of the gripper within
+    0.8 m (horizontal) of the seated person."""
+    o = next((x for x in outcomes if x.get("behaviour") == "Deliver_To_Person"), None)
+    if o is None:
+        return None, "no delivery behaviour ran", "", {}
+    tr = ctx.truth.latest
+    obj = ctx.object_truth(ctx.spec.target, tr)
+    p = ctx.scenario.person
+    d = math.hypot(obj.pose.position_m[0] - p.x_m, obj.pose.position_m[1] - p.y_m)
+    free = not any(c.body == ctx.spec.target for c in tr.gripper_contacts)
+    ok = o.get("outcome") == "succeeded" and free and d < 0.8
+    if o.get("outcome") != "succeeded":
+        return None, f"Deliver_To_Person {o.get('outcome')}: {o.get('reason', '')}", "", {}
+    return ok, f"truth: the object {d:.2f} m from the person, {'released' if free else 'still held'}", "manipulation: delivery", \
+        {"distance_to_person_m": d}
+
+
+def placed(ctx, outcomes):
+    """Deliver_To_Table succeeded and by truth the object rests on a surface top, released."""
+    o = next((x for x in outcomes if x.get("behaviour") == "Deliver_To_Table"), None)
+    if o is None:
+        return None, "no placing behaviour ran", "", {}
+    if o.get("outcome") != "succeeded":
+        return None, f"Deliver_To_Table {o.get('outcome')}: {o.get('reason', '')}", "", {}
+    tr = ctx.truth.latest
+    obj = ctx.object_truth(ctx.spec.target, tr)
+    z = obj.pose.position_m[2]
+    tops = [s.spec().top_z_m for s in ctx.scenario.surfaces if s.spec().kind != "floor"]
+    on = any(abs(z - t) < 0.03 for t in tops)
+    free = not any(c.body == ctx.spec.target for c in tr.gripper_contacts)
+    return on and free, f"truth: the object at z {z:.3f} m ({'on a table' if on else 'not on a table'}), " \
+        f"{'released' if free else 'still held'}", "manipulation: place", {}
+
+
+def drove(ctx, outcomes):
+    """Follow_Laserpoint succeeded and by truth the robot's front is within 0.3 m of the point."""
+    o = next((x for x in outcomes if x.get("behaviour") == "Follow_Laserpoint"), None)
+    if o is None:
+        return None, "no Follow_Laserpoint ran", "", {}
+    if o.get("outcome") != "succeeded":
+        return None, f"Follow_Laserpoint {o.get('outcome')}: {o.get('reason', '')}", "", {}
+    tr = ctx.truth.latest
+    front = ctx.rd.base.footprint_length_m / 2
+    pb = world_to_base((tr.robot.x_m, tr.robot.y_m, tr.robot.theta_rad), ctx.scenario.target_point_m)
+    d = math.hypot(pb[0] - front, pb[1])
+    return d < 0.3, f"truth: the robot's front {d * 100:.0f} cm from the point", "navigation: off target", {"error_m": d}
+
+
+def touched(ctx, outcomes):
+    """Reachout_And_Touch succeeded and by truth a finger touched the wall during the behaviour."""
+    o = next((x for x in outcomes if x.get("behaviour") == "Reachout_And_Touch"), None)
+    if o is None:
+        return None, "no Reachout_And_Touch ran", "", {}
+    if o.get("outcome") != "succeeded":
+        return None, f"Reachout_And_Touch {o.get('outcome')}: {o.get('reason', '')}", "", {}
+    hit = any(c.body.startswith("wall") for t in ctx.truth.samples for c in t.gripper_contacts)
+    return hit, "truth: a finger touched the wall" if hit else "truth: no finger touched the wall", "manipulation: touch", {}
+
+
+def behaviour_chosen(expected: str):
+    def check(ctx, outcomes: list[dict[str, Any]]):
+        if not outcomes:
+            return None, "no behaviour ran", "", {}
+        b = outcomes[0].get("behaviour", "")
+        if not b:
+            return None, "no behaviour chosen", "", {}
+        return b == expected, f"the executive chose {b}", "perception: surface", {}
+    return check

@@ -1,0 +1,69 @@
+"""003 Fig. 10/11 (sec V): 5 subjects x 3 trials of each behaviour: ``drive`` (Follow_Laserpoint to a
+floor point), ``place`` (grasp an object, then Deliver_To_Table on a clicked table), ``deliver``
+(grasp, then Deliver_To_Person on a click on the face), ``touch`` (Reachout_And_Touch on a Post-it).
+A task's trial succeeds when its last stage does; a place or deliver trial also needs the grasp."""
+
+from __future__ import annotations
+
+from eval.harness.core import Aim, paper
+from eval.protocols import checks
+from eval.protocols.base import Protocol, judge_sequence
+
+PAPER_KEY = {"drive": "driving", "place": "placing", "deliver": "delivery", "touch": "touching"}
+
+
+def _task(sc) -> str:
+    for t in ("drive", "place", "deliver", "touch"):
+        if f"_{t}" in sc.name:
+            return t
+    if sc.walls and any(w.targets_m for w in sc.walls):
+        return "touch"
+    if sc.target_point_m is not None:
+        return "drive"
+    return "deliver" if sc.person is not None else "place"
+
+
+class Clickable(Protocol):
+    name = "clickable"
+    title = "003 Fig. 10/11: drive to, place, deliver, touch"
+    stages = ("click", "grasp", "drive", "place", "deliver", "touch")
+    groups = ("drive", "place", "deliver", "touch")
+
+    def group_of(self, sc) -> str:
+        return _task(sc)
+
+    def stages_for(self, sc):
+        t = _task(sc)
+        return {"drive": ("click", "drive"), "touch": ("click", "touch"), "place": ("click", "grasp", "place"),
+                "deliver": ("click", "grasp", "deliver")}[t]
+
+    def default_target(self, sc) -> str:
+        return "" if _task(sc) in ("drive", "touch") else super().default_target(sc)
+
+    def aims(self, sc):
+        t = _task(sc)
+        if t == "drive":
+            return [Aim("point", point_m=tuple(sc.target_point_m))]
+        if t == "touch":
+            return [Aim("postit", wall=0, index=0)]
+        if t == "deliver":
+            return [Aim("object", sc.target), Aim("face")]
+        surf = sc.surface(next(o.on for o in sc.objects if (o.name or o.kind) == sc.target))
+        top = surf.spec().top_z_m
+        # place it back on its table, 25 cm to the side of where it was (the user clicks the table top)
+        import math
+
+        c, s = math.cos(math.radians(surf.yaw_deg)), math.sin(math.radians(surf.yaw_deg))
+        off = -surf.spec().front_offset_m + 0.12
+        return [Aim("object", sc.target), Aim("point", point_m=(surf.x_m + c * off + s * 0.25, surf.y_m + s * off - c * 0.25, top))]
+
+    def judge(self, ctx, outcomes) -> None:
+        judge_sequence(ctx, outcomes, [("drive", checks.drove), ("touch", checks.touched), ("grasp", checks.grasp),
+                                       ("place", checks.placed), ("deliver", checks.delivered)])
+
+    def paper_table(self) -> dict:
+        t = paper()["clickable_world"]
+        return {g: {"success": t[PAPER_KEY[g]], "stages": {g: t[PAPER_KEY[g]]}} for g in self.groups}
+
+
+PROTOCOL = Clickable()

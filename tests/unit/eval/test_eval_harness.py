@@ -1,0 +1,128 @@
+"""The evaluation harness's pure parts (issue 13): the generator keeps the protocols' rules, the
+failure classes keep software faults apart, the tables count as the papers do, the papers'
+numbers are read from paper_results.yaml."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import pytest
+
+from eval.harness import generate
+from eval.harness.core import (
+    Aim, Stage, TrialResult, TrialSpec, classify_outcome, compose_for_eval, finish, is_software, paper, parse_paper, REPO,
+)
+from eval.protocols import NAMES, get
+from services.sim.scenario import Scenario, resolve_objects
+
+
+def _sc(d) -> Scenario:
+    return Scenario.model_validate(tomllib.loads(generate.to_toml(d)))
+
+
+@pytest.mark.parametrize("seed", [0, 11])
+def test_table1_generator_keeps_the_papers_rules(seed):
+    ds = generate.table1(seed)
+    assert len(ds) == 24
+    assert [d["target"] for d in ds] == ["cordless_phone"] * 12 + ["pill"] * 12
+    yaws = []
+    for d in ds:
+        sc = _sc(d)
+        surf = sc.surfaces[0]
+        spec = surf.spec()
+        (obj,) = resolve_objects(sc)
+        c, s = math.cos(math.radians(surf.yaw_deg)), math.sin(math.radians(surf.yaw_deg))
+        # the object in the surface's frame: 5-15 cm behind the front edge (001 sec 5.1)
+        lx = c * (obj.pos_m[0] - surf.x_m) + s * (obj.pos_m[1] - surf.y_m)
+        behind = lx + spec.front_offset_m
+        assert 0.05 - 1e-6 <= behind <= 0.15 + 1e-6
+        # the robot ~1.5 m from the front edge's middle, facing the object within 45 deg
+        edge = (surf.x_m - c * spec.front_offset_m, surf.y_m - s * spec.front_offset_m)
+        assert 1.4 - 1e-6 <= math.dist((sc.robot.x_m, sc.robot.y_m), edge) <= 1.6 + 1e-6
+        to_obj = math.atan2(obj.pos_m[1] - sc.robot.y_m, obj.pos_m[0] - sc.robot.x_m)
+        off = (math.radians(sc.robot.yaw_deg) - to_obj + math.pi) % (2 * math.pi) - math.pi
+        assert abs(off) <= math.radians(45) + 1e-6
+        yaws.append(off)
+        assert sc.target == d["target"]
+    assert max(yaws) - min(yaws) > math.radians(30), "the start orientation must vary"
+
+
+def test_generators_are_deterministic_and_seeds_differ():
+    for name in generate.GENERATORS:
+        a, b, c = generate.GENERATORS[name](5), generate.GENERATORS[name](5), generate.GENERATORS[name](6)
+        assert generate.to_toml(a[0]) == generate.to_toml(b[0])
+        assert generate.to_toml(a[0]) != generate.to_toml(c[0])
+        for d in a:
+            _sc(d)   # every file is a valid scenario
+
+
+def test_every_protocol_builds_its_trials(tmp_path):
+    for name in NAMES:
+        p = get(name)
+        paths = generate.write(name, 2, tmp_path / name)
+        specs = [p.spec(i, f) for i, f in enumerate(paths)]
+        assert {s.group for s in specs} == set(p.groups), name
+        assert all(s.stages[0] == "click" and s.aims for s in specs)
+    assert len(list((tmp_path / "clickable").glob("*.toml"))) == 60
+    assert len(list((tmp_path / "table3").glob("*.toml"))) == 48
+
+
+def _result(group, stages, failure="", protocol="table3"):
+    spec = TrialSpec(protocol=protocol, index=0, seed=0, scenario="x", case="c", group=group, stages=[s for s, _ in stages],
+                     aims=[Aim("object", "o")])
+    r = TrialResult(spec=spec, stages=[Stage(s, ok, failure="perception: segmentation" if ok is False else "") for s, ok in stages])
+    r.failure = failure
+    return finish(r)
+
+
+def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apart():
+    p = get("table3")
+    rs = [_result("floor", [("click", True), ("approach", True), ("segmentation", True), ("grasp", True)]),
+          _result("floor", [("click", True), ("approach", True), ("segmentation", False), ("grasp", None)]),
+          _result("floor", [("click", True), ("approach", None), ("segmentation", None), ("grasp", None)],
+                  failure="software: navigation/fine not available")]
+    s = p.summary(rs)["floor"]
+    assert s["stages"] == {"click": "2/2", "approach": "2/2", "segmentation": "1/2", "grasp": "1/1"}
+    assert (s["trials"], s["successes"], s["software_faults"], s["run"]) == (2, 1, 1, 3)
+    assert rs[1].failure == "perception: segmentation" and rs[1].paper_like
+    assert not rs[2].paper_like
+
+
+@pytest.mark.parametrize("outcome,cls", [
+    ({"outcome": "failed", "reason": "I could not grasp: manipulation/grasp is not available",
+      "steps": [{"name": "grasp", "outcome": "failed", "detail": "I could not grasp: manipulation/grasp is not available"}]},
+     "software: manipulation/grasp not available"),
+    ({"outcome": "failed", "reason": "I could not follow", "steps": [{"name": "x", "outcome": "error", "detail": "KeyError"}]},
+     "software: exception"),
+    ({"outcome": "refused", "reason": "I cannot act now: no gripper state from manipulation yet", "steps": []},
+     "software: robot state unknown (no gripper state from manipulation)"),
+    ({"outcome": "failed", "reason": "I could not drive: the navigation service is not running", "steps": []},
+     "software: navigation not running"),
+    ({"outcome": "failed", "reason": "blocked by an obstacle",
+      "steps": [{"name": "Coarse Navigation", "outcome": "failed", "detail": "blocked by an obstacle"}]}, "navigation: blocked"),
+])
+def test_failure_classes_from_the_timeline(outcome, cls):
+    assert classify_outcome(outcome) == cls
+    assert is_software(cls) == cls.startswith("software")
+
+
+def test_the_papers_numbers_come_from_paper_results_yaml():
+    p = paper()
+    assert p["el_e_2009"]["table1_surfaces"]["phone_success"] == "12/12"
+    assert p["el_e_2009"]["table1_surfaces"]["mean_abs_height_error_mm"] == pytest.approx(7.1)
+    assert p["el_e_2009"]["table3_objects"]["floor"] == {"approach": "29/30", "segmentation": "25/29", "grasp": "21/25"}
+    assert p["clickable_world"]["touching"] == "12/15"
+    assert parse_paper("a:\n  b: {x: \"1/2\", y: 3}\n  c: 0.5  # note\n") == {"a": {"b": {"x": "1/2", "y": 3}, "c": 0.5}}
+    t1 = get("table1").paper_table()
+    assert t1["pill"]["success"] == "7/12" and t1["height_mae_mm"] == pytest.approx(7.1)
+    assert get("table3").paper_table()["table"]["success"] == "11/18"
+
+
+def test_the_eval_stack_runs_the_sim_at_max_speed_on_the_trials_scenario():
+    text = compose_for_eval(REPO / "compose" / "sim.toml", "/tmp/s.toml", {"pipeline": "2008"})
+    cfg = tomllib.loads(text)
+    sim = cfg["services"]["sim"]["config"]
+    assert sim["speed"] == "max" and sim["scenario"] == "/tmp/s.toml" and sim["rates"]["truth_hz"] == 60.0
+    assert cfg["services"]["executive"]["config"] == {"pipeline": "2008"}
+    assert set(cfg["services"]) >= {"sim", "interface", "perception", "navigation", "manipulation", "executive"}
