@@ -274,7 +274,8 @@ def _toml_value(v: Any) -> str:
     raise TypeError(f"cannot write {type(v)} to TOML")
 
 
-def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None = None, speed: float | str = "max") -> str:
+def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None = None, speed: float | str = "max",
+                     without: tuple[str, ...] = ()) -> str:
     """compose/sim.toml with the sim at ``speed`` on ``scenario``, truth at 60 Hz, and
     ``executive`` settings (dotted keys allowed: ``{"pipeline": "2008"}``)."""
     lines = base.read_text().splitlines()
@@ -285,7 +286,13 @@ def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None
     b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("[")), len(lines))
     body = ["[services.sim.config]", f"scenario = {_toml_value(scenario)}", f"speed = {_toml_value(speed)}",
             f"rates = {{ truth_hz = {TRUTH_HZ} }}", ""]
-    text = "\n".join(lines[:a] + body + lines[b:]) + "\n"
+    lines = lines[:a] + body + lines[b:]
+    for svc in without:  # e.g. the stages driver sequences the stages itself: no executive
+        a = lines.index(f"[services.{svc}]")
+        b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("[") and not lines[i].startswith(f"[services.{svc}.")),
+                 len(lines))
+        lines = lines[:a] + lines[b:]
+    text = "\n".join(lines) + "\n"
     if executive:
         if "[services.executive.config]" in text:
             raise ValueError("the base compose file already configures the executive")

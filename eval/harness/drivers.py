@@ -210,6 +210,11 @@ async def _action(ctx: TrialContext, spec, goal, timeout_s: float):
 
 def _env_failure(env, spec) -> str:
     reason = env.reason or ""
+    text = f"{reason} {getattr(env.result, 'reason', '') if env.result is not None else ''}".lower()
+    if "stopped responding" in text or "no heartbeat" in text:
+        return f"{SOFTWARE_PREFIX}service hung (a monitor stopped the robot: {text.split('stop by ')[-1][:80].strip()})"
+    if "is stale" in text or "stale_input" in text:
+        return f"{SOFTWARE_PREFIX}stale input"
     if env.state == "rejected" and ("no reply within" in reason or "unknown action" in reason):
         return f"{SOFTWARE_PREFIX}{spec.title} not available"
     if env.state == "timed_out":
@@ -261,6 +266,13 @@ async def run_stages(ctx: TrialContext, timeout_s: float) -> None:
                 ctx.stage("approach", False, "Medium Navigation did not reach the edge", f)
                 return
             surface_h = env.result.surface_height_m
+            true_h = spec.surface_height_m if spec.surface_height_m is not None else 0.0
+            e = float(surface_h - true_h)
+            ctx.stage("surface", abs(e) < SURFACE_OK_M, f"Medium Navigation: the edge scan's surface {surface_h:.4f} m, "
+                      f"truth {true_h:.3f} m ({e * 1000:+.1f} mm)", "perception: surface", edge_height_m=surface_h,
+                      edge_height_error_m=e)
+            if abs(e) >= SURFACE_OK_M or "approach" not in ctx.stages:   # failed, or `--stop-after surface`
+                return
         env = await _action(ctx, NAV_FINE, FineGoal(click_m=click_odom, frame="odom", surface_height_m=surface_h), 180)
         fine_ok = env.state == "succeeded" and env.result is not None and env.result.outcome == "reached"
         inside, r, a = ctx.target_in_workspace()
@@ -290,9 +302,14 @@ async def run_stages(ctx: TrialContext, timeout_s: float) -> None:
             return
         true_h = spec.surface_height_m if spec.surface_height_m is not None else 0.0
         herr = float(surf.height_m - true_h)
-        ctx.stage("surface", abs(herr) < SURFACE_OK_M, f"surface {surf.height_m:.4f} m, truth {true_h:.3f} m "
-                  f"({herr * 1000:+.1f} mm)", "perception: surface", height_m=surf.height_m, height_error_m=herr,
-                  medium_height_m=surface_h)
+        sdet = f"the grasp scan's surface {surf.height_m:.4f} m, truth {true_h:.3f} m ({herr * 1000:+.1f} mm)"
+        prev = ctx.stages.get("surface")
+        if prev is not None and prev.ok:   # elevated: found by Medium Navigation; the grasp scan's height is the estimate
+            prev.detail += f"; {sdet}"
+            prev.values.update(height_m=surf.height_m, height_error_m=herr)
+        else:
+            ctx.stage("surface", abs(herr) < SURFACE_OK_M, sdet, "perception: surface", height_m=surf.height_m,
+                      height_error_m=herr)
         tr = ctx.truth.latest
         tgt = ctx.object_truth(spec.target, tr)
         tb = world_to_base((tr.robot.x_m, tr.robot.y_m, tr.robot.theta_rad), tgt.pose.position_m)

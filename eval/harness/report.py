@@ -42,7 +42,8 @@ def json_summary(protocol, results: list[TrialResult]) -> dict[str, Any]:
 
 def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dict[str, Any]) -> str:
     lines = [f"# {protocol.title}", "",
-             f"`elle eval {protocol.name}` via the {meta['via']} driver, seed {meta['seed']}, {len(results)} trial(s), "
+             f"`elle eval {protocol.name}` via the {meta['via']} driver, seed {meta['seed']}, sim speed {meta['speed']}, "
+             f"{len(results)} trial(s), "
              f"commit {meta['commit']}, {meta['when']}; wall {meta['wall_s'] / 60:.1f} min "
              f"({js['time_per_trial_s'] or 0:.0f} s per trial).", "",
              "Ours / the paper's (a stage's denominator is the trials that reached it; software faults are left out "
@@ -74,8 +75,8 @@ def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dic
     for r in results:
         if not r.success:
             lines.append(f"- trial {r.spec.index} ({r.spec.case}): {r.failure} — {r.failure_detail}")
-    lines += ["", f"Replay one: `elle eval {protocol.name} --seed {meta['seed']} --trial N`"
-              + (f" --via {meta['via']}" if meta["via"] != protocol.default_via else "") + "."]
+    lines += ["", f"Replay one: `elle eval {protocol.name} --seed {meta['seed']} --trial N"
+              + (f" --via {meta['via']}" if meta["via"] != protocol.default_via else "") + f" --speed {meta.get('speed', '1.0')}`."]
     return "\n".join(lines) + "\n"
 
 
@@ -147,9 +148,9 @@ def make_plots(protocol, results: list[TrialResult], run_dir: Path) -> list[str]
 
 
 def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: str, seed: int, wall_s: float,
-                 plots: bool = True) -> dict[str, Any]:
+                 plots: bool = True, speed: str = "1.0") -> dict[str, Any]:
     js = json_summary(protocol, results)
-    meta = {"protocol": protocol.name, "via": via, "seed": seed, "wall_s": wall_s, "commit": _commit(),
+    meta = {"protocol": protocol.name, "via": via, "seed": seed, "wall_s": wall_s, "speed": speed, "commit": _commit(),
             "when": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "host": platform.node(),
             "paper": protocol.paper_table()}
     (run_dir / "results.json").write_text(json.dumps({"meta": meta, "summary": js, "trials": [r.to_json() for r in results]},

@@ -84,7 +84,8 @@ def main(args: argparse.Namespace) -> int:
     wall = time.monotonic() - t0
     from eval.harness.report import write_report
 
-    summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots)
+    summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots,
+                           speed=str(args.speed))
     if args.json:
         print(json.dumps(summary["json"]))
     else:
@@ -144,7 +145,9 @@ async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, 
     from eval.harness.stack import EvalStack, TruthLog
 
     speed = args.speed if args.speed == "max" else float(args.speed)
-    stack = EvalStack(run_dir, specs[0].scenario, protocol.executive_config, speed=speed)
+    # the stages driver is the executive itself: the stack runs without one (its monitors would act on the robot too)
+    stack = EvalStack(run_dir, specs[0].scenario, protocol.executive_config, speed=speed,
+                      without=("executive",) if via == "stages" else ())
     results: list[TrialResult] = []
     t0 = time.monotonic()
     timeout = args.timeout or protocol.trial_timeout_s

@@ -129,8 +129,8 @@ class EvalStack:
     """A whole stack under the supervisor, for one protocol run."""
 
     def __init__(self, run_dir: Path, scenario: str, executive: dict[str, Any] | None = None,
-                 base: Path = REPO / "compose" / "sim.toml", speed: float | str = "max") -> None:
-        self.speed = speed
+                 base: Path = REPO / "compose" / "sim.toml", speed: float | str = "max", without: tuple[str, ...] = ()) -> None:
+        self.speed, self.without = speed, without
         self.run_dir = run_dir
         self.scenario = scenario
         self.executive = executive or {}
@@ -145,7 +145,7 @@ class EvalStack:
         self.ns = f"eval{os.getpid()}x{self.starts}"
         self.starts += 1
         compose = self.run_dir / "stack.toml"
-        compose.write_text(compose_for_eval(self.base, self.scenario, self.executive, self.speed))
+        compose.write_text(compose_for_eval(self.base, self.scenario, self.executive, self.speed, self.without))
         self.log = open(self.run_dir / f"stack{self.starts}.log", "w")
         env = dict(os.environ, PYTHONPATH=str(REPO), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
         self.proc = subprocess.Popen([sys.executable, "-m", "services.cli", "up", str(compose), "--no-colour",

@@ -69,15 +69,17 @@ class Protocol:
         raise NotImplementedError
 
     def summary(self, results: list[TrialResult]) -> dict[str, Any]:
-        """Per group: trials, successes, per-stage "k/n" (n = the trials that reached the stage),
-        the failure classes; software faults apart."""
+        """Per group: trials and successes (software faults left out), per-stage "k/n" (n = the
+        trials whose stage was judged: reached, and not stopped by a software fault), the failure
+        classes."""
         out: dict[str, Any] = {}
         for g in self.groups:
             rs = [r for r in results if r.spec.group == g]
             like = [r for r in rs if r.paper_like]
             stages: dict[str, str] = {}
             for st in self.stages:
-                reached = [r for r in like if any(s.name == st and s.ok is not None for s in r.stages)]
+                # every judged stage counts, also of a trial a later software fault ended (its approach was real)
+                reached = [r for r in rs if any(s.name == st and s.ok is not None for s in r.stages)]
                 ok = [r for r in reached if r.stage(st).ok]
                 stages[st] = fmt_ratio(len(ok), len(reached))
             fails: dict[str, int] = {}

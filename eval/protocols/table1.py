@@ -41,16 +41,17 @@ class Table1(Protocol):
                 "height_mae_mm": t["mean_abs_height_error_mm"], "surface_detection_and_approach": t["surface_detection_and_approach"]}
 
     def extra_json(self, results) -> dict:
-        errs = [r.stage("surface").values.get("height_error_m") for r in results if r.paper_like]
+        errs = [r.stage("surface").values.get("height_error_m") for r in results if any(x.name == "surface" for x in r.stages)]
         mae = mean_abs(errs)
         per_surface: dict[str, list[float]] = {}
         for r in results:
             e = r.stage("surface").values.get("height_error_m")
             if e is not None:
                 per_surface.setdefault(r.spec.case.split(" on ")[-1], []).append(e * 1000)
-        both = [r for r in results if r.paper_like]
-        sa = [r for r in both if r.stage("surface").ok and r.stage("approach").ok]
-        reached = [r for r in both if r.stage("surface").ok is not None]
+        judged = [r for r in results if all(any(x.name == n for x in r.stages) for n in ("surface", "approach"))]
+        sa = [r for r in judged if r.stage("surface").ok and r.stage("approach").ok]
+        reached = [r for r in judged if r.stage("surface").ok is not None and
+                   (r.stage("approach").ok is not None or r.stage("surface").ok is False)]
         return {"height_mae_mm": None if mae is None else mae * 1000, "height_error_mm_per_surface": per_surface,
                 "surface_detection_and_approach": f"{len(sa)}/{len(reached)}"}
 

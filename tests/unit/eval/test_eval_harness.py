@@ -83,7 +83,7 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
           _result("floor", [("click", True), ("approach", None), ("segmentation", None), ("grasp", None)],
                   failure="software: navigation/fine not available")]
     s = p.summary(rs)["floor"]
-    assert s["stages"] == {"click": "2/2", "approach": "2/2", "segmentation": "1/2", "grasp": "1/1"}
+    assert s["stages"] == {"click": "3/3", "approach": "2/2", "segmentation": "1/2", "grasp": "1/1"}
     assert (s["trials"], s["successes"], s["software_faults"], s["run"]) == (2, 1, 1, 3)
     assert rs[1].failure == "perception: segmentation" and rs[1].paper_like
     assert not rs[2].paper_like
@@ -126,3 +126,9 @@ def test_the_eval_stack_runs_the_sim_at_max_speed_on_the_trials_scenario():
     assert sim["speed"] == "max" and sim["scenario"] == "/tmp/s.toml" and sim["rates"]["truth_hz"] == 60.0
     assert cfg["services"]["executive"]["config"] == {"pipeline": "2008"}
     assert set(cfg["services"]) >= {"sim", "interface", "perception", "navigation", "manipulation", "executive"}
+
+
+def test_the_stages_driver_runs_without_the_executive():
+    cfg = tomllib.loads(compose_for_eval(REPO / "compose" / "sim.toml", "s.toml", None, 1.0, without=("executive",)))
+    assert "executive" not in cfg["services"] and cfg["services"]["sim"]["config"]["speed"] == 1.0
+    assert set(cfg["services"]) == {"sim", "interface", "perception", "navigation", "manipulation"}
