@@ -356,9 +356,16 @@ async def run_trial(stack: EvalStack, truth: TruthLog, protocol, spec: TrialSpec
     ctx = TrialContext(stack, truth, user, spec, scenario)
     result = TrialResult(spec=spec, stages=list(ctx.stages.values()))
     try:
-        truth.clear()
-        await stack.reset(spec.scenario, spec.seed)
-        await truth.wait(lambda s: s.scenario == scenario.name and s.header.stamp_s < 5.0, 30)
+        file_seed = load(spec.scenario).seed
+        if stack.fresh and stack.scenario == spec.scenario and file_seed == spec.seed:
+            # the stack was just started on this very world: no reset (a reset compiles the world on the
+            # sim's loop, which under heavy load outlasts the supervisor's 10 s hang bound)
+            await truth.wait(lambda s: s.scenario == scenario.name, 60)
+        else:
+            truth.clear()
+            await stack.reset(spec.scenario, spec.seed)
+            await truth.wait(lambda s: s.scenario == scenario.name and s.header.stamp_s < 5.0, 60)
+        stack.fresh = False
         sim0 = truth.latest.header.stamp_s
         if via == "stages":
             await asyncio.wait_for(run_stages(ctx, timeout_s), timeout_s + 30)

@@ -43,6 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "services fall behind the sim and fail closed on stale odometry (a software fault)")
     p.add_argument("--out", help="run folder (default runs/eval/<protocol>-<time>); generate: where the files go")
     p.add_argument("--timeout", type=float, default=None, help="wall seconds per trial")
+    p.add_argument("--fresh-stack", action="store_true",
+                   help="start a new stack for every trial (on the trial's scenario) instead of resetting the sim")
     p.add_argument("--json", action="store_true", help="print one JSON object (the summary)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--no-snapshots", action="store_true")
@@ -156,7 +158,11 @@ async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, 
         truth = TruthLog(stack.bus)
         for spec in specs:
             why = await stack.health()
-            if why:
+            if args.fresh_stack and spec is not specs[0]:
+                stack.scenario = spec.scenario
+                await stack.restart()
+                truth = TruthLog(stack.bus)
+            elif why:
                 print(f"  the stack is not healthy ({why}): restarting it", file=log, flush=True)
                 await stack.restart()
                 truth = TruthLog(stack.bus)

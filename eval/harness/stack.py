@@ -138,6 +138,7 @@ class EvalStack:
         self.proc: subprocess.Popen | None = None
         self.bus: Bus | None = None
         self.starts = 0
+        self.fresh = False                 # started and no trial run on it yet
         self.restarts_seen: dict[str, int] = {}
 
     async def start(self, timeout_s: float = 120.0) -> StackStatus:
@@ -164,6 +165,7 @@ class EvalStack:
         self.bus = bus
         st = await self.wait_alive(timeout_s)
         self.restarts_seen = {s.name: s.restarts for s in st.services}
+        self.fresh = True
         return st
 
     async def status(self) -> StackStatus:
