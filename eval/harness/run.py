@@ -82,8 +82,14 @@ def main(args: argparse.Namespace) -> int:
     print(f"elle eval {protocol.name}: {len(specs)} trial(s) via the {via} driver, sim speed {args.speed} -> {run_dir}",
           file=log, flush=True)
     t0 = time.monotonic()
-    results = asyncio.run(run_trials(protocol, specs, via, run_dir, args, log))
+    results: list[TrialResult] = []
+    try:
+        asyncio.run(run_trials(protocol, specs, via, run_dir, args, log, results))
+    except KeyboardInterrupt:   # Ctrl-C: the report of the trials done so far
+        print(f"interrupted: reporting the {len(results)} trial(s) done", file=log, flush=True)
     wall = time.monotonic() - t0
+    if not results:
+        return 1
     from eval.harness.report import write_report
 
     summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots,
@@ -142,7 +148,8 @@ def progress_line(done: list[TrialResult], total: int, t0: float) -> str:
             f"{el / 60:.1f} min, ~{eta / 60:.1f} min left | trial {last.spec.index} {last.spec.case}: {verdict} ({last.wall_s:.0f} s)")
 
 
-async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, args, log) -> list[TrialResult]:
+async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, args, log,
+                     results: list[TrialResult] | None = None) -> list[TrialResult]:
     from eval.harness.drivers import run_trial
     from eval.harness.stack import EvalStack, TruthLog
 
@@ -150,7 +157,7 @@ async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, 
     # the stages driver is the executive itself: the stack runs without one (its monitors would act on the robot too)
     stack = EvalStack(run_dir, specs[0].scenario, protocol.executive_config, speed=speed,
                       without=("executive",) if via == "stages" else ())
-    results: list[TrialResult] = []
+    results = [] if results is None else results
     t0 = time.monotonic()
     timeout = args.timeout or protocol.trial_timeout_s
     try:

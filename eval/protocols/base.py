@@ -43,11 +43,8 @@ class Protocol:
         if target:
             obj = next(o for o in resolve_objects(sc) if o.name == target)
             surf = obj.surface
-            if surf:
-                s = sc.surface(surf).spec()
-                h = s.top_z_m if s.kind != "floor" else 0.0
-            else:
-                h = 0.0
+            # the true top in the sim: a floor patch (carpet pile, a tile) is 3 mm thick
+            h = sc.surface(surf).spec().top_z_m if surf else 0.0
         return TrialSpec(protocol=self.name, index=index, seed=sc.seed, scenario=str(path), case=sc.description or sc.name,
                          group=self.group_of(sc), stages=list(self.stages_for(sc)), aims=self.aims(sc), target=target,
                          surface=surf, surface_height_m=h)
