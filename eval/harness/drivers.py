@@ -35,7 +35,7 @@ from services.sim.scenario import Scenario, load, resolve_objects
 
 CLICK_OK_M = 0.05            # the click within 5 cm of the true spot at its timestamp (elle demo's check)
 SURFACE_OK_M = 0.025         # a surface estimate within 2.5 cm of the true height is the right surface
-SEGMENT_OK_M = 0.04          # the segmented target's centroid within 4 cm (xy) of the object's truth
+SEGMENT_MARGIN_M = 0.01      # the segment is the target's when its centroid lies within the target's footprint + 1 cm
 LIFT_OK_M = 0.03             # held: the object 3 cm above where it lay and touched by both fingers
 
 
@@ -313,15 +313,21 @@ async def run_stages(ctx: TrialContext, timeout_s: float) -> None:
         tr = ctx.truth.latest
         tgt = ctx.object_truth(spec.target, tr)
         tb = world_to_base((tr.robot.x_m, tr.robot.y_m, tr.robot.theta_rad), tgt.pose.position_m)
+        # Table 1 has no segmentation column: a segmentation failure there fails its grasp
+        seg = "segmentation" if "segmentation" in ctx.stages else "grasp"
         if objs.target < 0 or not objs.objects:
-            ctx.stage("segmentation", False, f"no object found on the surface near the click ({len(objs.objects)} objects)",
+            ctx.stage(seg, False, f"no object found on the surface near the click ({len(objs.objects)} objects)",
                       "perception: segmentation", n_objects=len(objs.objects))
             return
         cen = objs.objects[objs.target].centroid_m
         d = float(math.hypot(cen[0] - tb[0], cen[1] - tb[1]))
-        ctx.stage("segmentation", d < SEGMENT_OK_M, f"the object closest to the click is {d * 100:.1f} cm from the target "
-                  f"({len(objs.objects)} objects)", "perception: wrong object", centroid_error_m=d, n_objects=len(objs.objects))
-        if d >= SEGMENT_OK_M:
+        bound = ctx.footprint_m.get(spec.target, 0.03) + SEGMENT_MARGIN_M
+        right = d < bound
+        if seg == "segmentation" or not right:
+            ctx.stage(seg, right, f"the object closest to the click has its centroid {d * 100:.1f} cm from the target's "
+                      f"(its footprint + 1 cm: {bound * 100:.1f} cm; {len(objs.objects)} objects)", "perception: wrong object",
+                      centroid_error_m=d, n_objects=len(objs.objects))
+        if not right:
             return
         if "grasp" not in ctx.stages:
             return
@@ -346,14 +352,26 @@ async def run_stages(ctx: TrialContext, timeout_s: float) -> None:
         odom.close()
 
 
+def footprint_radius_m(spec) -> float:
+    """Half the diagonal of the object's footprint (its parts' horizontal extent about its origin)."""
+    r = 0.0
+    for p in spec.parts:
+        ext = math.hypot(p.size[0], p.size[1]) if p.type in ("box", "ellipsoid") else (
+            p.size[0] + p.size[1] if p.type == "capsule" else p.size[0])
+        r = max(r, math.hypot(p.pos[0], p.pos[1]) + ext)
+    return r
+
+
 # -- one trial ---------------------------------------------------------------------------------------
 async def run_trial(stack: EvalStack, truth: TruthLog, protocol, spec: TrialSpec, via: str, timeout_s: float,
                     snapshot_dir=None) -> TrialResult:
     t0 = time.monotonic()
     scenario = load(spec.scenario).model_copy(update={"seed": spec.seed})
-    heights = {o.name: o.object_spec().height_m for o in resolve_objects(scenario)}
+    resolved = resolve_objects(scenario)
+    heights = {o.name: o.object_spec().height_m for o in resolved}
     user = User(stack.bus, truth, heights)
     ctx = TrialContext(stack, truth, user, spec, scenario)
+    ctx.footprint_m = {o.name: footprint_radius_m(o.object_spec()) for o in resolved}
     result = TrialResult(spec=spec, stages=list(ctx.stages.values()))
     try:
         file_seed = load(spec.scenario).seed

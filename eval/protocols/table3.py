@@ -1,7 +1,7 @@
 """001 Table 3 (sec 5.2-5.4): the 25 object categories ranked by ALS patients, on the floor (30
 trials) and on a table (18 trials). Stages as the paper counts them: ``approach`` (the object in
 the Fig. 8 workspace after Fine Navigation), ``segmentation`` (the grasp found the right object;
-with the stages driver: the segmented object closest to the click within 4 cm of the target),
+with the stages driver: the centroid of the segmented object closest to the click within the target's footprint + 1 cm),
 ``grasp`` (held, by truth). The click is refereed too (not a paper column)."""
 
 from __future__ import annotations
