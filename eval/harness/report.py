@@ -163,12 +163,12 @@ def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: st
     return {"json": js, "figures": figs}
 
 
-def latest_runs() -> dict[str, Path]:
-    """The newest complete run folder of each protocol (by name order: <protocol>-<UTC time>)."""
-    out: dict[str, Path] = {}
+def latest_runs() -> dict[tuple[str, str], Path]:
+    """The newest complete run folder of each protocol and driver (by name order: <protocol>-<UTC time>)."""
+    out: dict[tuple[str, str], Path] = {}
     for p in sorted(RUNS.glob("*-*/results.json")):
         meta = json.loads(p.read_text())["meta"]
-        out[meta["protocol"]] = p.parent
+        out[(meta["protocol"], meta["via"])] = p.parent
     return out
 
 
@@ -180,29 +180,38 @@ def readme_section() -> str:
              "protocol on this checkout, ours / the paper's. Generated from runs/eval/*/results.json.", ""]
     for name in NAMES:
         proto = get(name)
-        if name not in runs:
+        mine = [runs[k] for k in sorted(runs) if k[0] == name]
+        if not mine:
             lines += [f"**{proto.title}**: not run yet (`elle eval {name}`).", ""]
             continue
-        data = json.loads((runs[name] / "results.json").read_text())
-        meta, js = data["meta"], data["summary"]
-        lines += [f"**{proto.title}** — via the {meta['via']} driver, seed {meta['seed']}, "
-                  f"{len(data['trials'])} trial(s), commit {meta['commit']}, {meta['when']}:", ""]
-        lines.append("| group | " + " | ".join(f"{s}" for s in proto.stages) + " | success | software faults |")
-        lines.append("|---|" + "---|" * (len(proto.stages) + 2))
-        for g in proto.groups:
-            s = js[g]
-            pg = meta["paper"].get(g, {})
-            cells = [f"{s['stages'].get(st, '-')} / {pg.get('stages', {}).get(st, '-')}" for st in proto.stages]
-            lines.append(f"| {g} | " + " | ".join(cells) + f" | {s['successes']}/{s['trials']} / {pg.get('success', '-')} | "
-                         f"{s['software_faults']} of {s['run']} |")
-        fails = ", ".join(f"{k} ({v})" for k, v in sorted(js["failures"].items(), key=lambda kv: -kv[1])) or "none"
-        lines += ["", f"Failures: {fails}."]
-        if "height_mae_mm" in js:
-            mae = js["height_mae_mm"]
-            lines.append(f"Surface height MAE: {'-' if mae is None else f'{mae:.1f}'} mm (paper: {meta['paper'].get('height_mae_mm', '-')} mm).")
-        lines.append("")
+        for run in mine:
+            lines += _run_table(proto, run)
     lines.append(README_END)
     return "\n".join(lines)
+
+
+def _run_table(proto, run: Path) -> list[str]:
+    lines: list[str] = []
+    data = json.loads((run / "results.json").read_text())
+    meta, js = data["meta"], data["summary"]
+    lines += [f"**{proto.title}** — via the {meta['via']} driver, seed {meta['seed']}, sim speed {meta.get('speed', '1.0')}, "
+              f"{len(data['trials'])} trial(s) (trials {', '.join(str(t['spec']['index']) for t in data['trials'])}), "
+              f"commit {meta['commit']}, {meta['when']}, {js['time_per_trial_s'] or 0:.0f} s per trial:", ""]
+    lines.append("| group | " + " | ".join(f"{s} (ours / paper)" for s in proto.stages) + " | success (ours / paper) | software faults |")
+    lines.append("|---|" + "---|" * (len(proto.stages) + 2))
+    for g in proto.groups:
+        s = js[g]
+        pg = meta["paper"].get(g, {})
+        cells = [f"{s['stages'].get(st, '-')} / {pg.get('stages', {}).get(st, '-')}" for st in proto.stages]
+        lines.append(f"| {g} | " + " | ".join(cells) + f" | {s['successes']}/{s['trials']} / {pg.get('success', '-')} | "
+                     f"{s['software_faults']} of {s['run']} |")
+    fails = ", ".join(f"{k} ({v})" for k, v in sorted(js["failures"].items(), key=lambda kv: -kv[1])) or "none"
+    lines += ["", f"Failures: {fails}."]
+    if "height_mae_mm" in js:
+        mae = js["height_mae_mm"]
+        lines.append(f"Surface height MAE: {'-' if mae is None else f'{mae:.1f}'} mm (paper: {meta['paper'].get('height_mae_mm', '-')} mm).")
+    lines.append("")
+    return lines
 
 
 def update_readme(write: bool = True) -> Path:
