@@ -148,9 +148,10 @@ def make_plots(protocol, results: list[TrialResult], run_dir: Path) -> list[str]
 
 
 def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: str, seed: int, wall_s: float,
-                 plots: bool = True, speed: str = "1.0") -> dict[str, Any]:
+                 plots: bool = True, speed: str = "1.0", commit: str | None = None) -> dict[str, Any]:
     js = json_summary(protocol, results)
-    meta = {"protocol": protocol.name, "via": via, "seed": seed, "wall_s": wall_s, "speed": speed, "commit": _commit(),
+    meta = {"protocol": protocol.name, "via": via, "seed": seed, "wall_s": wall_s, "speed": speed,
+            "commit": _commit() if commit is None else commit,
             "when": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "host": platform.node(),
             "paper": protocol.paper_table()}
     (run_dir / "results.json").write_text(json.dumps({"meta": meta, "summary": js, "trials": [r.to_json() for r in results]},

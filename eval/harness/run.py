@@ -81,6 +81,9 @@ def main(args: argparse.Namespace) -> int:
     log = sys.stderr if args.json else sys.stdout
     print(f"elle eval {protocol.name}: {len(specs)} trial(s) via the {via} driver, sim speed {args.speed} -> {run_dir}",
           file=log, flush=True)
+    from eval.harness.report import _commit
+
+    commit = _commit()   # the code the trials run (a commit made while they run is not theirs)
     t0 = time.monotonic()
     results: list[TrialResult] = []
     try:
@@ -93,7 +96,7 @@ def main(args: argparse.Namespace) -> int:
     from eval.harness.report import write_report
 
     summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots,
-                           speed=str(args.speed))
+                           speed=str(args.speed), commit=commit)
     if args.json:
         print(json.dumps(summary["json"]))
     else:
