@@ -457,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     from services.supervisor import secure_cli  # elle secure init
 
     secure_cli.register(sub)
+    from eval.harness import run as eval_run  # `elle eval`: the papers' experiments (issue 13)
+
+    eval_run.register(sub)
     for name in SERVICES:  # service-specific subcommands: services.<name>.cli.register(sub)
         try:
             mod = importlib.import_module(f"services.{name}.cli")
