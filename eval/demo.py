@@ -71,7 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stack", default=str(REPO / "compose" / "sim.toml"))
     p.add_argument("--features", action="store_true",
                    help="the earlier demo: a click, the scans and the papers' figures, no behaviour")
-    p.add_argument("--scenario", default="phone_on_table", help="the fetch's scenario (a table with a phone, a seated person)")
+    p.add_argument("--scenario", default="fetch_seated_user", help="the fetch's scenario (a table with a phone, a seated person)")
     p.add_argument("--speed", default="2", help="the sim's real-time factor (1: real time; max: as fast as it runs, "
                    "which outruns the services' loops on 2 cores: odometry goes stale and the robot stops, fail-closed)")
     p.set_defaults(fn=main)

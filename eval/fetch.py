@@ -40,8 +40,10 @@ def person_point_world(person: Any, local_xyz: tuple[float, float, float]) -> np
     return np.array([c[0] + math.cos(yaw) * lx - math.sin(yaw) * ly, c[1] + math.sin(yaw) * lx + math.cos(yaw) * ly, lz])
 
 
-CHEST_LOCAL_M = (0.04, 0.0, 0.95)
-"""Where the user points at themself: the front of the torso (services/sim/model.py's person)."""
+SELF_LOCAL_M = (0.12, 0.0, 0.61)
+"""Where the user points at themself: their lap, the top of the thighs (services/sim/model.py's
+seated person; the pointer is held in the right hand in front of the chest, so the lap is what it
+reaches without turning the wrist back)."""
 
 
 def in_hand_zone(person: Any, p_world: np.ndarray) -> bool:
@@ -197,12 +199,12 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
         _write(out, timelines, forces)
         return
     # -- 2. the person -------------------------------------------------------------------------------
-    chest = person_point_world(scenario.person, CHEST_LOCAL_M)
+    chest = person_point_world(scenario.person, SELF_LOCAL_M)
     n.step("the user points the laser at themself")
     await states.wait_for(lambda s: s.mode == "waiting", 30)
     c3 = await user.point_at(chest)
     e, _ = user.click_error_m(c3, chest)
-    n.info(f"click {c3.id}: {e * 100:.1f} cm from the user's chest")
+    n.info(f"click {c3.id}: {e * 100:.1f} cm from the point on the user's lap they aimed at")
     zone_hits = 0
     watch_zone = True
 

@@ -4,7 +4,7 @@ it was when the format was extended keeps loading and gives the same world.
 The reference (``data/scenario_digests.json``) was recorded from the code *before* the format
 was extended (commit ca635b5): per file and seed, a digest of every world geom of the compiled
 model (not the robot's, which other issues change): body, type, size, world pose at the home
-keyframe, rgba, the laser's material class, contact bits and friction, body masses. Re-record
+keyframe, rgba, the laser's material class (nor the sim-only pop-up box pool, parked below the floor), contact bits and friction, body masses. Re-record
 only for a deliberate change of the world (say why in the commit):
 
     python -m tests.sim.engine.test_scenario_format --record
@@ -43,8 +43,8 @@ def world_digest(path: Path, seed: int | None) -> str:
     rows = []
     for g in range(m.ngeom):
         b = int(m.geom_bodyid[g])
-        if b in robot or m.body(b).name == "laser_spot":
-            continue
+        if b in robot or m.body(b).name == "laser_spot" or m.body(b).name.startswith("popup"):
+            continue  # EL-E, the pointer's spot, the sim-only pop-up box pool (SIM_SPAWN): not the scenario's world
         rows.append([m.body(b).name, int(m.geom_type[g]), *np.round(m.geom_size[g], 6).tolist(),
                      *np.round(d.geom_xpos[g], 6).tolist(), *np.round(d.geom_xmat[g], 6).tolist(),
                      *np.round(m.geom_rgba[g], 4).tolist(), int(bw.geom_material[g]), int(m.geom_contype[g]),
