@@ -13,7 +13,11 @@ from typing import Literal
 from pydantic import Field
 
 from schemas.codec import Message
-from schemas.common import Finite, Header
+from schemas.common import Finite, Header, Printable
+
+ID_MAX = 64
+"""Ids (clicks, requests) are short printable strings: they end up in log lines."""
+REASON_MAX = 500
 
 ClickSource = Literal["laser", "cli", "python", "web", "pixel", "test"]
 
@@ -30,11 +34,11 @@ class Click(Message):
     """
 
     header: Header = Header(frame="base")
-    id: str = Field(default_factory=new_id)
-    point_m: tuple[float, float, float]
+    id: Printable = Field(default_factory=new_id, max_length=ID_MAX)
+    point_m: tuple[Finite, Finite, Finite]
     source: ClickSource = "python"
-    uncertainty_m: float = 0.0
-    request_id: str = Field("", description="the ClickRequest this click answers, if any")
+    uncertainty_m: Finite = Field(0.0, ge=0.0)
+    request_id: Printable = Field("", max_length=ID_MAX, description="the ClickRequest this click answers, if any")
     second_click_needed: bool = Field(
         False, description="set by the interface: farther than the two-step approach distance (002 sec 4.2)")
 
@@ -44,8 +48,8 @@ class PixelClick(Message):
     return along the pixel's ray."""
 
     header: Header = Header()
-    id: str = Field(default_factory=new_id)
-    camera: str
+    id: Printable = Field(default_factory=new_id, max_length=ID_MAX)
+    camera: Printable = Field(max_length=64)
     u: Finite
     v: Finite
     source: ClickSource = "web"
@@ -55,7 +59,7 @@ class ClickStatus(Message):
     """The interface's answer to a click: accepted, or rejected with a reason for a person."""
 
     header: Header = Header()
-    id: str
+    id: Printable = Field(max_length=ID_MAX)
     accepted: bool
     reason: str = ""
 
@@ -66,7 +70,7 @@ class ClickRequest(Message):
     two-step approach asks this way for the second click on a far point (002 sec 4.2)."""
 
     header: Header = Header()
-    id: str = Field(default_factory=new_id)
-    reason: str
-    previous_click_id: str = ""
-    timeout_s: float = Field(60.0, gt=0.0)
+    id: Printable = Field(default_factory=new_id, max_length=ID_MAX)
+    reason: Printable = Field(max_length=REASON_MAX)
+    previous_click_id: Printable = Field("", max_length=ID_MAX)
+    timeout_s: Finite = Field(60.0, gt=0.0, le=86400.0)

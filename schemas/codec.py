@@ -53,9 +53,13 @@ class NDArray:
     wire, the dtype must be exactly the declared one and the byte count must match the shape.
     """
 
-    def __init__(self, dtype: str, shape: tuple[int | None, ...]):
+    def __init__(self, dtype: str, shape: tuple[int | None, ...], *, finite: bool = False,
+                 max_abs: float | None = None, check: Any = None):
         self.dtype = np.dtype(dtype)
         self.shape = tuple(shape)
+        self.finite = finite  # no NaN or inf (poses, joint targets); off where NaN means "no return"
+        self.max_abs = max_abs  # |value| bound (metres, radians): 1e300 is not a pose
+        self.check = check  # extra validation of the array (raises ValueError)
 
     def describe(self) -> str:
         dims = ", ".join("N" if d is None else str(d) for d in self.shape)
@@ -84,7 +88,16 @@ class NDArray:
         expected = math.prod(shape) * dtype.itemsize
         if len(data) != expected:
             raise ValueError(f"array data has {len(data)} bytes, shape {list(shape)} needs {expected}")
-        return np.frombuffer(data, dtype=dtype).reshape(shape)
+        return self._check_values(np.frombuffer(data, dtype=dtype).reshape(shape))
+
+    def _check_values(self, arr: np.ndarray) -> np.ndarray:
+        if self.finite and arr.size and not np.all(np.isfinite(arr)):
+            raise ValueError(f"{self.describe()} must be finite (NaN or inf found)")
+        if self.max_abs is not None and arr.size and float(np.nanmax(np.abs(arr))) > self.max_abs:
+            raise ValueError(f"{self.describe()} has a value beyond +-{self.max_abs:g}")
+        if self.check is not None:
+            self.check(arr)
+        return arr
 
     def validate(self, value: Any) -> np.ndarray:
         if isinstance(value, dict):
@@ -98,7 +111,7 @@ class NDArray:
         else:
             arr = np.asarray(value, dtype=self.dtype)
         self._check_shape(arr.shape)
-        return arr
+        return self._check_values(arr)
 
     def serialize(self, arr: np.ndarray, info: Any = None) -> dict:
         """``{dtype, shape, data}``. For msgpack (python mode) ``data`` is a zero-copy view of the

@@ -25,14 +25,44 @@ def _finite(v: float) -> float:
     return v
 
 
+def _printable(v: str) -> str:
+    if any(ord(c) < 32 or ord(c) == 127 for c in v):
+        raise ValueError("must not contain control characters (newlines, escapes)")
+    return v
+
+
+Printable = Annotated[str, AfterValidator(_printable)]
+"""A string with no control characters: ids and reasons that end up in log lines and UIs."""
+
+
 Finite = Annotated[float, AfterValidator(_finite)]
 """A float that is not NaN or infinite."""
 
 Vec3 = tuple[Finite, Finite, Finite]
 """(x, y, z) in metres unless the field name says otherwise."""
 
-Transform4 = Annotated[np.ndarray, NDArray("float64", (4, 4))]
-"""Homogeneous 4x4 transform, ``T_a_in_b`` maps points in frame a to frame b."""
+MAX_TRANSLATION_M = 1.0e4
+"""No transform in this robot's world moves a frame farther than this (10 km)."""
+RIGID_TOLERANCE = 1e-3
+"""How far a transform's rotation block may be from orthonormal (R^T R = I, det R = 1)."""
+
+
+def _rigid(T: np.ndarray) -> None:
+    """A homogeneous rigid transform: finite, bottom row (0, 0, 0, 1), orthonormal rotation with
+    det +1, translation within `MAX_TRANSLATION_M`. Anything else (NaN, zeros, 1e300) is refused
+    where it is decoded, so no handler inverts a singular matrix."""
+    if not np.allclose(T[3], (0.0, 0.0, 0.0, 1.0), atol=RIGID_TOLERANCE):
+        raise ValueError("a transform's bottom row must be (0, 0, 0, 1)")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=RIGID_TOLERANCE) or abs(np.linalg.det(R) - 1.0) > RIGID_TOLERANCE:
+        raise ValueError("a transform's rotation must be orthonormal with determinant +1")
+    if float(np.max(np.abs(T[:3, 3]))) > MAX_TRANSLATION_M:
+        raise ValueError(f"a transform's translation must be within {MAX_TRANSLATION_M:g} m")
+
+
+Transform4 = Annotated[np.ndarray, NDArray("float64", (4, 4), finite=True, check=_rigid)]
+"""Homogeneous 4x4 rigid transform, ``T_a_in_b`` maps points in frame a to frame b (validated:
+finite, orthonormal rotation, bounded translation)."""
 
 
 class Struct(BaseModel):
@@ -88,7 +118,8 @@ class Heartbeat(Message):
     msgs_out: int = 0
     dropped: int = 0
     decode_errors: int = 0
-    errors: int = 0
+    errors: int = Field(0, description="per-message handler failures (counted, logged, never fatal)")
+    last_error: str = Field("", description="the last of them, for a person")
 
 
 class ErrorReply(Message):
@@ -110,6 +141,6 @@ class Empty(Message):
 
 
 __all__ = [
-    "FRAMES", "Finite", "Vec3", "Transform4", "Struct", "Header", "Pose2D", "Pose3D", "Wrench",
+    "FRAMES", "Finite", "Printable", "Vec3", "Transform4", "Struct", "Header", "Pose2D", "Pose3D", "Wrench",
     "Heartbeat", "ErrorReply", "Ack", "Empty", "Field",
 ]

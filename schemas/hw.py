@@ -30,7 +30,20 @@ def _lease_field():  # a fresh FieldInfo per model
 
 
 Float32Vec = Annotated[np.ndarray, NDArray("float32", (None,))]
-Arm5 = Annotated[np.ndarray, NDArray("float64", (5,))]
+MAX_LASER_BEAMS = 8192
+"""A line has at most this many beams (the UTM-30LX has 1,081)."""
+
+
+def _laser_ranges(r: np.ndarray) -> None:
+    if r.shape[0] > MAX_LASER_BEAMS:
+        raise ValueError(f"a laser line has at most {MAX_LASER_BEAMS} beams, not {r.shape[0]}")
+    if r.size and bool(np.any(r < 0.0)):
+        raise ValueError("negative range in ranges_m (NaN is no return)")
+
+
+LaserRanges = Annotated[np.ndarray, NDArray("float32", (None,), check=_laser_ranges)]
+"""Ranges (m); NaN (and +inf) mean no return; never negative."""
+Arm5 = Annotated[np.ndarray, NDArray("float64", (5,), finite=True, max_abs=100.0)]
 
 
 class BaseCmdVel(Message):
@@ -96,20 +109,24 @@ class LaserScan(Message):
     """
 
     header: Header = Header(frame="laser")
-    angle_min_rad: Finite
-    angle_increment_rad: Finite = Field(gt=0.0)
-    range_min_m: Finite = 0.1
-    range_max_m: Finite = 30.0
-    ranges_m: Float32Vec
+    angle_min_rad: Finite = Field(ge=-3.1416, le=3.1416)
+    angle_increment_rad: Finite = Field(gt=0.0, le=0.1)
+    range_min_m: Finite = Field(0.1, ge=0.0, le=1000.0)
+    range_max_m: Finite = Field(30.0, gt=0.0, le=1000.0)
+    ranges_m: LaserRanges
     intensities: Float32Vec | None = None
-    tilt_rad: Finite = 0.0
-    carriage_height_m: Finite = 0.0
-    scan_time_s: Finite = 0.025
+    tilt_rad: Finite = Field(0.0, ge=-3.1416, le=3.1416)
+    carriage_height_m: Finite = Field(0.0, ge=-1.0, le=3.0)
+    scan_time_s: Finite = Field(0.025, gt=0.0, le=10.0)
 
     @model_validator(mode="after")
     def _same_length(self) -> "LaserScan":
         if self.intensities is not None and self.intensities.shape != self.ranges_m.shape:
             raise ValueError("intensities and ranges_m differ in length")
+        if self.range_min_m >= self.range_max_m:
+            raise ValueError("range_min_m must be below range_max_m")
+        if self.angle_min_rad + self.angle_increment_rad * max(0, len(self.ranges_m) - 1) > 3.1416 + 1e-6:
+            raise ValueError("the line's beams go past +pi (angle_min_rad + n * angle_increment_rad)")
         return self
 
 
@@ -182,6 +199,9 @@ class CameraIntrinsics(Struct):
 
 IMAGE_CHANNELS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
 IMAGE_COMPRESSED = ("jpeg", "png")
+IMAGE_SIGNATURES = {"jpeg": b"\xff\xd8\xff", "png": b"\x89PNG\r\n\x1a\n"}
+"""The first bytes of a compressed image (a payload without them is refused where it is decoded;
+one that has them and still does not decode fails `Image.to_array` with ValueError)."""
 
 
 class Image(Message):
@@ -199,6 +219,9 @@ class Image(Message):
 
     @model_validator(mode="after")
     def _size_matches(self) -> "Image":
+        sig = IMAGE_SIGNATURES.get(self.encoding)
+        if sig is not None and not self.data.startswith(sig):
+            raise ValueError(f"{self.encoding} data does not start with the {self.encoding} signature")
         channels = IMAGE_CHANNELS.get(self.encoding)
         if channels is not None and len(self.data) != self.width * self.height * channels:
             raise ValueError(
@@ -218,6 +241,8 @@ class Image(Message):
         arr = cv2.imdecode(np.frombuffer(self.data, np.uint8), cv2.IMREAD_UNCHANGED)
         if arr is None:
             raise ValueError(f"cannot decode {self.encoding} image")
+        if arr.shape[0] != self.height or arr.shape[1] != self.width:
+            raise ValueError(f"{self.encoding} image is {arr.shape[1]}x{arr.shape[0]}, the message says {self.width}x{self.height}")
         return arr[..., ::-1] if arr.ndim == 3 else arr
 
 
@@ -239,14 +264,30 @@ class PanTiltState(Message):
 
 
 class EStop(Message):
-    """Latched stop of every actuator: ``engaged=True`` stops, ``engaged=False`` releases."""
+    """Latched stop of every actuator (``hw/estop``): ``engaged=True`` stops. It is *not* a
+    release: ``engaged=False`` here is refused and counted (anyone may stop the robot; only the
+    operator may let it go again, on the separate key ``hw/estop/release``, `EStopRelease`, which
+    the access control can restrict to the operator identity). The latch survives sim resets and
+    restarts (docs/architecture.md, "Reliability")."""
 
     header: Header = Header()
     engaged: bool = True
-    reason: str = ""
+    reason: str = Field("", max_length=500)
+
+
+class EStopRelease(Message):
+    """The explicit release of a latched estop, on ``hw/estop/release`` only. Commands sent
+    during the latch were discarded, so nothing moves until a new command arrives."""
+
+    header: Header = Header()
+    operator: str = Field("", max_length=64, description="who releases it (for the log)")
+    reason: str = Field("", max_length=500)
 
 
 class EStopState(Message):
+    """The estop latch (``hw/estop/state``, on change and 1 Hz): every service that moves the
+    robot reads it and refuses motion with ``reason`` while it is engaged."""
+
     header: Header = Header()
     engaged: bool
     reason: str = ""

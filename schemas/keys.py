@@ -61,6 +61,7 @@ class Keys:
     pantilt_state = property(lambda self: self.hw("pantilt", "state"))
     estop = property(lambda self: self.hw("estop"))
     estop_state = property(lambda self: self.hw("estop", "state"))
+    estop_release = property(lambda self: self.hw("estop", "release"))
 
     def camera_image(self, camera: str) -> str:
         return self.hw("cam", _seg(camera, "camera"), "image")

@@ -16,7 +16,7 @@ from pydantic import Field
 from schemas.codec import Message, NDArray
 from schemas.common import Finite, Header, Pose2D, Struct, Vec3
 
-Points3 = Annotated[np.ndarray, NDArray("float32", (None, 3))]
+Points3 = Annotated[np.ndarray, NDArray("float32", (None, 3), finite=True, max_abs=1.0e4)]
 ScanPresetName = Literal["grasp", "edge", "safety", "zenither_sweep"]
 Vec2 = tuple[Finite, Finite]
 

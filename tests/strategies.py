@@ -61,15 +61,34 @@ def _str_strategy(metadata: list[Any]) -> st.SearchStrategy:
         elif getattr(m, "pattern", None):
             pattern = m.pattern
     hi = max(hi, lo)
-    if pattern is None:
-        return st.text(min_size=lo, max_size=hi)
+    if pattern is None:  # printable: ids and reasons refuse control characters (schemas.common.Printable)
+        return st.text(st.characters(blacklist_categories=("Cc", "Cs")), min_size=lo, max_size=hi)
     return st.from_regex(pattern, fullmatch=True).filter(lambda t: lo <= len(t) <= hi)
 
 
+def _rigid_strategy() -> st.SearchStrategy:
+    """Rigid 4x4 transforms (what `schemas.common.Transform4` accepts)."""
+    from scipy.spatial.transform import Rotation
+
+    def build(q_t):
+        q, t = q_t
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_quat(q).as_matrix() if np.linalg.norm(q) > 1e-3 else np.eye(3)
+        T[:3, 3] = t
+        return T
+
+    unit = st.floats(-1.0, 1.0, allow_nan=False)
+    return st.tuples(st.tuples(unit, unit, unit, unit), st.tuples(*[st.floats(-100.0, 100.0, allow_nan=False)] * 3)).map(build)
+
+
 def _array_strategy(spec: NDArray) -> st.SearchStrategy:
+    if spec.check is not None and spec.shape == (4, 4):
+        return _rigid_strategy()
     shape = st.tuples(*[st.just(d) if d is not None else st.integers(0, 40) for d in spec.shape])
     if spec.dtype.kind == "f":
-        elements = st.floats(-1e6, 1e6, allow_nan=False, width=spec.dtype.itemsize * 8)
+        bound = min(1e6, spec.max_abs) if spec.max_abs is not None else 1e6
+        lo = 0.0 if spec.check is not None else -bound  # a checked vector here: laser ranges, never negative
+        elements = st.floats(lo, bound, allow_nan=False, width=spec.dtype.itemsize * 8)
     else:
         elements = None
     return shape.flatmap(lambda s: hnp.arrays(spec.dtype, s, elements=elements))
@@ -125,12 +144,20 @@ def _fix_image(kw: dict) -> dict:
     if channels is not None:
         kw["width"], kw["height"] = min(kw["width"], 16), min(kw["height"], 16)
         kw["data"] = bytes(kw["width"] * kw["height"] * channels)
+    else:  # compressed: the format's signature first (schemas.hw.IMAGE_SIGNATURES)
+        from schemas.hw import IMAGE_SIGNATURES
+
+        kw["data"] = IMAGE_SIGNATURES[kw["encoding"]] + kw["data"]
     return kw
 
 
 def _fix_laser(kw: dict) -> dict:
     if kw.get("intensities") is not None:
         kw["intensities"] = np.zeros_like(kw["ranges_m"])
+    kw["range_min_m"], kw["range_max_m"] = sorted((kw["range_min_m"], kw["range_max_m"]))
+    kw["range_max_m"] = max(kw["range_max_m"], kw["range_min_m"] + 1e-3)
+    n = max(1, len(kw["ranges_m"]) - 1)
+    kw["angle_min_rad"] = min(kw["angle_min_rad"], 3.1416 - kw["angle_increment_rad"] * n)
     return kw
 
 

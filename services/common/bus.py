@@ -125,6 +125,7 @@ class BusCounters:
     dropped: int = 0
     decode_errors: int = 0
     handler_errors: int = 0
+    last_error: str = ""
     decode_errors_by_key: dict[str, int] = field(default_factory=lambda: collections.defaultdict(int))
 
 
@@ -196,9 +197,8 @@ class Subscription(Generic[M]):
         if self._sync_cb is not None:
             try:
                 self._sync_cb(msg)
-            except Exception:
-                self.bus.counters.handler_errors += 1
-                log.exception("handler for %s failed", self.key)
+            except Exception as exc:
+                self.bus._count_handler_error(self.key, exc)
             return
         while self._waiters:  # someone is waiting, so the queue is empty: hand it over directly
             fut = self._waiters.popleft()
@@ -396,6 +396,7 @@ class Bus:
         self._declared: list[Any] = []
         self._tasks: set[asyncio.Task] = set()
         self._decode_log_at: dict[str, float] = {}
+        self._handler_log_at: dict[str, float] = {}
         self.clock: Any = None  # a services.common.clock.Clock once the owner makes one (robot time)
         self.io: Any = None  # the owner's services.common.io.ServiceIO: keys outside it are refused / logged
         self.io_strict = False
@@ -487,6 +488,17 @@ class Bus:
         except RuntimeError:  # loop closed between the check and the call
             pass
 
+    def _count_handler_error(self, key: str, exc: BaseException) -> None:
+        """A handler raised: counted (the heartbeat's ``errors``), logged with its traceback at
+        most once per key per interval, never fatal."""
+        self.counters.handler_errors += 1
+        self.counters.last_error = f"handler for {key}: {exc!r}"[:300]
+        now = time.monotonic()
+        if now - self._handler_log_at.get(key, -1e9) >= DECODE_LOG_INTERVAL_S:
+            self._handler_log_at[key] = now
+            log.error("handler for %s failed (%d handler errors so far; not fatal): %r", key,
+                      self.counters.handler_errors, exc, exc_info=exc)
+
     def _count_decode_error(self, key: str, exc: DecodeError) -> None:
         self.counters.decode_errors += 1
         self.counters.decode_errors_by_key[key] += 1
@@ -569,9 +581,8 @@ class Bus:
                 await callback(msg)
             except asyncio.CancelledError:
                 raise
-            except Exception:
-                self.counters.handler_errors += 1
-                log.exception("handler for %s failed", sub.key)
+            except Exception as exc:
+                self._count_handler_error(sub.key, exc)
 
     # -- queries --------------------------------------------------------------------------------
     async def query(
@@ -689,9 +700,8 @@ class Bus:
             except asyncio.CancelledError:
                 raise
             except Exception as exc:
-                self.counters.handler_errors += 1
-                log.exception("query handler for %s failed", key)
-                self._reply(query, key, ErrorReply(reason=f"internal error: {exc!r}"))
+                self._count_handler_error(key, exc)
+                self._reply(query, key, ErrorReply(reason=f"internal error: {exc!r}"[:500]))
                 return
             self._reply(query, key, result)
         finally:

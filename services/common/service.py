@@ -23,9 +23,11 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import logging
 import os
+import re
 import signal
 import sys
 import time
@@ -42,6 +44,9 @@ from services.common.clock import Clock
 log = logging.getLogger("elle.service")
 
 HEARTBEAT_PERIOD_S = 0.5
+ERROR_LOG_INTERVAL_S = 5.0
+"""A per-message failure is logged with its traceback at most once per kind per this (wall) interval;
+every one is counted (the heartbeat's ``errors``, its ``last_error``)."""
 STALL_REPORT_S = 2.0
 """A loop that has not run its heartbeat task for this long (wall) gets its stack logged once."""
 
@@ -97,6 +102,8 @@ class Service:
         self.clock: Clock | None = None
         self.state = "starting"
         self.errors = 0
+        self.last_error = ""
+        self._error_log_at: dict[str, float] = {}
         self.loop_lag_ms = 0.0
         self._t0 = time.monotonic()
         self._stop = asyncio.Event()
@@ -112,6 +119,27 @@ class Service:
 
     def clear_degraded(self, what: str) -> None:
         self._degraded.pop(what, None)
+
+    # -- per-message failures: counted and logged, never fatal ----------------------------------------
+    def count_error(self, what: str, exc: BaseException) -> None:
+        """Count one failed message or step (``what``: which handler); log it, with its traceback,
+        at most once per ``what`` per `ERROR_LOG_INTERVAL_S`. The heartbeat reports the count and
+        the last one."""
+        self.errors += 1
+        self.last_error = f"{what}: {exc!r}"[:300]
+        now = time.monotonic()
+        if now - self._error_log_at.get(what, -1e9) >= ERROR_LOG_INTERVAL_S:
+            self._error_log_at[what] = now
+            self.log.error("%s failed (%d errors so far; not fatal): %r", what, self.errors, exc, exc_info=exc)
+
+    @contextlib.contextmanager
+    def per_message(self, what: str):
+        """``with self.per_message("omni frame"):`` around the handling of one input: an
+        exception is counted and logged (`count_error`), and the service carries on."""
+        try:
+            yield
+        except Exception as exc:  # CancelledError is a BaseException: it passes
+            self.count_error(what, exc)
 
     async def keep_lease(self, lease: Any, actuators: list[str], *, ttl_s: float = 2.0) -> Any:
         """A lease this service keeps for its lifetime: the one given if still held, else a new
@@ -246,6 +274,7 @@ class Service:
                 dropped=c.dropped,
                 decode_errors=c.decode_errors,
                 errors=c.handler_errors + self.errors,
+                last_error=(self.last_error or c.last_error)[:300],
             )
         )
 
@@ -319,6 +348,28 @@ def resolve_config(service_cls: type[Service], args: argparse.Namespace) -> Base
     return service_cls.Config.model_validate(data)
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def escape_control(text: str) -> str:
+    """Control characters as visible escapes (a newline becomes ``\\n``): a value from the wire
+    cannot start a forged log line."""
+    return _CONTROL.sub(lambda m: {"\n": "\\n", "\r": "\\r", "\t": "\\t"}.get(m.group(), f"\\x{ord(m.group()):02x}"), text)
+
+
+class EscapeArgs(logging.Filter):
+    """Escapes control characters in a record's string arguments (the values; the format strings
+    are ours). Tracebacks (exc_info) are formatted apart and keep their lines."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        if isinstance(args, tuple) and args:
+            record.args = tuple(escape_control(a) if isinstance(a, str) else a for a in args)
+        elif isinstance(args, dict) and args:
+            record.args = {k: escape_control(v) if isinstance(v, str) else v for k, v in args.items()}
+        return True
+
+
 def setup_logging(level: str) -> None:
     logging.basicConfig(
         level=getattr(logging, level.upper(), logging.INFO),
@@ -326,6 +377,9 @@ def setup_logging(level: str) -> None:
         datefmt="%H:%M:%S",
         stream=sys.stderr,
     )
+    for handler in logging.getLogger().handlers:
+        if not any(isinstance(f, EscapeArgs) for f in handler.filters):
+            handler.addFilter(EscapeArgs())
 
 
 async def serve_forever(svc: Service) -> None:

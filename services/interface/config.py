@@ -239,6 +239,9 @@ class InterfaceServiceConfig(BaseModel):
     face_search_heights_m: tuple[float, ...] = Field(
         (1.15, 1.55), description="heights above the point at which the head looks for a face: a seated, then a "
         "standing person's face")
+    state_dir: str = Field("", description="where the pending click request survives a restart, so a restarted "
+                           "interface tells its requester it was lost (default: the supervisor's run folder, "
+                           "$ELLE_RUN_DIR; neither: not persisted)")
 
 
 if __name__ == "__main__":

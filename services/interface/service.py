@@ -22,7 +22,10 @@ answers whether one lies within the cylinder of radius t_f around the point.
 from __future__ import annotations
 
 import asyncio
+import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -55,6 +58,11 @@ from services.interface.geometry import (
 from services.interface.spot import SpotDetector
 from services.interface.stereo import StereoView, locate_spot_dwell, plan_look
 from services.interface.io import IO
+
+
+PENDING_FILE = "interface_pending_request.json"
+"""In the run folder while a click request is being served (its id), so that a restarted
+interface reports it lost to its requester."""
 
 
 def _intrinsics(img: Image) -> CameraIntrinsics:
@@ -105,6 +113,9 @@ class InterfaceService(Service):
         self.last_reason = ""
         self._head_lock = asyncio.Lock()
         self._wake = asyncio.Event()
+        state_dir = cfg.state_dir or os.environ.get("ELLE_RUN_DIR", "")
+        self.pending_file = Path(state_dir) / PENDING_FILE if state_dir else None
+        self._report_lost_request()
         if cfg.listen_at_start:
             self._start_listening(float("inf"), "", "listen_at_start")
         self.spawn(self._laser_loop(), name="laser")
@@ -127,9 +138,48 @@ class InterfaceService(Service):
             self._publish_state()
             await asyncio.sleep(1.0)  # wall: a status rate, not robot timing
 
+    # -- click requests: always answered (a click, or a ClickStatus saying why not) ----------------
+    def _end_request(self, reason: str) -> None:
+        """The pending request ends without a click: tell the requester (a ClickStatus with the
+        request's id, not accepted, and why)."""
+        if self.request_id:
+            self.pub_status.put(ClickStatus(header=self.header(), id=self.request_id, accepted=False, reason=reason))
+            self.log.info("click request %s ended without a click: %s", self.request_id, reason)
+        self._persist_request("", "")
+
+    def _persist_request(self, request_id: str, reason: str) -> None:
+        if self.pending_file is None:
+            return
+        try:
+            if not request_id:
+                self.pending_file.unlink(missing_ok=True)
+                return
+            tmp = self.pending_file.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"id": request_id, "reason": reason}))
+            os.replace(tmp, self.pending_file)
+        except OSError as exc:
+            self.log.error("cannot persist the pending click request in %s: %s", self.pending_file, exc)
+
+    def _report_lost_request(self) -> None:
+        """At start: a request a previous interface was serving when it died is reported lost."""
+        if self.pending_file is None or not self.pending_file.exists():
+            return
+        try:
+            rid = str(json.loads(self.pending_file.read_text()).get("id", ""))
+        except (OSError, ValueError, AttributeError):
+            rid = ""
+        if rid:
+            self.request_id = rid
+            self._end_request("lost: the interface restarted while serving this click request; ask again")
+            self.request_id = ""
+        self._persist_request("", "")
+
     def _start_listening(self, until: float, request_id: str, why: str) -> None:
+        if request_id and self.request_id and self.request_id != request_id:
+            self._end_request(f"superseded by click request {request_id}")
         self.listen_until = until
-        self.request_id = request_id
+        self.request_id = request_id or self.request_id  # a listen command keeps a pending request
+        self._persist_request(self.request_id, why)
         self.detector.reset()
         self.log.info("watching for the laser spot (%s)", why)
         self._wake.set()
@@ -138,6 +188,9 @@ class InterfaceService(Service):
     def _stop_listening(self, why: str) -> None:
         if self.listen_until is not None:
             self.log.info("stopped watching for the laser spot (%s)", why)
+        if why != "click received":
+            self._end_request(why)
+        self._persist_request("", "")
         self.listen_until = None
         self.request_id = ""
         self._publish_state()
@@ -236,30 +289,40 @@ class InterfaceService(Service):
         return o is not None and (abs(o.linear_mps) > 0.01 or abs(o.angular_radps) > 0.02)
 
     async def _laser_loop(self) -> None:
-        cfg: InterfaceServiceConfig = self.config
+        """The laser pointer's loop; one failed step (a frame that does not decode, a bad pose) is
+        counted and logged, never the end of the loop (issue 14)."""
         while True:
-            if not self._listening():
-                self._set_mode("idle")
-                self._wake.clear()
-                try:
-                    await within(self._wake.wait(), 1.0)
-                except asyncio.TimeoutError:
-                    pass
-                continue
-            self._set_mode("watching")
-            omni = self.bus.subscribe(self.keys.camera_image(cfg.omni_camera), Image, Latest())
             try:
-                detection, img = await self._watch(omni)
-            finally:
-                omni.close()  # no subscriber: the sim stops rendering the omni camera
-            if detection is None:
-                continue
-            click = await self._triangulate(detection, img)
-            if click is not None:
-                self._accept(click)
-                if self.listen_until != float("inf"):
-                    self._stop_listening("click received")
-            self.detector.reset()
+                await self._laser_step()
+            except Exception as exc:  # CancelledError passes
+                self.count_error("laser pointer step", exc)
+                self.detector.reset()
+                await asyncio.sleep(0.05)  # wall: no hot loop on a repeating failure
+
+    async def _laser_step(self) -> None:
+        cfg: InterfaceServiceConfig = self.config
+        if not self._listening():
+            self._set_mode("idle")
+            self._wake.clear()
+            try:
+                await within(self._wake.wait(), 1.0)
+            except asyncio.TimeoutError:
+                pass
+            return
+        self._set_mode("watching")
+        omni = self.bus.subscribe(self.keys.camera_image(cfg.omni_camera), Image, Latest())
+        try:
+            detection, img = await self._watch(omni)
+        finally:
+            omni.close()  # no subscriber: the sim stops rendering the omni camera
+        if detection is None:
+            return
+        click = await self._triangulate(detection, img)
+        if click is not None:
+            self._accept(click)
+            if self.listen_until != float("inf"):
+                self._stop_listening("click received")
+        self.detector.reset()
 
     async def _watch(self, omni) -> tuple[object | None, Image | None]:
         """Feed omni frames to the spot detector until a spot is confirmed (or we stop)."""
@@ -272,7 +335,11 @@ class InterfaceService(Service):
             if self._base_moving():
                 self.detector.reset()  # the background model is only valid while the robot stands
                 continue
-            rgb = img.to_array()
+            try:
+                rgb = img.to_array()
+            except ValueError as exc:  # a compressed frame that does not decode: dropped, counted
+                self.count_error("omni frame", exc)
+                continue
             # on the loop, not in a thread: reset() is called from the loop (a new request, the base
             # moving) and must never run in the middle of an update (~3 ms a frame)
             det = self.detector.update(rgb, img.header.stamp_s)
@@ -439,6 +506,7 @@ class InterfaceService(Service):
                              faces=obs, reason="")
 
     async def teardown(self) -> None:
+        self._end_request("the interface is stopping")
         self.listen_until = None
         if self.head_lease is not None:
             await self.head_lease.release()

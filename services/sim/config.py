@@ -31,3 +31,5 @@ class SimServiceConfig(BaseModel):
     camera_encoding: Literal["rgb8", "jpeg", "png"] = "rgb8"
     max_chunk_s: float = Field(0.01, gt=0, description="longest physics chunk between two looks at the bus")
     engine: SimConfig = SimConfig()
+    state_dir: str = Field("", description="where the clock promise and the estop latch survive a restart "
+                           "(default: the supervisor's run folder, $ELLE_RUN_DIR; neither: not persisted)")

@@ -2,7 +2,7 @@
 plus the sim-only keys. `python -m services.cli io sim` prints the README's table."""
 
 from schemas.hw import (
-    ArmCmd, ArmState, BaseCmdVel, EStop, EStopState, FingerWrenches, ForcePlateWrench, GripperCmd, GripperState, Image,
+    ArmCmd, ArmState, BaseCmdVel, EStop, EStopRelease, EStopState, FingerWrenches, ForcePlateWrench, GripperCmd, GripperState, Image,
     LaserScan, Odometry, PalmIR, PanTiltCmd, PanTiltState, TiltCmd, TiltState, ZenitherCmd, ZenitherState,
 )
 from schemas.sim import Clock, LaserPointerCmd, Truth
@@ -22,11 +22,13 @@ IO = ServiceIO(
         Port("hw/gripper/cmd", GripperCmd, LEASED),
         Port("hw/pantilt/cmd", PanTiltCmd, LEASED),
         Port("hw/estop", EStop, "fifo(16)", doc="latched stop of every actuator; while latched, commands are "
-             "discarded (never replayed on release); a reset keeps it latched"),
+             "discarded (never replayed on release); a reset or a restart keeps it latched; engaged=False is refused here"),
+        Port("hw/estop/release", EStopRelease, "fifo(16)", doc="the only release of the estop latch (the operator's key)"),
         Port("sim/laser_pointer", LaserPointerCmd, "fifo(16)", doc="the simulated user's laser pointer"),
     ),
     outputs=(
-        Port("sim/clock", Clock, doc="sim time and the measured real-time factor, 100 Hz"),
+        Port("sim/clock", Clock, doc="sim time and the measured real-time factor, 100 Hz; never goes back (a reset keeps "
+             "the time, a restarted sim resumes at the previous one's promise in the run folder)"),
         Port("hw/base/odom", Odometry, doc="wheel odometry in `odom` (drifting), 50 Hz"),
         Port("hw/zenither/state", ZenitherState, doc="50 Hz"),
         Port("hw/tilt/state", TiltState, doc="0.3 deg encoder, 50 Hz"),

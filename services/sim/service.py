@@ -13,6 +13,8 @@ status). Sim-only keys: ``sim/clock``, ``sim/reset`` (query), ``sim/laser_pointe
 from __future__ import annotations
 
 import asyncio
+import json
+import os
 import time
 from pathlib import Path
 
@@ -26,6 +28,7 @@ from schemas.hw import (
     BaseCmdVel,
     CameraIntrinsics,
     EStop,
+    EStopRelease,
     EStopState,
     FingerWrenches,
     ForcePlateWrench,
@@ -55,6 +58,15 @@ from services.sim.world import SimWorld
 from services.sim.io import IO
 
 REPO = Path(__file__).resolve().parents[2]
+CLOCK_FILE = "sim_clock.json"
+"""In the run folder: ``{"promise_s": t}``, sim time has not passed t; a restarted sim starts there."""
+ESTOP_FILE = "estop_latched.json"
+"""In the run folder while the estop is latched: ``{"reason": ...}``; a restarted sim engages it again."""
+CLOCK_PROMISE_S = 2.0
+CLOCK_PROMISE_MARGIN_S = 0.5
+"""The clock promise is renewed this long (sim time) before it is reached: about one small file
+write per 1.5 s of sim time."""
+SNAPSHOTS_QUEUED = 2
 
 
 class _Every:
@@ -86,6 +98,13 @@ class SimService(Service):
         self.world = SimWorld(load_scenario(cfg.scenario), cfg=cfg.engine)
         if cfg.seed is not None:
             self.world.reset(seed=cfg.seed)
+        # what outlives this process (a restart): the clock it promised and the estop latch
+        state_dir = cfg.state_dir or os.environ.get("ELLE_RUN_DIR", "")
+        self.state_dir = Path(state_dir) if state_dir else None
+        self.estop_reason = ""
+        self._clock_promise_s = 0.0
+        resumed = self._load_persisted()
+        self.world.d.time = resumed
         self.log.info("scenario %s (seed %d), speed %s", self.world.scenario.name, self.world.scenario.seed, cfg.speed)
         k, bus = self.keys, self.bus
         self.pub_clock = bus.publisher(k.sim_clock, Clock)
@@ -115,6 +134,10 @@ class SimService(Service):
         bus.subscribe(k.gripper_cmd, GripperCmd, Latest(), self._leased("gripper", lambda m: w.set_gripper(m.aperture_m, m.effort_n)))
         bus.subscribe(k.pantilt_cmd, PanTiltCmd, Latest(), self._leased("pantilt", lambda m: w.set_pantilt(m.pan_rad, m.tilt_rad)))
         bus.subscribe(k.estop, EStop, Fifo(16), self._guard(self._on_estop))
+        bus.subscribe(k.estop_release, EStopRelease, Fifo(16), self._guard(self._on_estop_release))
+        self.estop_release_refused = 0
+        self._snapshot_lock = asyncio.Lock()
+        self._snapshots_waiting = 0
         bus.subscribe(k.sim_laser_pointer, LaserPointerCmd, Fifo(16), self._guard(self._on_pointer))
         bus.answer(HW_LEASE, self._on_lease)
         bus.watch_liveliness(k.live("*"), self._on_live)
@@ -204,14 +227,78 @@ class SimService(Service):
         if not alive:
             self._hold_all(self.leases.revoke_holder(key.rsplit("/", 1)[-1]))
 
+    # -- what survives a restart: the clock and the estop latch (files in the run folder) ----------
+    def _state_file(self, name: str) -> Path | None:
+        return self.state_dir / name if self.state_dir is not None else None
+
+    def _write_state(self, name: str, data: dict | None) -> None:
+        path = self._state_file(name)
+        if path is None:
+            return
+        try:
+            if data is None:
+                path.unlink(missing_ok=True)
+                return
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(data))
+            os.replace(tmp, path)  # atomic: a kill -9 leaves the old file or the new one
+        except OSError as exc:
+            self.log.error("cannot persist %s in %s: %s", name, self.state_dir, exc)
+
+    def _load_persisted(self) -> float:
+        """The sim time to start at (the last clock promise of a previous sim in this run folder:
+        time never goes back for the clients) and the estop latch (engaged again if it was)."""
+        t0 = 0.0
+        for name in (CLOCK_FILE, ESTOP_FILE):
+            path = self._state_file(name)
+            if path is None or not path.exists():
+                continue
+            try:
+                data = json.loads(path.read_text())
+            except (OSError, ValueError) as exc:
+                self.log.error("unreadable %s (%s)%s", path, exc, ": estop engaged to be safe" if name == ESTOP_FILE else "")
+                data = {"reason": "unreadable estop latch file"} if name == ESTOP_FILE else None
+            if data is None:
+                continue
+            if name == CLOCK_FILE:
+                t0 = max(0.0, float(data.get("promise_s", 0.0)))
+                self.log.info("resuming sim time at %.3f s (the previous sim's promise)", t0)
+            else:
+                self.world.estop()
+                self.estop_reason = str(data.get("reason", ""))[:500] or "latched before a restart"
+                self.log.warning("ESTOP still latched from before the restart: %s", self.estop_reason)
+        self._clock_promise_s = t0
+        return t0
+
+    def _promise_clock(self) -> None:
+        """Keep a promise in the run folder that sim time has not passed ``promise_s``; a
+        restarted sim starts there, so no client ever sees time go back."""
+        t = self.world.time_s
+        if self.state_dir is not None and t >= self._clock_promise_s - CLOCK_PROMISE_MARGIN_S:
+            self._clock_promise_s = t + CLOCK_PROMISE_S
+            self._write_state(CLOCK_FILE, {"promise_s": self._clock_promise_s})
+
     # -- commands ---------------------------------------------------------------------------------
     def _on_estop(self, msg: EStop) -> None:
-        if msg.engaged:
-            self.world.estop()
-            self.log.warning("ESTOP engaged: %s", msg.reason or "(no reason given)")
-        else:
-            self.world.clear_estop()
-            self.log.info("estop released")
+        if not msg.engaged:  # a release only on hw/estop/release (the operator's key)
+            self.estop_release_refused += 1
+            self.errors += 1
+            self.log.warning("refused EStop(engaged=False) on hw/estop: release only with EStopRelease on hw/estop/release")
+            return
+        self.estop_reason = msg.reason or "(no reason given)"
+        if not self.world.estopped:
+            self.log.warning("ESTOP engaged: %s", self.estop_reason)
+        self.world.estop()
+        self._write_state(ESTOP_FILE, {"reason": self.estop_reason, "sim_time_s": self.world.time_s})
+        self._publish_estop()
+
+    def _on_estop_release(self, msg: EStopRelease) -> None:
+        if self.world.estopped:
+            self.log.warning("estop released by %s: %s", msg.operator or "(unnamed operator)", msg.reason or "(no reason given)")
+        self.world.clear_estop()
+        self.estop_reason = ""
+        self._write_state(ESTOP_FILE, None)
         self._publish_estop()
 
     def _on_pointer(self, msg: LaserPointerCmd) -> None:
@@ -223,8 +310,10 @@ class SimService(Service):
         except (OSError, ValueError) as exc:
             raise RequestError(f"cannot load scenario {req.scenario!r}: {exc}") from None
         latched = self.world.estopped
+        t_before = self.world.time_s
         self.world.reset(scenario, seed=req.seed)  # None: the scenario's own seed
-        if latched:  # a reset never releases the estop: only an explicit EStop(engaged=False) does
+        self.world.d.time = t_before  # a new world, the same clock: time never goes back
+        if latched:  # a reset never releases the estop: only an explicit EStopRelease does
             self.world.estop()
         self.leases.held.clear()  # a new world: every owner must ask again
         self._schedules()
@@ -240,11 +329,37 @@ class SimService(Service):
         out = Path(req.out_dir)
         if not out.is_absolute():
             out = REPO / out
+        # admission: one snapshot renders at a time and one more may wait; beyond, refused (each
+        # render blocks the physics loop for a frame, so ten at once froze the clock for seconds)
+        if self._snapshots_waiting >= SNAPSHOTS_QUEUED:
+            raise RequestError(f"snapshot refused: {self._snapshots_waiting} already queued (at most {SNAPSHOTS_QUEUED}); ask again later")
+        self._snapshots_waiting += 1
         try:
-            paths = write_snapshots(self.world, out, tuple(req.cameras))
-        except (KeyError, ValueError, OSError) as exc:
-            raise RequestError(f"snapshot failed: {exc}") from None
+            async with self._snapshot_lock:
+                paths = await self._write_snapshots(out, tuple(req.cameras))
+        finally:
+            self._snapshots_waiting -= 1
         return SnapshotReply(paths=[str(p) for p in paths], sim_time_s=self.world.time_s)
+
+    async def _write_snapshots(self, out: Path, cameras: tuple[str, ...]) -> list[Path]:
+        """Render one camera at a time on the loop (MuJoCo's GL context is this thread's),
+        letting the physics run between renders; encode and write the PNGs in a thread."""
+        from services.sim.snapshot import write_png
+
+        paths = []
+        for name in cameras:
+            try:
+                frame = self.world.render(name, noise=False)
+            except (KeyError, ValueError) as exc:
+                raise RequestError(f"snapshot failed: {exc}") from None
+            path = out / f"{self.world.scenario.name}_{name}.png"
+            try:
+                await asyncio.to_thread(write_png, path, frame.rgb)
+            except OSError as exc:
+                raise RequestError(f"snapshot failed: {exc}") from None
+            paths.append(path)
+            await asyncio.sleep(0)  # the physics loop's turn
+        return paths
 
     # -- the physics loop -------------------------------------------------------------------------
     async def _run(self) -> None:
@@ -260,6 +375,7 @@ class SimService(Service):
             w.step(max(1, int(round(chunk / dt))))
             if self.leases.held:
                 self._expire_leases()
+            self._promise_clock()
             self._publish_due()
             now = time.monotonic()
             if now - rtf_wall >= 1.0:
@@ -354,7 +470,8 @@ class SimService(Service):
                       T_camera_in_base=frame.T_camera_in_base))
 
     def _publish_estop(self) -> None:
-        self.pub_estop.put(EStopState(header=self._h(), engaged=self.world.estopped))
+        engaged = self.world.estopped
+        self.pub_estop.put(EStopState(header=self._h(), engaged=engaged, reason=self.estop_reason if engaged else ""))
 
     def _truth(self) -> Truth:
         tr = self.world.truth()

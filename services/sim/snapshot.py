@@ -18,6 +18,14 @@ from services.sim.world import SimWorld
 CAMERAS = ("chase", "omni", "stereo_left", "stereo_right", "hand")
 
 
+def write_png(path: Path, rgb) -> Path:
+    """Encode an RGB frame as PNG at ``path`` (its folder made); OSError if it cannot be written."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+        raise OSError(f"could not write {path}")
+    return path
+
+
 def write_snapshots(world: SimWorld, out_dir: str | Path, cameras: tuple[str, ...] = CAMERAS) -> list[Path]:
     """Write ``<scenario>_<camera>.png`` for each camera; returns the paths written."""
     out = Path(out_dir)

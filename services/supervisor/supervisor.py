@@ -250,6 +250,7 @@ class Supervisor:
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO_ROOT), env.get("PYTHONPATH", "")]))
         env["ELLE_SERVICE"] = proc.name
+        env["ELLE_RUN_DIR"] = str(self.run_dir)  # what must survive a restart (the sim's clock promise, the estop latch)
         if proc.log_file is None:
             proc.log_file = open(self.run_dir / f"{proc.name}.log", "a", encoding="utf-8")
         cmd = self._command(proc)

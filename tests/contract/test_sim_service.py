@@ -11,7 +11,7 @@ import pytest
 
 from schemas.common import Ack, Heartbeat
 from schemas.hw import (
-    ArmCmd, BaseCmdVel, EStop, EStopState, GripperCmd, Image, LaserScan, Odometry, PanTiltCmd, TiltCmd, ZenitherCmd,
+    ArmCmd, BaseCmdVel, EStop, EStopRelease, EStopState, GripperCmd, Image, LaserScan, Odometry, PanTiltCmd, TiltCmd, ZenitherCmd,
     ZenitherState,
 )
 from schemas.sim import Clock, ResetRequest
@@ -71,7 +71,7 @@ async def test_sensors_cmd_vel_watchdog_estop(router, namespace):
         t_cmds = (await clock.get(timeout=2)).sim_time_s
         after = await odom.wait_for(lambda o: o.header.stamp_s >= t_cmds, 5)
         assert abs(after.pose.x_m - before) < 0.02, "base moved under estop"
-        bus.publish(bus.keys.estop, EStop(engaged=False))
+        bus.publish(bus.keys.estop_release, EStopRelease(operator="test"))
         await estop.wait_for(lambda s: not s.engaged, 3)
         await drive(bus, 0.5, 0.0, 1.0, lease.id("base"))
         assert (await odom.get(timeout=2)).pose.x_m - before > 0.2
@@ -182,8 +182,9 @@ async def test_bad_payloads_on_every_command_key(router, namespace):
 
 
 async def test_estop_discards_commands_and_survives_a_reset(router, namespace):
-    """Commands sent while the estop is latched are discarded, not replayed on release; a
-    `sim/reset` does not release the estop (only an explicit EStop(engaged=False) does)."""
+    """Commands sent while the estop is latched are discarded, not replayed on release; only an
+    explicit `EStopRelease` on hw/estop/release releases it (EStop(engaged=False) is refused); a
+    `sim/reset` keeps it latched and does not send the clock back."""
     from schemas.hw import ArmState
 
     async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": 1.0}, **SIM):
@@ -192,24 +193,66 @@ async def test_estop_discards_commands_and_survives_a_reset(router, namespace):
         estop = bus.subscribe(bus.keys.estop_state, EStopState, Latest())
         a0 = await arm.get(timeout=10)
         lease = await Lease(bus, bus.clock, "test", ["arm"]).acquire()
-        bus.publish(bus.keys.estop, EStop(engaged=True, reason="test"))
-        await estop.wait_for(lambda s: s.engaged, 5)
+        bus.publish(bus.keys.estop, EStop(engaged=True, reason="test latch"))
+        st = await estop.wait_for(lambda s: s.engaged, 5)
+        assert st.reason == "test latch", "the state must say why the robot is stopped"
         hbs = bus.subscribe(bus.keys.heartbeat("sim"), Heartbeat, Latest())
         hb0 = await hbs.get(timeout=3)
         far = a0.positions_rad + np.array([0.9, 0.5, -0.5, 0.3, 0.5])
         bus.publish(bus.keys.arm_cmd, ArmCmd(positions_rad=far, lease_id=lease.id("arm")))
         await hbs.wait_for(lambda h: h.msgs_in > hb0.msgs_in, 5)  # the sim took the command in
+        # a client's EStop(engaged=False) is not a release: refused and counted
         bus.publish(bus.keys.estop, EStop(engaged=False))
+        await hbs.wait_for(lambda h: h.errors > hb0.errors, 5)
+        t_refused = bus.clock.now()
+        st = await estop.wait_for(lambda s: s.header.stamp_s > t_refused, 5)
+        assert st.engaged, "EStop(engaged=False) on hw/estop released the latch"
+        bus.publish(bus.keys.estop_release, EStopRelease(operator="test", reason="done"))
         await estop.wait_for(lambda s: not s.engaged, 5)
         t_rel = bus.clock.now()
         later = await arm.wait_for(lambda a: a.header.stamp_s > t_rel + 1.0, 10)
         assert float(np.max(np.abs(later.target_rad - a0.positions_rad))) < 0.05, "the latched command was replayed"
         assert float(np.max(np.abs(later.velocities_radps))) < 0.01, "nothing moves after the release"
-        # a reset keeps a latched estop
+        # a reset keeps a latched estop, and the clock: time never goes back for the clients
         bus.publish(bus.keys.estop, EStop(engaged=True, reason="test"))
         await estop.wait_for(lambda s: s.engaged, 5)
+        t_before = bus.clock.now()
         ack = await bus.query(bus.keys.sim_reset, ResetRequest(scenario="phone_on_table"), Ack, timeout=60)
         assert ack.ok
-        bus.clock = None  # sim time restarts at 0 with the new world: wait on wall time here
-        st = await estop.wait_for(lambda s: s.header.stamp_s < 5.0, 10)  # a state from after the reset
+        clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
+        ticks = [(await clock.get(timeout=5)).sim_time_s for _ in range(20)]
+        assert min(ticks) >= t_before - 1e-6, f"the reset sent sim time back: {t_before:.3f} -> {min(ticks):.3f}"
+        st = await estop.wait_for(lambda s: s.header.stamp_s > ticks[0], 10)  # a state from after the reset
         assert st.engaged, "a reset must not release the estop"
+
+
+async def test_restarted_sim_keeps_the_latch_and_the_clock(router, namespace, tmp_path):
+    """kill -9 of the sim with the estop engaged: the next sim (same run folder) starts latched
+    and at a sim time no earlier than any the first one published; only EStopRelease frees it."""
+    cfg = {"speed": 1.0, "state_dir": str(tmp_path)}
+    async with router.bus(namespace) as bus:
+        clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
+        estop = bus.subscribe(bus.keys.estop_state, EStopState, Latest())
+        last = 0.0
+        for life in ("first", "restarted"):  # one sim, then the same service again after a kill -9
+            svc = ServiceUnderTest("sim", router, namespace, config=cfg, expect_clean_exit=life == "restarted", **SIM)
+            async with svc:
+                if life == "first":
+                    bus.publish(bus.keys.estop, EStop(engaged=True, reason="person in the way"))
+                    await estop.wait_for(lambda s: s.engaged, 5)
+                    last = (await clock.wait_for(lambda c: c.sim_time_s > 1.0, 10)).sim_time_s
+                    svc.proc.kill()  # kill -9
+                    svc.proc.wait(5)
+                    while True:  # the last tick it sent
+                        try:
+                            last = max(last, (await clock.get(timeout=0.5)).sim_time_s)
+                        except asyncio.TimeoutError:
+                            break
+                    continue
+                first = await clock.get(timeout=10)
+                assert first.sim_time_s >= last, f"the restarted sim sent time back: {last:.3f} -> {first.sim_time_s:.3f}"
+                st = await estop.wait_for(lambda s: s.header.stamp_s >= first.sim_time_s, 5)
+                assert st.engaged and "person in the way" in st.reason, "a restart released the estop"
+                bus.publish(bus.keys.estop_release, EStopRelease(operator="test"))
+                await estop.wait_for(lambda s: not s.engaged, 5)
+        assert not (tmp_path / "estop_latched.json").exists()

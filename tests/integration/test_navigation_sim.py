@@ -8,7 +8,7 @@ import asyncio
 import time
 
 from schemas.common import Empty, Heartbeat
-from schemas.hw import BaseCmdVel, EStop, Odometry
+from schemas.hw import BaseCmdVel, EStop, EStopRelease, Odometry
 from schemas.navigation import BaseGateStatus, BaseStop
 from schemas.specs import BASE_GATE_STATUS
 from services.common.bus import Latest
@@ -72,7 +72,7 @@ async def test_the_gate_owns_the_base(router, namespace):
         # the estop stops it too
         bus.publish(bus.keys.estop, EStop(engaged=True, reason="test"))
         await status.wait_for(lambda s: any("estop" in r for r in s.reasons), 5)
-        bus.publish(bus.keys.estop, EStop(engaged=False))
+        bus.publish(bus.keys.estop_release, EStopRelease(operator="test"))
         await status.wait_for(lambda s: not any("estop" in r for r in s.reasons), 5)
         # an unknown source is refused and counted
         before = (await bus.ask(BASE_GATE_STATUS, Empty())).refused

@@ -123,7 +123,68 @@ def test_image_data_must_match_its_size():
 def test_nan_rejected_where_finite_is_declared():
     wire = msgpack.unpackb(encode(LaserScan(angle_min_rad=-1, angle_increment_rad=0.1, ranges_m=np.zeros(3, np.float32))))
     wire["tilt_rad"] = float("nan")
-    assert "finite" in _error(lambda: decode(LaserScan, msgpack.packb(wire))).reason
+    assert "tilt_rad" in _error(lambda: decode(LaserScan, msgpack.packb(wire))).reason
+    wire = msgpack.unpackb(encode(ArmCmd(positions_rad=np.zeros(5))))
+    wire["positions_rad"]["data"] = np.array([0, float("nan"), 0, 0, 0]).tobytes()
+    assert "finite" in _error(lambda: decode(ArmCmd, msgpack.packb(wire))).reason
+
+
+@pytest.mark.parametrize("bad", ["nan", "zeros", "huge", "shear", "reflection", "far"])
+def test_transforms_are_rigid_where_decoded(bad):
+    """issue 14: an Image whose T_camera_in_base was NaN / zeros / 1e300 passed decoding and
+    raised LinAlgError in the interface; a transform is now a finite rigid one or refused."""
+    from schemas.hw import CameraIntrinsics, Image
+
+    T = np.eye(4)
+    if bad == "nan":
+        T[:] = np.nan
+    elif bad == "zeros":
+        T[:] = 0.0
+    elif bad == "huge":
+        T[:] = 1e300
+    elif bad == "shear":
+        T[0, 1] = 0.5
+    elif bad == "reflection":
+        T[0, 0] = -1.0
+    else:
+        T[0, 3] = 1e6
+    good = Image(camera="omni", width=2, height=2, data=bytes(12), intrinsics=CameraIntrinsics(fx=1, fy=1, cx=1, cy=1),
+                 T_camera_in_base=np.eye(4))
+    wire = msgpack.unpackb(encode(good))
+    wire["T_camera_in_base"]["data"] = T.tobytes()
+    assert "T_camera_in_base" in _error(lambda: decode(Image, msgpack.packb(wire))).reason
+    assert decode(Image, encode(good)).T_camera_in_base.shape == (4, 4)
+
+
+def test_compressed_images_and_laser_lines_validated():
+    from schemas.hw import CameraIntrinsics, Image
+
+    k = CameraIntrinsics(fx=1, fy=1, cx=1, cy=1)
+    wire = msgpack.unpackb(encode(Image(camera="omni", width=2, height=2, data=bytes(12), intrinsics=k, T_camera_in_base=np.eye(4))))
+    wire.update(encoding="jpeg", data=b"x")  # the issue's payload: it killed the interface's laser task
+    assert "signature" in _error(lambda: decode(Image, msgpack.packb(wire))).reason
+    # a signature with garbage after it passes decoding; to_array refuses it with ValueError (the handler's to count)
+    img = decode(Image, msgpack.packb(dict(wire, data=b"\xff\xd8\xffgarbage")))
+    with pytest.raises(ValueError):
+        img.to_array()
+    line = msgpack.unpackb(encode(LaserScan(angle_min_rad=-1, angle_increment_rad=0.1, ranges_m=np.zeros(3, np.float32))))
+    for field, value, why in (("ranges_m", {"dtype": "<f4", "shape": [3], "data": np.array([1, -2, 3], np.float32).tobytes()}, "negative"),
+                              ("ranges_m", {"dtype": "<f4", "shape": [20000], "data": bytes(80000)}, "beams"),
+                              ("angle_increment_rad", 1e300, "angle_increment_rad"),
+                              ("range_min_m", 50.0, "range_min_m")):
+        assert why in _error(lambda: decode(LaserScan, msgpack.packb(dict(line, **{field: value})))).reason
+
+
+def test_ids_and_reasons_cannot_forge_log_lines():
+    from schemas.click import Click, ClickRequest
+
+    for model, field, base in ((Click, "id", {"point_m": (1.0, 0.0, 0.5)}), (ClickRequest, "reason", {"reason": "ok"})):
+        wire = msgpack.unpackb(encode(model(**base)))
+        wire[field] = "x\n12:00:00.000 INFO    elle.interface: forged"
+        assert "control characters" in _error(lambda: decode(model, msgpack.packb(wire))).reason
+    wire = msgpack.unpackb(encode(Click(point_m=(1.0, 0.0, 0.5))))
+    wire["point_m"] = [float("nan"), 0.0, 0.0]
+    assert "finite" in _error(lambda: decode(Click, msgpack.packb(wire))).reason
 
 
 def test_python_side_conversion_of_arrays():
