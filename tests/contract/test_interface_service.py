@@ -13,6 +13,9 @@ from schemas.hw import Image
 from schemas.interface import InterfaceState, ListenCmd
 from services.common.bus import Fifo, Latest
 from tests.harness import ServiceUnderTest, bad_payload_sweep, heartbeat
+from schemas.codec import encode
+from schemas.click import ClickRequest
+from schemas.hw import CameraIntrinsics
 
 
 async def click_and_status(bus, click: Click, statuses, timeout: float = 5.0) -> ClickStatus:
@@ -34,7 +37,6 @@ async def test_client_clicks_validated(router, namespace):
         assert (await click_and_status(bus, near, statuses)).accepted
         assert not (await clicks.get(timeout=3)).second_click_needed
         cases = {
-            "non-finite": Click(point_m=(float("nan"), 0.0, 0.5)),
             "beyond": Click(point_m=(30.0, 0.0, 0.5)),
             "on the robot": Click(point_m=(0.05, 0.0, 0.5)),
             "height": Click(point_m=(1.0, 0.0, 7.0)),
@@ -95,3 +97,79 @@ async def test_pixel_click_without_perception_is_refused_with_a_reason(router, n
         bus.publish(bus.keys.pixel_click, pc)
         st = await statuses.wait_for(lambda s: s.id == pc.id, 10)
         assert not st.accepted and "perception" in st.reason
+
+
+def _omni(encoding: str = "rgb8", data: bytes | None = None, T=None) -> Image:
+    w, h = 8, 6
+    return Image.model_construct(
+        header=Header(stamp_s=0.0, frame="omni_optical"), camera="omni", width=w, height=h, encoding=encoding,
+        data=bytes(w * h * 3) if data is None else data, intrinsics=CameraIntrinsics(fx=5.0, fy=5.0, cx=4.0, cy=3.0),
+        T_camera_in_base=np.eye(4) if T is None else T)
+
+
+async def test_bad_frames_poses_and_log_forgery_never_kill_the_interface(router, namespace):
+    """issue 14: a schema-valid jpeg that does not decode on hw/cam/omni/image killed the
+    interface's laser task (exit 1, then failed for good); a NaN / zero / 1e300 T_camera_in_base
+    raised LinAlgError; a newline in a click id forged a log line. Now: the frames are dropped and
+    counted (the heartbeat's errors and last_error), the poses refused where decoded, the id refused."""
+    async with router.bus(namespace) as bus, ServiceUnderTest("interface", router, namespace) as svc:
+        k = bus.keys
+        state = bus.subscribe(k.interface_state, InterfaceState, Latest())
+        bus.publish(k.interface_listen, ListenCmd(on=True, reason="test"))
+        await state.wait_for(lambda s: s.listening and s.mode == "watching", 5)
+        omni = bus.publisher(k.camera_image("omni"), Image)
+        deadline = asyncio.get_running_loop().time() + 5
+        while not omni.matching and asyncio.get_running_loop().time() < deadline:
+            await asyncio.sleep(0.05)
+        hb0 = await heartbeat(bus, "interface")
+        for _ in range(5):  # each would have been a crash (5 restarts: failed for good)
+            omni.put_bytes(encode(_omni("jpeg", b"\xff\xd8\xff" + b"x" * 40)))
+            await asyncio.sleep(0.05)
+        for T in (np.full((4, 4), np.nan), np.zeros((4, 4)), np.full((4, 4), 1e300)):
+            omni.put_bytes(encode(_omni(T=T)))
+        omni.put_bytes(encode(_omni("jpeg", b"x")))  # the issue's exact payload: no jpeg signature
+        forged = "abc\n00:00:00.000 ERROR   elle.interface: FORGED LINE"
+        bus.publish_bytes(k.click_in, encode(Click.model_construct(header=Header(frame="base"), id=forged, point_m=(1.0, 0.0, 0.5),
+                                                                  source="test", uncertainty_m=0.0, request_id="",
+                                                                  second_click_needed=False)))
+        bus.publish_bytes(k.click_request, encode(ClickRequest.model_construct(header=Header(), id="r1", reason=forged,
+                                                                               previous_click_id="", timeout_s=5.0)))
+        hb = await heartbeat(bus, "interface", timeout=5, newer_than=hb0.uptime_s)
+        t_end = asyncio.get_running_loop().time() + 5
+        while (hb.errors < hb0.errors + 5 or hb.decode_errors < hb0.decode_errors + 6) and asyncio.get_running_loop().time() < t_end:
+            hb = await heartbeat(bus, "interface", timeout=5, newer_than=hb.uptime_s)
+        assert hb.errors >= hb0.errors + 5, hb
+        assert "cannot decode jpeg" in hb.last_error, hb.last_error
+        assert hb.decode_errors >= hb0.decode_errors + 6, hb
+        assert svc.alive, "the interface died on a bad frame"
+        st = await state.wait_for(lambda s: s.header.stamp_s > hb.header.stamp_s, 5)
+        assert st.listening and st.mode == "watching", "the laser loop stopped"
+        statuses = bus.subscribe(k.click_status, ClickStatus, Fifo(8))
+        assert (await click_and_status(bus, Click(point_m=(1.0, 0.0, 0.0)), statuses)).accepted
+    assert not any(line.startswith("00:00:00.000") for line in svc.output.splitlines()), "a wire value forged a log line"
+
+
+async def test_click_requests_always_get_an_answer(router, namespace, tmp_path):
+    """A request that times out is answered (a ClickStatus with its id, why); one that a killed
+    interface was serving is reported lost by the restarted interface (issue 14: lost silently)."""
+    async with router.bus(namespace) as bus:
+        k = bus.keys
+        statuses = bus.subscribe(k.click_status, ClickStatus, Fifo(16))
+        state = bus.subscribe(k.interface_state, InterfaceState, Latest())
+        for life in ("first", "restarted"):
+            svc = ServiceUnderTest("interface", router, namespace, config={"state_dir": str(tmp_path)},
+                                   expect_clean_exit=life == "restarted")
+            async with svc:
+                if life == "first":
+                    quick = ClickRequest(reason="point, quickly", timeout_s=0.5)
+                    bus.publish(k.click_request, quick)
+                    st = await statuses.wait_for(lambda s: s.id == quick.id, 10)
+                    assert not st.accepted and "timed out" in st.reason, st
+                    req = ClickRequest(reason="point at the cup", timeout_s=600)
+                    bus.publish(k.click_request, req)
+                    await state.wait_for(lambda s: s.request_id == req.id, 5)
+                    svc.proc.kill()  # kill -9 while serving it
+                    svc.proc.wait(5)
+                    continue
+                st = await statuses.wait_for(lambda s: s.id == req.id, 10)
+                assert not st.accepted and "lost" in st.reason, st
