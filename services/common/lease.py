@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import uuid
 from dataclasses import dataclass
 from typing import Callable, Iterable
@@ -32,12 +33,25 @@ from schemas.specs import HW_LEASE
 
 log = logging.getLogger("elle.lease")
 
+HW_DRIVER = os.environ.get("ELLE_HW_DRIVER", "sim")
+"""The service that grants leases (the hardware driver; the sim in simulation). A lease ends at
+once, with a reason, when the driver's liveliness token vanishes (it died or restarts: its lease
+table, and so every lease, is gone), so in-flight actions fail promptly instead of timing out."""
+
 
 class LeaseRefused(RuntimeError):
     """The actuator is someone else's (``reason`` names the holder), or the driver did not answer."""
 
     def __init__(self, actuator: str, reason: str):
         self.actuator, self.reason = actuator, reason
+        super().__init__(reason)
+
+
+class LeaseLost(RuntimeError):
+    """The lease ended while something needed it (``reason``: why, for a person)."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
         super().__init__(reason)
 
 
@@ -138,7 +152,8 @@ class Lease:
     """
 
     def __init__(self, bus, clock, holder: str, actuators: Iterable[str], *, ttl_s: float = 2.0,
-                 on_lost: Callable[[str, str], None] | None = None, query_timeout_s: float = 3.0):
+                 on_lost: Callable[[str, str], None] | None = None, query_timeout_s: float = 3.0,
+                 driver: str | None = None):
         self.bus, self.clock, self.holder = bus, clock, holder
         self.actuators = sorted(set(actuators), key=ACTUATORS.index)  # fixed order: no deadlock
         self.ttl_s = ttl_s
@@ -147,7 +162,9 @@ class Lease:
         self.lost_reason = ""
         self.on_lost = on_lost
         self.query_timeout_s = query_timeout_s
+        self.driver = HW_DRIVER if driver is None else driver
         self._task: asyncio.Task | None = None
+        self._driver_watch = None
 
     @property
     def held(self) -> bool:
@@ -174,21 +191,54 @@ class Lease:
                 raise LeaseRefused(a, rep.reason)
             self.ids[a] = rep.lease_id
         self._task = asyncio.ensure_future(self._renew())
+        if self.driver:
+            self._driver_watch = self.bus.watch_liveliness(self.bus.keys.live(self.driver), self._on_driver)
         return self
+
+    def _lose(self, actuator: str, reason: str) -> None:
+        if self.lost.is_set():
+            return
+        self.lost_reason = reason
+        self.lost.set()
+        log.warning("lost the lease on %s: %s", actuator, reason)
+        if self.on_lost is not None:
+            self.on_lost(actuator, reason)
+
+    def _on_driver(self, key: str, alive: bool) -> None:
+        if not alive and self.ids:
+            self._lose(next(iter(self.ids)), f"the hardware driver {self.driver} is gone (died or restarting): "
+                       "its leases ended with it")
+
+    async def guard(self, aw):
+        """``await aw`` unless the lease is lost first: then ``aw`` is cancelled and `LeaseLost`
+        raised with the reason (an action fails at once, not at its timeout)."""
+        task = asyncio.ensure_future(aw)
+        lost = asyncio.ensure_future(self.lost.wait())
+        try:
+            await asyncio.wait({task, lost}, return_when=asyncio.FIRST_COMPLETED)
+            if task.done():
+                return task.result()
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+            raise LeaseLost(self.lost_reason)
+        finally:
+            lost.cancel()
+            if not task.done():
+                task.cancel()
+                await asyncio.gather(task, return_exceptions=True)
 
     async def _renew(self) -> None:
         while True:
             await self.clock.sleep(self.ttl_s / 4.0)
             for a in list(self.ids):
                 rep = await self._ask(a, "renew")
-                if not rep.granted and not self.lost.is_set():
-                    self.lost_reason = rep.reason
-                    self.lost.set()
-                    log.warning("lost the lease on %s: %s", a, rep.reason)
-                    if self.on_lost is not None:
-                        self.on_lost(a, rep.reason)
+                if not rep.granted:
+                    self._lose(a, rep.reason)
 
     async def release(self) -> None:
+        if self._driver_watch is not None:
+            self.bus.undeclare(self._driver_watch)
+            self._driver_watch = None
         if self._task is not None:
             self._task.cancel()
             # bounded: a renewal in flight ends with its query (3 s at most)

@@ -110,6 +110,7 @@ class NavigationService(Service):
         self._publish_status()
 
     def _on_estop(self, msg: EStopState) -> None:
+        self.estop_reason = msg.reason
         if msg.engaged != self.gate.estop_engaged:
             self.gate.estop_engaged = msg.engaged
             self._publish_status()
@@ -123,7 +124,7 @@ class NavigationService(Service):
 
     def gate_stops(self) -> list[str]:
         """The stops (and the estop) on the gate now, as reasons."""
-        out = ["estop engaged"] if self.gate.estop_engaged else []
+        out = [f"estop engaged: {getattr(self, 'estop_reason', '') or 'no reason given'}"] if self.gate.estop_engaged else []
         return out + [f"stop by {n}: {s.reason}" for n, s in self.gate.stops.items() if s.engaged]
 
     # -- the motion primitive (001 sec 4.3) -------------------------------------------------------

@@ -1,6 +1,6 @@
 """Perception's keys, declared once (services.common.io). `elle io perception` prints the table."""
 
-from schemas.hw import LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
+from schemas.hw import EStopState, LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
 from schemas.perception import ScanResult
 from schemas.specs import HW_LEASE, PERCEPTION_FEATURES, PERCEPTION_SCAN
 
@@ -12,7 +12,9 @@ IO = ServiceIO(
         Port("hw/zenither/state", ZenitherState, "latest", 0.5, "carriage height: scan start, manipulator position"),
         Port("hw/tilt/state", TiltState, "latest", 0.5, "the servo's encoder"),
         Port("hw/base/odom", Odometry, "latest", 0.5, "the scan's pose in odom at its start and end"),
-        Port("hw/laser/scan", LaserScan, "fifo(4096)", doc="subscribed only during a scan"),
+        Port("hw/laser/scan", LaserScan, "fifo(4096)", doc="subscribed only during a scan; lines outside the laser's "
+             "beams, tilt or carriage range are rejected and counted"),
+        Port("hw/estop/state", EStopState, "latest", doc="no scan while engaged; a running scan fails with its reason"),
     ),
     outputs=(
         Port("hw/zenither/cmd", ZenitherCmd, doc="during a scan, under its lease"),

@@ -48,7 +48,8 @@ from schemas.specs import PERCEPTION_FEATURES, PERCEPTION_SCAN
 
 from services.common.actions import ActionFailed, ActionServer, GoalContext
 from services.common.bus import Fifo, Latest, RequestError, StaleInput
-from services.common.lease import Lease, LeaseRefused
+from services.common.estop import EStopEngaged, EStopWatch
+from services.common.lease import Lease, LeaseLost, LeaseRefused
 from services.common.robot import RobotDescription
 from services.common.service import Service
 from services.perception import pipeline
@@ -97,6 +98,8 @@ class PerceptionService(Service):
         self.tilt = bus.subscribe(k.tilt_state, TiltState, Latest(), max_age_s=age)
         self.odom = bus.subscribe(k.base_odom, Odometry, Latest(), max_age_s=age)
         self.lease: Lease | None = None
+        self.estop = EStopWatch(bus)
+        self.lines_rejected = 0
         self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd)
         self.pub_tilt = bus.publisher(k.tilt_cmd, TiltCmd)
         self.pub_scan = bus.publisher(k.service("perception", "scan"), ScanResult)
@@ -160,6 +163,10 @@ class PerceptionService(Service):
 
     async def _scan(self, goal: ScanGoal, ctx: GoalContext[ScanFeedback]) -> ScanResult:
         cfg: PerceptionServiceConfig = self.config
+        try:
+            self.estop.refuse_if_engaged("scan")
+        except EStopEngaged as exc:
+            raise ActionFailed(exc.reason) from None
         for sub, what in ((self.zen, "carriage"), (self.tilt, "tilt servo")):
             try:  # fail closed: no scan on states of unknown age
                 await sub.wait_fresh(cfg.state_max_age_s * 4)
@@ -171,9 +178,14 @@ class PerceptionService(Service):
             raise ActionFailed(f"cannot scan: {exc.reason}") from None
         finished = False
         try:
-            result = await self._scan_leased(goal, ctx)
+            # fails at once when the driver (the sim) dies or the estop engages, with that reason
+            result = await self.lease.guard(self.estop.guard(self._scan_leased(goal, ctx), "scan"))
             finished = True
             return result
+        except LeaseLost as exc:
+            raise ActionFailed(f"scan failed: {exc.reason}") from None
+        except EStopEngaged as exc:
+            raise ActionFailed(exc.reason) from None
         finally:
             if not finished:
                 self._hold_actuators()
@@ -257,8 +269,14 @@ class PerceptionService(Service):
         self._cmd_zenither(preset.carriage_end_m)
         acc = LineAccumulator()
         last_h = -1.0
+        max_lines = 2 * max(expected, 1) + 4 * int(self.laser_cfg.line_rate_hz)  # a stalled carriage fails the scan
+        seen = 0
         while True:
             line = await self._next_line(lines, t_start)
+            seen += 1
+            if seen > max_lines:
+                raise ActionFailed(f"the carriage did not finish the sweep within {max_lines} lines "
+                                   f"(at {line.carriage_height_m:.3f} m, target {preset.carriage_end_m:.3f} m)")
             if line.carriage_height_m > last_h + 1e-4:  # skip lines taken while the carriage paused
                 acc.add(line.ranges_m, line.angle_min_rad, line.angle_increment_rad, line.tilt_rad, line.carriage_height_m)
                 last_h = line.carriage_height_m
@@ -275,8 +293,29 @@ class PerceptionService(Service):
                 line = await self.clock.wait_for(lines.get(), self.config.line_timeout_s, "waiting for a laser line")
             except asyncio.TimeoutError as exc:
                 raise ActionFailed(f"no laser line for {self.config.line_timeout_s:.0f} s (is the laser streaming?): {exc}") from None
-            if line.header.stamp_s >= t_start_s:
+            if line.header.stamp_s < t_start_s:
+                continue
+            reason = self._line_problem(line)
+            if reason is None:
                 return line
+            self.lines_rejected += 1
+            self.count_error("laser line", ValueError(f"laser line rejected: {reason}"))
+
+    def _line_problem(self, line: LaserScan) -> str | None:
+        """Why a (schema-valid) line cannot belong to this robot's laser, or None: its beams,
+        tilt and carriage height must be within the robot description's ranges."""
+        rd, las = self.rd, self.rd.laser
+        tol = 0.05
+        if not (rd.laser.tilt_min_rad - tol <= line.tilt_rad <= rd.laser.tilt_max_rad + tol):
+            return f"tilt {line.tilt_rad:.3f} rad is outside the servo's range"
+        zmin, zmax = self.rd.zenither.min_height_m, self.rd.zenither.max_height_m
+        if not (zmin - tol <= line.carriage_height_m <= zmax + tol):
+            return f"carriage height {line.carriage_height_m:.3f} m is outside the zenither's range"
+        if len(line.ranges_m) != las.n_beams:
+            return f"{len(line.ranges_m)} beams, the laser has {las.n_beams}"
+        if abs(line.angle_increment_rad - math.radians(las.resolution_deg)) > 1e-6:
+            return f"beam spacing {math.degrees(line.angle_increment_rad):.4f} deg, the laser's is {las.resolution_deg} deg"
+        return None
 
     # -- features ---------------------------------------------------------------------------------
     def _cached(self, req: FeatureRequest) -> CachedScan:

@@ -24,7 +24,7 @@ async def test_bad_requests_and_payloads(router, namespace):
         empty = PointCloud(points_m=np.zeros((0, 3), np.float32))
         with pytest.raises(QueryError):
             await bus.query(q, FeatureRequest(click_m=(1, 0, 0.7), cloud=empty), SurfaceReply, timeout=5)
-        nan = PointCloud(points_m=np.full((100, 3), np.nan, np.float32))
+        nan = PointCloud.model_construct(header=Header(frame="base"), points_m=np.full((100, 3), np.nan, np.float32), intensities=None)
         with pytest.raises(QueryError):
             await bus.query(q, FeatureRequest(click_m=(1, 0, 0.7), cloud=nan), SurfaceReply, timeout=5)
         with pytest.raises(QueryError, match="no cached scan"):

@@ -85,3 +85,52 @@ async def test_zenither_sweep_table_vs_wall_and_wall_line(router, namespace):
         line = await bus.query(bus.keys.query("perception", "wall_line"), FeatureRequest(click_m=(1.5, 1.5, 0.9)),
                                WallLineReply, timeout=10)
         assert abs(line.distance_m - 1.5) < 0.05 and line.normal_xy[1] < -0.95, line
+
+
+async def test_scan_fails_at_once_on_estop_and_when_the_sim_dies(router, namespace):
+    """issue 14: a scan started under the estop failed after 30 s with "is the sim running?"; a
+    kill -9 of the sim mid-scan hung the client to its 60 s timeout. Now: refused at once with the
+    estop's reason, stopped the moment it engages, and failed within seconds (wall) when the
+    hardware driver dies, naming it."""
+    import asyncio
+    import time
+
+    from schemas.hw import EStop, EStopRelease, EStopState
+
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("perception", router, namespace):
+        sim = ServiceUnderTest("sim", router, namespace, config={"speed": 1.0, "scenario": "phone_near_table"},
+                               expect_clean_exit=False, **SIM)
+        async with sim:
+            client = ActionClient(bus, PERCEPTION_SCAN)
+            estop = bus.subscribe(bus.keys.estop_state, EStopState, Latest())
+            bus.publish(bus.keys.estop, EStop(engaged=True, reason="a person in the way"))
+            await estop.wait_for(lambda s: s.engaged, 5)
+            await asyncio.sleep(0.3)  # wall: perception's own view of the state (1 Hz and on change)
+            t0 = time.monotonic()
+            res = await (await client.send(ScanGoal(preset="edge"), timeout_s=60)).result()
+            assert res.state == "failed" and "estop engaged: a person in the way" in res.reason, res
+            assert time.monotonic() - t0 < 3.0
+            bus.publish(bus.keys.estop_release, EStopRelease(operator="test"))
+            await estop.wait_for(lambda s: not s.engaged, 5)
+            # engaged mid-scan: the scan stops with the reason
+            handle = await client.send(ScanGoal(preset="edge"), timeout_s=60)
+            await handle.feedback.get()
+            bus.publish(bus.keys.estop, EStop(engaged=True, reason="stop now"))
+            t0 = time.monotonic()
+            res = await handle.result()
+            assert res.state == "failed" and "stop now" in res.reason, res
+            assert time.monotonic() - t0 < 3.0
+            bus.publish(bus.keys.estop_release, EStopRelease(operator="test"))
+            await estop.wait_for(lambda s: not s.engaged, 5)
+            # the driver dies mid-scan
+            handle = await client.send(ScanGoal(preset="edge"), timeout_s=60)
+            fb = await handle.feedback.get()
+            while fb.phase == "positioning":
+                fb = await handle.feedback.get()
+            sim.proc.kill()
+            t0 = time.monotonic()
+            res = await handle.result()
+            assert res.state == "failed" and "hardware driver sim is gone" in res.reason, res
+            assert time.monotonic() - t0 < 3.0, f"the scan took {time.monotonic() - t0:.1f} s to fail"
+            await client.close()
