@@ -25,6 +25,8 @@ import sys
 import time
 from typing import Any
 
+from pydantic import ValidationError
+
 from services.common.client import with_bus
 
 SERVICES = ("sim", "interface", "perception", "navigation", "manipulation", "executive")
@@ -338,7 +340,54 @@ def cmd_io(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- estop -----------------------------------------------------------------------------------------
+def cmd_estop(args: argparse.Namespace) -> int:
+    """Engage the estop (anyone may), or release it (``--release``: hw/estop/release, the
+    operator's key), and print the latch's state."""
+    from schemas.hw import EStop, EStopRelease, EStopState
+    from services.common.bus import Latest
+
+    async def run(bus) -> int:
+        state = bus.subscribe(bus.keys.estop_state, EStopState, Latest())
+        if args.release:
+            bus.publish(bus.keys.estop_release, EStopRelease(operator=os.environ.get("USER", "cli"), reason=args.reason))
+        else:
+            bus.publish(bus.keys.estop, EStop(engaged=True, reason=args.reason or "elle estop"))
+        try:
+            st = await state.wait_for(lambda s: s.engaged != args.release, args.timeout)
+        except asyncio.TimeoutError:
+            print(f"elle estop: no estop state within {args.timeout:.0f} s (is the sim or the hardware driver running?)", file=sys.stderr)
+            return 1
+        print(f"estop engaged: {st.reason}" if st.engaged else "estop released")
+        return 0
+
+    return asyncio.run(with_bus(args, run))
+
+
 # -- parser ---------------------------------------------------------------------------------------
+def finite_number(text: str) -> float:
+    """An argparse type: a finite number (no nan, no inf)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r}: a finite number is needed")
+    return v
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: a count must be at least 1")
+    return v
+
+
 def positive_seconds(text: str) -> float:
     """An argparse type: a finite number of seconds > 0."""
     import math
@@ -381,24 +430,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("echo", help="print decoded messages on a key expression")
     s.add_argument("key")
-    s.add_argument("-n", "--count", type=int)
+    s.add_argument("-n", "--count", type=positive_int)
     s.add_argument("--timeout", type=positive_seconds, default=None, help="give up after this many seconds without a message")
     s.add_argument("--json", action="store_true", help="one JSON object per line")
     s.set_defaults(fn=cmd_echo)
 
     s = sub.add_parser("list", help="live services and the keys seen")
-    s.add_argument("--seconds", type=float, default=1.0)
+    s.add_argument("--seconds", type=positive_seconds, default=1.0)
     s.add_argument("--cameras", action="store_true", help="also subscribe to camera images (makes the sim render them)")
     s.set_defaults(fn=cmd_list)
 
     s = sub.add_parser("click", help="publish a 3D click")
-    s.add_argument("x", type=float)
-    s.add_argument("y", type=float)
-    s.add_argument("z", type=float)
+    s.add_argument("x", type=finite_number)
+    s.add_argument("y", type=finite_number)
+    s.add_argument("z", type=finite_number)
     s.add_argument("--frame", default="base")
     s.add_argument("--timeout", type=positive_seconds, default=5.0)
     s.add_argument("--no-wait", action="store_true", help="do not wait for the interface's answer")
     s.set_defaults(fn=cmd_click)
+
+    s = sub.add_parser("estop", help="engage the estop, or release it (--release: the operator's key hw/estop/release)")
+    s.add_argument("reason", nargs="?", default="")
+    s.add_argument("--release", action="store_true")
+    s.add_argument("--timeout", type=positive_seconds, default=3.0)
+    s.set_defaults(fn=cmd_estop)
 
     s = sub.add_parser("schemas", help="JSON Schema of every message")
     s.add_argument("name", nargs="?")
@@ -440,6 +495,11 @@ def main(argv: list[str] | None = None) -> int:
         return args.fn(args)
     except KeyboardInterrupt:
         return 130
+    except ValidationError as exc:  # a value the messages refuse: one line, not a traceback
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err.get("loc", ())) or "input"
+        print(f"elle {args.command}: bad input: {where}: {err.get('msg', exc)}", file=sys.stderr)
+        return 2
     except BrokenPipeError:  # `elle status | head -1`: the reader left; say nothing more
         try:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import sys
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from services.common.service import Service, run_service
 
 
 class PlaceholderConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")  # an unknown key is an error, not silently ignored
     crash_after_s: float | None = Field(None, gt=0, description="exit with code 3 after this many wall seconds")
     ignore_sigterm: bool = Field(False, description="ignore SIGTERM (to test the supervisor's kill)")
 

@@ -33,7 +33,7 @@ import sys
 import time
 from typing import Any, Awaitable, ClassVar
 
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 from schemas.common import Header, Heartbeat
 
@@ -84,7 +84,9 @@ class StallReporter:
 
 
 class EmptyConfig(BaseModel):
-    """A service with nothing to configure."""
+    """A service with nothing to configure (so any key given is an error)."""
+
+    model_config = ConfigDict(extra="forbid")
 
 
 class Service:

@@ -35,7 +35,7 @@ class CameraConfig(BaseModel):
     error drawn once per scenario seed that no service knows. The hand camera keeps MuJoCo's pose.
     """
 
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
     pixel_noise_sigma: float = 2.0     # grey levels, 1 sigma
     chase_width_px: int = 640
     chase_height_px: int = 480

@@ -80,10 +80,19 @@ def _reset(args) -> int:
 def _pointer(args) -> int:
     from schemas.sim import LaserPointerCmd
 
+    import math
+
     if args.xyz == ["off"]:
         cmd = LaserPointerCmd(on=False)
     elif len(args.xyz) == 3:
-        cmd = LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in args.xyz))
+        try:
+            xyz = tuple(float(v) for v in args.xyz)
+        except ValueError:
+            xyz = ()
+        if len(xyz) != 3 or not all(math.isfinite(v) for v in xyz):
+            print(f"elle sim pointer: X Y Z must be finite numbers (m, world), not {' '.join(args.xyz)}", file=sys.stderr)
+            return 2
+        cmd = LaserPointerCmd(on=True, target_world_m=xyz)
     else:
         print("elle sim pointer: give X Y Z or off", file=sys.stderr)
         return 2

@@ -49,7 +49,7 @@ SOURCES: dict[str, str] = {
 class WorstCaseLaser(BaseModel):
     """The datasheet bound on every surface (the model before issue 9), kept as a profile."""
 
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
     sigma_near_m: float = 0.010         # 1 sigma; +-30 mm (3 sigma, clipped) within 10 m [DS]
     sigma_far_m: float = 0.0167         # +-50 mm beyond 10 m [DS]
     near_limit_m: float = 10.0
@@ -74,7 +74,7 @@ class WorstCaseLaser(BaseModel):
 class SourcedLaser(BaseModel):
     """The physical UTM-30LX model; the source of every number is in its comment ([..] above)."""
 
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
     quantum_m: float = Field(0.001, description="1 mm range resolution [DS]")
     # --- noise: sigma^2 = floor^2 + signal_term^2 * (P_ref / P), P = received power (rho cos / r^2)
     sigma_floor_m: float = Field(0.005, description="timing floor at high SNR: the repeatability [K09] finds "
@@ -126,7 +126,7 @@ class SourcedLaser(BaseModel):
 class LaserConfig(BaseModel):
     """Which model of the UTM-30LX the sim runs, and the parameters of each (docs/laser_model.md)."""
 
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
     profile: Literal["sourced", "worst_case"] = "sourced"
     sourced: SourcedLaser = SourcedLaser()
     worst_case: WorstCaseLaser = WorstCaseLaser()

@@ -49,7 +49,7 @@ from services.sim.scenario import Scenario, load
 class SimConfig(BaseModel):
     """Engine settings; sensor noise defaults follow the papers' sensors (001 sec 3.2)."""
 
-    model_config = ConfigDict(frozen=True)
+    model_config = ConfigDict(frozen=True, extra="forbid")
     timestep_s: float = TIMESTEP_S
     control_dt_s: float = 0.01
     cmd_timeout_s: float = 0.25            # base watchdog (DESIGN.md sec 5)
