@@ -117,6 +117,7 @@ class Heartbeat(Message):
     msgs_in: int = 0
     msgs_out: int = 0
     dropped: int = 0
+    refused: int = Field(0, description="queries refused by admission control and puts refused as too large")
     decode_errors: int = 0
     errors: int = Field(0, description="per-message handler failures (counted, logged, never fatal)")
     last_error: str = Field("", description="the last of them, for a person")

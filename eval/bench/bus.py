@@ -9,6 +9,11 @@ noise hits both alike; the figure to read is the ratio. Also times the codec on 
 
     elle bench bus --json
     elle bench bus --quick      # fewer round trips
+    elle bench bus --shm on     # with Zenoh's shared-memory transport (the Bus default is off)
+
+Session growth (issue 14): short-lived client sessions in subprocesses each put a few payloads of
+4 KB (above Zenoh's 3 KB shared-memory threshold) and 2 KB on a key this process subscribes to;
+the figure is this process's RSS growth per session (it hosts the router, like the supervisor).
 """
 
 from __future__ import annotations
@@ -146,7 +151,52 @@ def _pct(xs: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(xs) * 1e6, q))
 
 
+def _rss_mb() -> float:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+_SESSION_SCRIPT = """
+import json, sys, time, zenoh
+c = zenoh.Config()
+c.insert_json5("mode", '"client"')
+c.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+c.insert_json5("scouting/multicast/enabled", "false")
+c.insert_json5("transport/shared_memory/enabled", sys.argv[4])
+s = zenoh.open(c)
+for _ in range(5):
+    s.put(sys.argv[2], bytes(int(sys.argv[3])))
+time.sleep(0.2)
+s.close()
+"""
+
+
+async def _session_growth(bus: Bus, endpoint: str, ns: str, size: int, sessions: int, shm: bool) -> dict:
+    """RSS growth of this process (router + a subscriber) per short-lived client session that
+    puts ``size``-byte payloads."""
+    got = [0]
+    sub = bus.session.declare_subscriber(f"{ns}/bench/mem/{size}", lambda _s: got.__setitem__(0, got[0] + 1))
+    try:
+        await asyncio.sleep(0.3)
+        r0 = _rss_mb()
+        for _ in range(sessions):
+            await asyncio.to_thread(subprocess.run, [sys.executable, "-c", _SESSION_SCRIPT, endpoint, f"{ns}/bench/mem/{size}",
+                                                     str(size), "true" if shm else "false"], timeout=60, check=False)
+        await asyncio.sleep(0.5)
+        growth = _rss_mb() - r0
+    finally:
+        sub.undeclare()
+    return {"payload_bytes": size, "sessions": sessions, "received": got[0], "rss_growth_mb": round(growth, 2),
+            "rss_growth_mb_per_session": round(growth / sessions, 2)}
+
+
 async def _measure(args: argparse.Namespace) -> dict:
+    if args.shm is not None:
+        os.environ["ELLE_ZENOH_SHM"] = "1" if args.shm == "on" else "0"  # BusOptions' default, here and in the echo peer
+    shm = os.environ.get("ELLE_ZENOH_SHM", "0") == "1"
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     ns = f"bench{os.getpid()}"
@@ -197,6 +247,8 @@ async def _measure(args: argparse.Namespace) -> dict:
                 raw_p50[name], raw_p99[name] = _pct(raw_t, 50), _pct(raw_t, 99)
                 thr_p50[name], thr_p99[name] = _pct(thr_t, 50), _pct(thr_t, 99)
                 sub.close()
+            n_sessions = 3 if args.quick else 6
+            growth = [await _session_growth(bus, endpoint, ns, size, n_sessions, shm) for size in (4096, 2048)]
     finally:
         echo.kill()
         echo.wait(5)
@@ -220,6 +272,8 @@ async def _measure(args: argparse.Namespace) -> dict:
         "rtt_ratio_p50": ratio,
         "rtt_ratio_vs_thread_p50": {k: bus_p50[k] / thr_p50[k] for k in PAYLOADS},
         "cloud_codec_ms": codec_ms,
+        "shared_memory": shm,
+        "session_growth": growth,
         "targets": {"rtt_ratio_max": TARGET_RTT_RATIO, "cloud_codec_ms_max": TARGET_CODEC_MS},
         "meets_targets": bool(all(r <= TARGET_RTT_RATIO for r in ratio.values()) and codec_ms <= TARGET_CODEC_MS),
         "machine": {"cpus": os.cpu_count()},
@@ -229,6 +283,7 @@ async def _measure(args: argparse.Namespace) -> dict:
 def run(argv: list[str]) -> dict:
     p = argparse.ArgumentParser(prog="elle bench bus")
     p.add_argument("--quick", action="store_true", help="a tenth of the round trips")
+    p.add_argument("--shm", choices=["on", "off"], default=None, help="Zenoh shared memory (default: $ELLE_ZENOH_SHM, else off)")
     args = p.parse_args(argv)
     return asyncio.run(_measure(args))
 
@@ -242,6 +297,10 @@ def report(r: dict) -> str:
                      f" {r['bus_rtt_p99_us'][k]:>9.0f} {r['raw_rtt_p99_us'][k]:>9.0f}")
     lines.append(f"cloud64k encode+decode: {r['cloud_codec_ms']:.3f} ms (target <= {TARGET_CODEC_MS} ms)")
     lines.append(f"targets met: {r['meets_targets']} (ratio <= {TARGET_RTT_RATIO})")
+    lines.append(f"shared memory {'on' if r['shared_memory'] else 'off'}; this process's RSS growth per client session:")
+    for g in r["session_growth"]:
+        lines.append(f"  {g['payload_bytes']:>5} B payloads: {g['rss_growth_mb_per_session']:.2f} MB/session "
+                     f"({g['sessions']} sessions, {g['received']} payloads received)")
     return "\n".join(lines)
 
 

@@ -17,6 +17,7 @@ import asyncio
 import collections
 import inspect
 import logging
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -25,7 +26,7 @@ from typing import Any, Awaitable, Callable, Generic, TypeVar
 import zenoh
 from pydantic import BaseModel, Field
 
-from schemas.codec import DecodeError, Message, decode, encode
+from schemas.codec import MAX_PAYLOAD_BYTES, DecodeError, Message, decode, encode
 from schemas.common import ErrorReply
 from schemas.keys import DEFAULT_NAMESPACE, Keys
 
@@ -37,6 +38,15 @@ Q = TypeVar("Q", bound=Message)
 P = TypeVar("P", bound=Message)
 
 DECODE_LOG_INTERVAL_S = 5.0
+BIG_PAYLOAD_BYTES = 1024 * 1024
+"""Payloads from this size are put with congestion control BLOCK: Zenoh's default (DROP, after 1 ms
+for a message, 50 ms for its fragments) silently lost 50 MB puts and 2 of 5 back-to-back 5 MB ones
+(issue 14). A put beyond `schemas.codec.MAX_PAYLOAD_BYTES` (64 MB) is refused, with the reason
+(`PayloadTooLarge`): no subscriber would decode it."""
+
+
+class PayloadTooLarge(ValueError):
+    """A message too large to publish (the codec's bound, which every decoder enforces)."""
 LATEST_INBOX = 256
 """A `Latest` subscription's samples waiting for the loop (all decoded and counted; the newest
 delivered); beyond this the oldest are superseded undecoded."""
@@ -57,6 +67,12 @@ class BusOptions(BaseModel):
     connect: list[str] = ["tcp/127.0.0.1:7447"]
     listen: list[str] = []
     connect_timeout_s: float = 10.0
+    shared_memory: bool = Field(
+        default_factory=lambda: os.environ.get("ELLE_ZENOH_SHM", "0") == "1",
+        description="Zenoh's shared-memory transport (off by default; ELLE_ZENOH_SHM=1 turns it on). On, every "
+        "session that sends a payload of 3 KB or more (Zenoh's message_size_threshold, 3072 B) allocates a 16 MiB "
+        "pool that every process receiving from it maps: each new client session grew every process by ~12-23 MB "
+        "for good (issue 14, measured by `elle bench bus`'s session section). Off, payloads go over the TCP link.")
 
     def zenoh_config(self) -> zenoh.Config:
         import json
@@ -67,6 +83,7 @@ class BusOptions(BaseModel):
         if self.mode != "client":
             conf.insert_json5("listen/endpoints", json.dumps(self.listen))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("transport/shared_memory/enabled", "true" if self.shared_memory else "false")
         if self.mode != "router" and self.connect:
             conf.insert_json5("connect/timeout_ms", json.dumps(int(self.connect_timeout_s * 1000)))
             conf.insert_json5("connect/exit_on_failure", "true")
@@ -126,7 +143,29 @@ class BusCounters:
     decode_errors: int = 0
     handler_errors: int = 0
     last_error: str = ""
+    refused_out: int = 0  # puts refused (too large)
+    big_out: int = 0  # big puts sent with congestion control BLOCK
+    refused_queries: int = 0  # queries refused by admission (too large, too many in flight)
     decode_errors_by_key: dict[str, int] = field(default_factory=lambda: collections.defaultdict(int))
+
+
+@dataclass
+class _Admission:
+    """A queryable's bounds: requests in flight, and request size."""
+
+    key: str
+    max_in_flight: int | None
+    max_request_bytes: int | None
+    in_flight: int = 0
+
+    def refusal(self, size: int) -> str | None:
+        if self.max_request_bytes is not None and size > self.max_request_bytes:
+            return (f"refused: the request is {size / 1e6:.1f} MB, {self.key} takes at most "
+                    f"{self.max_request_bytes / 1e6:.1f} MB")
+        if self.max_in_flight is not None and self.in_flight >= self.max_in_flight:
+            return (f"busy: {self.in_flight} requests on {self.key} are being handled (at most {self.max_in_flight}); "
+                    "ask again later")
+        return None
 
 
 class Subscription(Generic[M]):
@@ -333,22 +372,27 @@ class Publisher(Generic[M]):
     """A typed publisher on one key. ``matching`` tells whether anyone subscribes (so sensors can
     render only on demand)."""
 
-    def __init__(self, bus: "Bus", key: str, model: type[M]):
+    def __init__(self, bus: "Bus", key: str, model: type[M], block: bool = False):
         self.bus = bus
         self.key = key
         self.model = model
-        self._pub = bus.session.declare_publisher(key, encoding=zenoh.Encoding(model.zenoh_encoding()))
+        kwargs: dict[str, Any] = {"encoding": zenoh.Encoding(model.zenoh_encoding())}
+        if block:  # events a client waits for (statuses, clicks): wait for room on the link, never drop
+            kwargs["congestion_control"] = zenoh.CongestionControl.BLOCK
+        self._pub = bus.session.declare_publisher(key, **kwargs)
         self._matching: bool | None = None
         self._listener: Any = None
 
     def put(self, msg: M) -> None:
         if not isinstance(msg, self.model):
             raise TypeError(f"{self.key} publishes {self.model.__name__}, not {type(msg).__name__}")
-        self._pub.put(encode(msg))
-        self.bus.counters.msgs_out += 1
+        self.put_bytes(encode(msg))
 
     def put_bytes(self, payload: bytes) -> None:
         """Publish already-encoded bytes (benchmarks, bad-payload tests)."""
+        if len(payload) >= BIG_PAYLOAD_BYTES:
+            self.bus._put_big(self.key, payload, self.model.zenoh_encoding())
+            return
         self._pub.put(payload)
         self.bus.counters.msgs_out += 1
 
@@ -474,9 +518,11 @@ class Bus:
         """Query a `schemas.specs.QuerySpec`: its key, its reply type."""
         return await self.query(spec.key(self.keys, *extra), request, spec.Reply, timeout=timeout)
 
-    def answer(self, spec: Any, handler: Callable[[Any], Any], *extra: str) -> Any:
-        """Serve a `schemas.specs.QuerySpec` with ``handler(request) -> reply``."""
-        return self.serve(spec.key(self.keys, *extra), spec.Request, spec.Reply, handler)
+    def answer(self, spec: Any, handler: Callable[[Any], Any], *extra: str, max_in_flight: int | None = None,
+               max_request_bytes: int | None = None) -> Any:
+        """Serve a `schemas.specs.QuerySpec` with ``handler(request) -> reply`` (admission: `serve`)."""
+        return self.serve(spec.key(self.keys, *extra), spec.Request, spec.Reply, handler,
+                          max_in_flight=max_in_flight, max_request_bytes=max_request_bytes)
 
     # -- the thread -> loop hand-over ----------------------------------------------------------
     def _hand_over(self, fn: Callable[..., Any], *args: Any) -> None:
@@ -515,20 +561,47 @@ class Bus:
         return task
 
     # -- pub/sub --------------------------------------------------------------------------------
-    def publisher(self, key: str, model: type[M]) -> Publisher[M]:
+    def publisher(self, key: str, model: type[M], *, block: bool = False) -> Publisher[M]:
+        """A typed publisher. ``block=True`` for events someone waits for (a status, a click, a
+        result): Zenoh's congestion control BLOCK instead of DROP, so a saturated link delays
+        them instead of losing them silently (issue 14: 0.8-6 % of click statuses lost at
+        3,300 clicks/s). Sensor streams keep DROP: the next sample supersedes a lost one."""
         self._check_io("out", key)
-        pub = Publisher(self, key, model)
+        pub = Publisher(self, key, model, block=block)
         self._declared.append(pub._pub)
         return pub
 
     def publish(self, key: str, msg: Message) -> None:
         """One-off put (for a stream, declare a `publisher`)."""
         self._check_io("out", key)
-        self.session.put(key, encode(msg), encoding=zenoh.Encoding(type(msg).zenoh_encoding()))
+        payload = encode(msg)
+        if len(payload) >= BIG_PAYLOAD_BYTES:
+            self._put_big(key, payload, type(msg).zenoh_encoding())
+            return
+        # one-off puts are events (commands, results, statuses): BLOCK, never dropped silently
+        self.session.put(key, payload, encoding=zenoh.Encoding(type(msg).zenoh_encoding()),
+                         congestion_control=zenoh.CongestionControl.BLOCK)
         self.counters.msgs_out += 1
+
+    def _put_big(self, key: str, payload: bytes, encoding: str | None) -> None:
+        """A big payload: refused beyond the codec's bound; else put with congestion control
+        BLOCK (waits for the link's queue instead of dropping it)."""
+        if len(payload) > MAX_PAYLOAD_BYTES:
+            self.counters.refused_out += 1
+            raise PayloadTooLarge(f"{key}: a {len(payload) / 1e6:.1f} MB message exceeds the {MAX_PAYLOAD_BYTES / 1e6:.0f} MB "
+                                  "bound every decoder enforces; send less (or a reference to it)")
+        kwargs: dict[str, Any] = {"congestion_control": zenoh.CongestionControl.BLOCK}
+        if encoding is not None:
+            kwargs["encoding"] = zenoh.Encoding(encoding)
+        self.session.put(key, payload, **kwargs)
+        self.counters.msgs_out += 1
+        self.counters.big_out += 1
 
     def publish_bytes(self, key: str, payload: bytes, encoding: str | None = None) -> None:
         """Put raw bytes: for benchmarks and bad-payload tests only."""
+        if len(payload) >= BIG_PAYLOAD_BYTES:
+            self._put_big(key, payload, encoding)
+            return
         if encoding is None:
             self.session.put(key, payload)
         else:
@@ -662,11 +735,19 @@ class Bus:
         request_model: type[Q],
         response_model: type[P],
         handler: Callable[[Q], Awaitable[P] | P],
+        *,
+        max_in_flight: int | None = None,
+        max_request_bytes: int | None = None,
     ) -> Any:
         """Answer queries on ``key``. The handler gets the decoded request and returns the reply;
-        a bad request, a `RequestError` or any exception is answered with an `ErrorReply`."""
+        a bad request, a `RequestError` or any exception is answered with an `ErrorReply`.
+
+        Admission (before decoding): beyond ``max_in_flight`` requests being handled on this key,
+        or a request over ``max_request_bytes``, the query is refused at once with the reason
+        (counted: ``counters.refused_queries``) — never queued without bound."""
 
         self._check_io("serves", key)
+        admission = _Admission(key, max_in_flight, max_request_bytes)
 
         def on_query(query: Any) -> None:  # Zenoh thread
             try:
@@ -675,11 +756,32 @@ class Bus:
                 enc = str(query.encoding) if query.encoding is not None else ""
             except Exception:
                 data, enc = b"", ""
-            self._hand_over(lambda: self._spawn(self._answer(query, key, data, enc, request_model, handler)))
+            self._hand_over(lambda: self._admit(admission, query, key, data, enc, request_model, handler))
 
         qable = self.session.declare_queryable(key, zenoh.handlers.Callback(on_query, indirect=False))
         self._declared.append(qable)
         return qable
+
+    def _admit(self, adm: "_Admission", query: Any, key: str, data: bytes, enc: str, request_model: Any, handler: Any) -> None:
+        reason = adm.refusal(len(data))
+        if reason is not None:
+            self.counters.msgs_in += 1
+            self.counters.refused_queries += 1
+            self._reply(query, key, ErrorReply(reason=reason, request_schema=request_model.schema_id()))
+            try:
+                query.drop()
+            except Exception:
+                pass
+            return
+        adm.in_flight += 1
+
+        async def run() -> None:
+            try:
+                await self._answer(query, key, data, enc, request_model, handler)
+            finally:
+                adm.in_flight -= 1
+
+        self._spawn(run())
 
     async def _answer(self, query: Any, key: str, data: bytes, enc: str, request_model: type[Q], handler: Any) -> None:
         self.counters.msgs_in += 1

@@ -274,6 +274,7 @@ class Service:
                 msgs_in=c.msgs_in,
                 msgs_out=c.msgs_out,
                 dropped=c.dropped,
+                refused=c.refused_queries + c.refused_out,
                 decode_errors=c.decode_errors,
                 errors=c.handler_errors + self.errors,
                 last_error=(self.last_error or c.last_error)[:300],

@@ -86,8 +86,8 @@ class InterfaceService(Service):
         self.algo = cfg.algorithms
         self.robot = RobotDescription.default()
         k, bus = self.keys, self.bus
-        self.pub_click = bus.publisher(k.click, Click)
-        self.pub_status = bus.publisher(k.click_status, ClickStatus)
+        self.pub_click = bus.publisher(k.click, Click, block=True)
+        self.pub_status = bus.publisher(k.click_status, ClickStatus, block=True)
         self.pub_state = bus.publisher(k.interface_state, InterfaceState)
         self.pub_spot = bus.publisher(k.interface_spot, SpotObservation)
         self.pub_faces = bus.publisher(k.interface_faces, Faces)

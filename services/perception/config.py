@@ -377,6 +377,10 @@ class PerceptionServiceConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     algorithms: PerceptionConfig = PerceptionConfig()
     cached_scans: int = Field(4, ge=1, description="scans kept for feature queries by scan_id")
+    max_queries_in_flight: int = Field(2, ge=1, description="feature queries handled at once per feature; beyond, refused "
+                                       "with a reason (admission control: 48 MB clouds at 4/s grew perception to 1.9 GB)")
+    max_request_mb: float = Field(16.0, gt=0, description="largest feature request (an inline cloud: 16 MB = 1.4 M points); "
+                                  "beyond, refused with a reason before it is decoded")
     max_lines: int = Field(4096, gt=0, description="laser lines buffered during one scan")
     positioning_tilt_speed_radps: float = Field(2.0, gt=0, description="tilt speed while moving to a scan's start")
     positioning_timeout_s: float = Field(30.0, gt=0, description="robot seconds for carriage and tilt to reach the start")

@@ -114,7 +114,8 @@ class PerceptionService(Service):
         self.pub_features = {}
         for name, (reply, fn) in features.items():
             self.pub_features[name] = bus.publisher(k.service("perception", name), reply)
-            bus.answer(PERCEPTION_FEATURES[name], self._feature(name, fn))
+            bus.answer(PERCEPTION_FEATURES[name], self._feature(name, fn), max_in_flight=cfg.max_queries_in_flight,
+                       max_request_bytes=int(cfg.max_request_mb * 1e6))
 
     # -- scans ------------------------------------------------------------------------------------
     async def _wait_state(self, sub, predicate, timeout_s: float, what: str):

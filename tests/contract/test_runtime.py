@@ -231,3 +231,65 @@ async def test_a_busy_loop_is_woken_once_per_batch_not_per_sample(router, namesp
             queued.append(m.point_m[0])
         assert len(queued) == 100 and queued[-1] == 1999.0, "the newest 100 kept, in order"
         assert sub.dropped >= 1800 and b.counters.dropped >= 1800, "the Fifo bound is real and its drops counted"
+
+
+async def test_big_payloads_are_delivered_or_refused_with_a_reason(router, namespace):
+    """issue 14: 5 MB puts back to back arrived 3 of 5 and 50 MB ones not at all, silently
+    (congestion control DROP). Big puts now wait for the link (BLOCK); beyond the codec's 64 MB
+    bound a put is refused with the reason."""
+    import numpy as np
+
+    from schemas.perception import PointCloud
+    from services.common.bus import PayloadTooLarge
+
+    async with router.bus(namespace) as a, router.bus(namespace) as b:
+        key = a.keys.service("t", "big")
+        sub = b.subscribe(key, PointCloud, Fifo(8))
+        pub = a.publisher(key, PointCloud)
+        probe = PointCloud(points_m=np.zeros((1, 3), np.float32))
+        t_end = time.monotonic() + 5
+        while sub.get_nowait() is None:  # matched
+            assert time.monotonic() < t_end
+            pub.put(probe)
+            await asyncio.sleep(0.05)
+        await asyncio.sleep(0.2)
+        while sub.get_nowait() is not None:
+            pass
+        big = PointCloud(points_m=np.ones((440_000, 3), np.float32))  # 5.3 MB
+        for i in range(5):
+            pub.put(big)
+        got = [await sub.get(timeout=20) for _ in range(5)]
+        assert len(got) == 5 and all(len(c.points_m) == 440_000 for c in got)
+        assert a.counters.big_out >= 5
+        with pytest.raises(PayloadTooLarge, match="exceeds the 67 MB bound"):
+            a.publish_bytes(key, bytes(70 * 1024 * 1024))
+        assert a.counters.refused_out == 1
+
+
+async def test_query_admission_refuses_with_a_reason(router, namespace):
+    """A queryable with bounds refuses, at once and with the reason, requests beyond its size
+    bound or beyond its in-flight bound (never an unbounded queue of decoded requests)."""
+    from schemas.common import Ack
+
+    async with router.bus(namespace) as server, router.bus(namespace) as client:
+        key = server.keys.service("t", "slow")
+        release = asyncio.Event()
+
+        async def slow(_req: Empty) -> Ack:
+            await release.wait()
+            return Ack(ok=True)
+
+        server.serve(key, Empty, Ack, slow, max_in_flight=1, max_request_bytes=64)
+        await asyncio.sleep(0.3)
+        first = asyncio.ensure_future(client.query(key, Empty(), Ack, timeout=10))
+        t_end = time.monotonic() + 5
+        while not server._tasks and time.monotonic() < t_end:
+            await asyncio.sleep(0.01)
+        for _ in range(3):
+            with pytest.raises(QueryError, match="busy: 1 requests"):
+                await client.query(key, Empty(), Ack, timeout=5)
+        release.set()
+        assert (await first).ok
+        with pytest.raises(QueryError, match="refused: the request is"):
+            await client.query(key, Click(point_m=(0, 0, 0), source="test"), Ack, timeout=5)  # ~100 bytes
+        assert server.counters.refused_queries >= 3

@@ -17,7 +17,7 @@ from schemas.hw import (
 from schemas.sim import Clock, ResetRequest
 from schemas.hw import LeaseRequest
 from schemas.specs import HW_LEASE
-from services.common.bus import Latest, QueryError
+from services.common.bus import Fifo, Latest, QueryError
 from services.common.clock import Clock as RobotClock
 from services.common.lease import Lease, LeaseRefused
 from tests.harness import ServiceUnderTest, bad_payload_sweep, heartbeat
@@ -256,3 +256,44 @@ async def test_restarted_sim_keeps_the_latch_and_the_clock(router, namespace, tm
                 bus.publish(bus.keys.estop_release, EStopRelease(operator="test"))
                 await estop.wait_for(lambda s: not s.engaged, 5)
         assert not (tmp_path / "estop_latched.json").exists()
+
+
+async def test_snapshots_do_not_freeze_the_physics(router, namespace):
+    """issue 14: 10 `sim/snapshot` queries froze the physics loop for 3.4 s (all rendered on it
+    at once). Now two are admitted (one renders, one waits), the rest refused with a reason, and
+    the clock keeps ticking: no wall gap between clock messages near a second."""
+    import shutil
+    from pathlib import Path
+
+    from schemas.sim import SnapshotReply, SnapshotRequest
+
+    out = Path("runs/snapshots") / namespace
+    async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": 1.0}, **SIM):
+        gaps: list[float] = []
+        last = [None]
+
+        def on_clock(_c) -> None:
+            now = time.monotonic()
+            if last[0] is not None:
+                gaps.append(now - last[0])
+            last[0] = now
+
+        bus.subscribe(bus.keys.sim_clock, Clock, Fifo(1024), on_clock)
+        await asyncio.sleep(0.5)
+
+        async def snap():
+            try:
+                return await bus.query(bus.keys.sim_snapshot, SnapshotRequest(out_dir=str(out)), SnapshotReply, timeout=60)
+            except QueryError as exc:
+                return exc.reason
+
+        try:
+            results = await asyncio.gather(*(snap() for _ in range(10)))
+            await asyncio.sleep(0.3)
+        finally:
+            shutil.rmtree(Path(__file__).resolve().parents[2] / out, ignore_errors=True)
+        done = [r for r in results if isinstance(r, SnapshotReply)]
+        refused = [r for r in results if isinstance(r, str)]
+        assert 1 <= len(done) <= 2 and all(len(r.paths) == 5 for r in done), results
+        assert refused and all("snapshot refused" in r for r in refused), refused
+        assert max(gaps) < 1.0, f"the physics loop froze for {max(gaps):.2f} s"
