@@ -35,7 +35,7 @@ from services.common.bus import StaleInput
 from services.common.frames import base_to_odom, heading_to_odom
 
 from services.common.bus import Fifo, Latest
-from services.common.lease import Lease, LeaseRefused
+from services.common.lease import Lease, LeaseRefused, LeaseLost
 from services.common.robot import RobotDescription
 from services.common.service import Service
 from services.navigation.behaviours import Behaviours
@@ -158,8 +158,16 @@ class NavigationService(Service):
                 raise ActionFailed(reason, DriveResult(outcome="refused", reason=reason, pose=odom.pose, goal=target))
             speed = min(speed, self.config.screen.contact_speed_mps)
         cfg = mcfg.model_copy(update={"speed_mps": speed})
+        lease = self.lease
         async with self._screen_session(goal, ctx.goal_id):
-            return await self._drive_loop(goal, ctx, cfg, odom, target, (gx, gy, gth), start)
+            drive = self._drive_loop(goal, ctx, cfg, odom, target, (gx, gy, gth), start)
+            if lease is None or not lease.held:  # the gate reports the missing lease; the drive ends stale or blocked
+                return await drive
+            try:  # the base's driver gone (a dead or restarting sim): the drive fails at once, with why
+                return await lease.guard(drive)
+            except LeaseLost as exc:
+                reason = f"the base was lost mid-drive: {exc.reason}"
+                raise ActionFailed(reason, DriveResult(outcome="blocked", reason=reason, pose=odom.pose, goal=target)) from None
 
     async def _drive_loop(self, goal: DriveGoal, ctx: GoalContext[DriveFeedback], cfg, odom: Odometry, target: Pose2D,
                           g: tuple, start: tuple) -> DriveResult:

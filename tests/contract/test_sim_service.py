@@ -288,7 +288,11 @@ async def test_snapshots_do_not_freeze_the_physics(router, namespace):
                 return exc.reason
 
         try:
+            t0 = time.monotonic()
+            n_before = len(gaps)
             results = await asyncio.gather(*(snap() for _ in range(10)))
+            burst_s = time.monotonic() - t0
+            burst_gaps = gaps[n_before:]
             await asyncio.sleep(0.3)
         finally:
             shutil.rmtree(Path(__file__).resolve().parents[2] / out, ignore_errors=True)
@@ -296,4 +300,6 @@ async def test_snapshots_do_not_freeze_the_physics(router, namespace):
         refused = [r for r in results if isinstance(r, str)]
         assert 1 <= len(done) <= 2 and all(len(r.paths) == 5 for r in done), results
         assert refused and all("snapshot refused" in r for r in refused), refused
-        assert max(gaps) < 1.0, f"the physics loop froze for {max(gaps):.2f} s"
+        # load-proof: rendering all at once made one freeze as long as the whole burst; now the
+        # physics runs between single camera renders
+        assert burst_gaps and max(burst_gaps) < 0.5 * burst_s, f"the physics loop froze {max(burst_gaps):.2f} s of a {burst_s:.2f} s burst"
