@@ -19,12 +19,17 @@ timeout is robot time (``services.common.clock``).
 
 from __future__ import annotations
 
-from typing import Generic, Literal, TypeVar
+from typing import Annotated, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, Field
 
 from schemas.codec import Message
-from schemas.common import Header
+from schemas.common import Finite, Header
+
+GoalId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
+"""A goal id becomes a key segment (``feedback/<goal_id>``): short, and no ``/ * $ ? #``. A 100 kB id
+from the wire made a key no Zenoh batch can hold; with congestion control BLOCK that panicked
+zenoh-python and killed the service (found by `elle bench fuzz`)."""
 
 G = TypeVar("G", bound=BaseModel)
 F = TypeVar("F", bound=BaseModel)
@@ -36,8 +41,8 @@ TERMINAL_STATES = ("succeeded", "failed", "canceled", "timed_out", "rejected")
 
 class GoalRequest(Message, Generic[G]):
     header: Header = Header()
-    goal_id: str
-    timeout_s: float = Field(60.0, gt=0.0)
+    goal_id: GoalId
+    timeout_s: Finite = Field(60.0, gt=0.0, le=86400.0)
     goal: G
 
 
@@ -48,14 +53,14 @@ class GoalResponse(Message):
 
 
 class CancelRequest(Message):
-    goal_id: str
+    goal_id: GoalId
 
 
 class ResultRequest(Message):
     """Ask an action server for a goal's result (``<action>/get_result``), in case the result
     publication was lost; a running goal answers with state ``executing``."""
 
-    goal_id: str
+    goal_id: GoalId
 
 
 class Feedback(Message, Generic[F]):

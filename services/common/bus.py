@@ -45,6 +45,16 @@ for a message, 50 ms for its fragments) silently lost 50 MB puts and 2 of 5 back
 (`PayloadTooLarge`): no subscriber would decode it."""
 
 
+MAX_KEY_CHARS = 1024
+"""No key this stack uses is near this long; a longer one (e.g. built from a wire value) is refused
+before it reaches Zenoh, which panics (and poisons the session) on a message it cannot write."""
+
+
+def _check_key(key: str) -> None:
+    if len(key) > MAX_KEY_CHARS:
+        raise ValueError(f"key of {len(key)} characters refused (at most {MAX_KEY_CHARS}): {key[:80]}...")
+
+
 class PayloadTooLarge(ValueError):
     """A message too large to publish (the codec's bound, which every decoder enforces)."""
 LATEST_INBOX = 256
@@ -561,12 +571,13 @@ class Bus:
         return task
 
     # -- pub/sub --------------------------------------------------------------------------------
-    def publisher(self, key: str, model: type[M], *, block: bool = False) -> Publisher[M]:
+    def publisher(self, key: str, model: type[M], *, block: bool = False) -> Publisher[M]:  # noqa: D417
         """A typed publisher. ``block=True`` for events someone waits for (a status, a click, a
         result): Zenoh's congestion control BLOCK instead of DROP, so a saturated link delays
         them instead of losing them silently (issue 14: 0.8-6 % of click statuses lost at
         3,300 clicks/s). Sensor streams keep DROP: the next sample supersedes a lost one."""
         self._check_io("out", key)
+        _check_key(key)
         pub = Publisher(self, key, model, block=block)
         self._declared.append(pub._pub)
         return pub
@@ -574,6 +585,7 @@ class Bus:
     def publish(self, key: str, msg: Message) -> None:
         """One-off put (for a stream, declare a `publisher`)."""
         self._check_io("out", key)
+        _check_key(key)
         payload = encode(msg)
         if len(payload) >= BIG_PAYLOAD_BYTES:
             self._put_big(key, payload, type(msg).zenoh_encoding())
@@ -599,6 +611,7 @@ class Bus:
 
     def publish_bytes(self, key: str, payload: bytes, encoding: str | None = None) -> None:
         """Put raw bytes: for benchmarks and bad-payload tests only."""
+        _check_key(key)
         if len(payload) >= BIG_PAYLOAD_BYTES:
             self._put_big(key, payload, encoding)
             return
@@ -720,6 +733,7 @@ class Bus:
             return (key, str(e.encoding), e.payload.to_bytes(), True)
 
         self._check_io("calls", key)
+        _check_key(key)
         kwargs: dict[str, Any] = {"timeout": timeout}
         if request is not None:
             kwargs["payload"] = encode(request)

@@ -293,3 +293,19 @@ async def test_query_admission_refuses_with_a_reason(router, namespace):
         with pytest.raises(QueryError, match="refused: the request is"):
             await client.query(key, Click(point_m=(0, 0, 0), source="test"), Ack, timeout=5)  # ~100 bytes
         assert server.counters.refused_queries >= 3
+
+
+async def test_an_absurd_key_is_refused_before_zenoh(router, namespace):
+    """A key no Zenoh batch can hold is refused by the bus (ValueError, a handler error where it
+    happens) instead of reaching Zenoh, whose BLOCK put panics and poisons the session."""
+    from schemas.common import Ack
+
+    async with router.bus(namespace) as bus:
+        long_key = bus.keys.service("t", "x" * 100_000)
+        for call in (lambda: bus.publish(long_key, Empty()), lambda: bus.publisher(long_key, Empty),
+                     lambda: bus.publish_bytes(long_key, b"x")):
+            with pytest.raises(ValueError, match="key of"):
+                call()
+        with pytest.raises(ValueError, match="key of"):
+            await bus.query(long_key, Empty(), Ack, timeout=1)
+        bus.publish(bus.keys.service("t", "fine"), Empty())  # the session still works

@@ -200,3 +200,18 @@ def test_json_schemas_for_every_model():
     cloud = out["PointCloud/1"]
     assert cloud["x-zenoh-encoding"] == "application/msgpack;PointCloud/1"
     assert "points_m" in cloud["properties"]
+
+
+def test_goal_ids_are_short_key_segments():
+    """`elle bench fuzz` found it: a 100 kB goal id from the wire became the key of the goal's
+    feedback, which no Zenoh batch can hold; put with congestion control BLOCK, zenoh-python
+    panicked and the service died. Goal ids are now short key-safe segments."""
+    from schemas.action import CancelRequest, GoalRequest
+    from schemas.perception import ScanGoal
+
+    ok = GoalRequest[ScanGoal](goal_id="a1b2c3", goal=ScanGoal())
+    wire = msgpack.unpackb(encode(ok))
+    for bad in ("x" * 100_000, "a/b", "a*", "", "id\n"):
+        assert "goal_id" in _error(lambda: decode(GoalRequest[ScanGoal], msgpack.packb(dict(wire, goal_id=bad)))).reason
+        assert "goal_id" in _error(lambda: decode(CancelRequest, msgpack.packb({"goal_id": bad}))).reason
+    assert "timeout_s" in _error(lambda: decode(GoalRequest[ScanGoal], msgpack.packb(dict(wire, timeout_s=float("inf"))))).reason
