@@ -56,7 +56,9 @@ class PixelClick(Message):
 
 
 class ClickStatus(Message):
-    """The interface's answer to a click: accepted, or rejected with a reason for a person."""
+    """The interface's answer to a click: accepted, or rejected with a reason for a person. A
+    `ClickRequest` that ends without a click is answered the same way under the *request's* id
+    (not accepted; timed out, superseded, the interface stopping, or lost in an interface restart)."""
 
     header: Header = Header()
     id: Printable = Field(max_length=ID_MAX)
