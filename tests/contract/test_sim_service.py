@@ -288,6 +288,9 @@ async def test_snapshots_do_not_freeze_the_physics(router, namespace):
                 return exc.reason
 
         try:
+            # one snapshot first: it creates the renderers (a GL context per image size, seconds
+            # on a loaded machine, once per sim); the burst then measures the renders themselves
+            assert isinstance(await snap(), SnapshotReply)
             t0 = time.monotonic()
             n_before = len(gaps)
             results = await asyncio.gather(*(snap() for _ in range(10)))

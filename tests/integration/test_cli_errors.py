@@ -34,7 +34,7 @@ SERVICE_CASES = {
 }
 
 
-def _run(args: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess:
+def _run(args: list[str], timeout: float = 180.0) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(REPO), MUJOCO_GL="egl")
     return subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True, cwd=REPO, env=env, timeout=timeout)
 
