@@ -181,7 +181,8 @@ class Lease:
             return await self.bus.ask(HW_LEASE, req, timeout=self.query_timeout_s)
         except Exception as exc:  # QueryError: no driver, or it refused the request
             reason = getattr(exc, "reason", str(exc))
-            return LeaseReply(actuator=actuator, granted=False, reason=f"no lease for {actuator}: {reason}")
+            who = f"the hardware driver {self.driver or 'on hw/lease'}"
+            return LeaseReply(actuator=actuator, granted=False, reason=f"no lease for {actuator}: {who} did not answer ({reason})")
 
     async def acquire(self) -> "Lease":
         for a in self.actuators:
