@@ -255,7 +255,8 @@ class Supervisor:
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO_ROOT), env.get("PYTHONPATH", "")]))
         env["ELLE_SERVICE"] = proc.name
-        env["ELLE_RUN_DIR"] = str(self.run_dir)  # the sim confines its snapshots to it (and runs/)
+        # what must survive a restart (the sim's clock promise, the estop latch); the sim confines its snapshots to it
+        env["ELLE_RUN_DIR"] = str(self.run_dir)
         env.pop("ELLE_SECURE_DIR", None)
         env.pop("ELLE_IDENTITY", None)
         if self.stack.security.enabled:  # each service presents its own certificate (mutual TLS)
