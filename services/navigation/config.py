@@ -58,6 +58,9 @@ class MotionConfig(BaseModel):
     settled_speed_mps: float = Field(0.02, gt=0, description="a phase ends only once the base has slowed below this")
     settled_yaw_rate_radps: float = Field(0.1, gt=0, description="... and turns slower than this")
     rate_hz: float = Field(20.0, gt=0, description="control rate (robot time): the gate's rate")
+    stale_grace_s: float = Field(0.5, ge=0, description="a stale input (odometry, or the screen's laser or odometry) "
+                                 "stops the base at once; the drive ends `stale_input` only if it stays stale this long "
+                                 "(robot time), so a loaded machine's hiccup pauses the drive instead of failing the behaviour")
     odom_max_age_s: float = Field(0.2, gt=0, description="odometry older than this (robot time) stops the base: 10 "
                                                           "periods of the 50 Hz odometry")
     max_goal_distance_m: float = Field(5.0, gt=0, description="a goal farther than this is refused as unreachable: 001 "

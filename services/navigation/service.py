@@ -212,10 +212,24 @@ class NavigationService(Service):
                                distance_to_goal_m=d, heading_error_rad=herr, travelled_m=travelled)
         try:
             n = 0
+            stale_since: float | None = None
+
+            def still_stale(why: str) -> bool:
+                """Stopped on a stale input: hold still; True while within the grace."""
+                nonlocal stale_since
+                if stale_since is None:
+                    stale_since = self.now()
+                    self.log.info("drive_to %s: paused, %s", ctx.goal_id, why)
+                self.command_base(0.0, 0.0)
+                return self.now() - stale_since <= mcfg.stale_grace_s
+
             while True:
                 try:
                     new = self._pose()
                 except StaleInput as exc:
+                    if still_stale(exc.reason):
+                        await self.clock.sleep(period)
+                        continue
                     outcome, reason = "stale_input", exc.reason
                     break
                 travelled += math.hypot(new[0] - pose[0], new[1] - pose[1])
@@ -224,10 +238,16 @@ class NavigationService(Service):
                     self._check_laser_fresh()
                 stops = self.gate_stops()
                 if stops:
+                    if all("stale" in r for r in stops) and still_stale("; ".join(stops)):
+                        await self.clock.sleep(period)
+                        continue
                     outcome, reason = "blocked", "; ".join(stops)
                     if any("stale" in r for r in stops):
                         outcome = "stale_input"
                     break
+                if stale_since is not None:
+                    self.log.info("drive_to %s: inputs fresh again after %.2f s, going on", ctx.goal_id, self.now() - stale_since)
+                    stale_since = None
                 now = self.now()
                 if now - t0 > bound_s:
                     outcome, reason = "timeout", f"not at the goal within {bound_s:.1f} s of robot time (the base is stuck?)"
