@@ -203,8 +203,9 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
     n.step("the user points the laser at themself")
     await states.wait_for(lambda s: s.mode == "waiting", 30)
     c3 = await user.point_at(chest)
-    e, _ = user.click_error_m(c3, chest)
-    n.info(f"click {c3.id}: {e * 100:.1f} cm from the point on the user's lap they aimed at")
+    e, s3 = user.click_error_m(c3, chest)
+    n.info(f"click {c3.id}: ({c3.point_m[0]:.2f}, {c3.point_m[1]:.2f}, {c3.point_m[2]:.2f}) m in base, {e * 100:.1f} cm from "
+           "the point on the user's lap they aimed at" + (f", {s3 * 100:.1f} cm from the true spot at its time" if s3 is not None else ""))
     zone_hits = 0
     watch_zone = True
 
