@@ -155,6 +155,7 @@ def _fix_laser(kw: dict) -> dict:
     if kw.get("intensities") is not None:
         kw["intensities"] = np.zeros_like(kw["ranges_m"])
     kw["range_min_m"], kw["range_max_m"] = sorted((kw["range_min_m"], kw["range_max_m"]))
+    kw["range_min_m"] = min(kw["range_min_m"], 999.0)  # the schema's range_max_m is at most 1000 m
     kw["range_max_m"] = max(kw["range_max_m"], kw["range_min_m"] + 1e-3)
     n = max(1, len(kw["ranges_m"]) - 1)
     kw["angle_min_rad"] = min(kw["angle_min_rad"], 3.1416 - kw["angle_increment_rad"] * n)
