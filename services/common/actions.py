@@ -173,6 +173,7 @@ class ActionServer(Generic[G, F, R]):
         self.results: collections.OrderedDict[str, Any] = collections.OrderedDict()
         self.keep_results = keep_results
         self._admission = asyncio.Lock()
+        self._early_cancels: dict[str, None] = {}  # cancels that came before their goal (insertion-ordered, bounded)
         self.publish_results = True  # tests turn the publication off to prove get_result
         k = bus.keys
         self._status_pub = bus.publisher(spec.key(k, "status"), ActionStatus)
@@ -205,6 +206,9 @@ class ActionServer(Generic[G, F, R]):
         async with self._admission:
             if req.goal_id in self.running or req.goal_id in self.results:
                 raise RequestError(f"goal id {req.goal_id} was already used")
+            if self._early_cancels.pop(req.goal_id, 0) is None:
+                self._status(req.goal_id, "rejected", "cancelled before it started")
+                return GoalResponse(goal_id=req.goal_id, accepted=False, reason="cancelled before it started")
             if self.running and not self.concurrent:
                 if not self.preempt:
                     busy = ", ".join(self.running)
@@ -256,6 +260,10 @@ class ActionServer(Generic[G, F, R]):
     async def _on_cancel(self, req: CancelRequest) -> GoalResponse:
         task = self.running.get(req.goal_id)
         if task is None:
+            if req.goal_id not in self.results:  # perhaps its goal request is still on its way: refuse it then
+                self._early_cancels[req.goal_id] = None
+                while len(self._early_cancels) > 256:
+                    self._early_cancels.pop(next(iter(self._early_cancels)))
             return GoalResponse(goal_id=req.goal_id, accepted=False, reason="no such running goal")
         ctx = self.contexts.get(req.goal_id)
         if ctx is not None:
@@ -422,7 +430,13 @@ class ActionClient(Generic[G, F, R]):
             handle._finish(self.ResultMsg(goal_id=gid, state="rejected", reason=exc.reason))
             return handle
         except BaseException:
+            # cancelled while the server decided: it may have accepted the goal, which would then
+            # run on with nobody to stop it (a stop pressed just after a goal was sent) — cancel
+            # it by its id, shielded, before the cancellation goes on
             handle._finish(self.ResultMsg(goal_id=gid, state="rejected", reason="sending was cancelled"))
+            with contextlib.suppress(BaseException):
+                await asyncio.shield(self.bus.query(self.spec.key(k, "cancel"), CancelRequest(goal_id=gid), GoalResponse,
+                                                    timeout=2.0))
             raise
         if not resp.accepted:
             handle._finish(self.ResultMsg(goal_id=gid, state="rejected", reason=resp.reason))

@@ -114,3 +114,37 @@ async def test_goal_deadlines_are_robot_time(router, namespace):
         assert res.state == "timed_out" and "robot time" in res.reason, res
         assert time.monotonic() - t0 < 5, "20 s of robot time at 50x is under a second of wall time"
         await client.close()
+
+
+async def test_a_goal_whose_sender_is_cancelled_while_it_is_being_accepted_does_not_run_on(router, namespace):
+    """A stop pressed just after a goal was sent (the sender cancelled while the server decides):
+    the goal must not go on running with nobody to stop it — the client cancels it by its id, and
+    a cancel that overtakes its goal request makes the server refuse the goal."""
+    async with router.bus(namespace) as bus, echo(router, namespace, "echo_c"):
+        client = ActionClient(bus, count_spec("echo_c"))
+        status = bus.subscribe(count_spec("echo_c").key(bus.keys, "status"), ActionStatus, Fifo(256))
+        for delay_s in (0.0, 0.001, 0.003, 0.01):
+            send = asyncio.ensure_future(client.send(CountGoal(n=100_000, step_s=0.02), timeout_s=60))
+            await asyncio.sleep(delay_s)
+            if send.done():  # accepted already: an ordinary cancel
+                await send.result().cancel()
+            else:
+                send.cancel()
+                try:
+                    await send
+                except asyncio.CancelledError:
+                    pass
+        # within a few seconds, no goal of these is still running on the server
+        t_end = time.monotonic() + 5.0
+        running: set[str] = set()
+        ended: set[str] = set()
+        while time.monotonic() < t_end:
+            while (st := status.get_nowait()) is not None:
+                if st.state in ("accepted", "executing") and st.goal_id not in ended:
+                    running.add(st.goal_id)
+                elif st.state in ("succeeded", "canceled", "failed", "rejected", "timed_out"):
+                    running.discard(st.goal_id)
+                    ended.add(st.goal_id)
+            await asyncio.sleep(0.05)
+        assert not running, f"goals left running on the server after their sender was cancelled: {running}"
+        await client.close()
