@@ -40,10 +40,12 @@ def person_point_world(person: Any, local_xyz: tuple[float, float, float]) -> np
     return np.array([c[0] + math.cos(yaw) * lx - math.sin(yaw) * ly, c[1] + math.sin(yaw) * lx + math.cos(yaw) * ly, lz])
 
 
-SELF_LOCAL_M = (0.12, 0.0, 0.61)
-"""Where the user points at themself: their lap, the top of the thighs (services/sim/model.py's
-seated person; the pointer is held in the right hand in front of the chest, so the lap is what it
-reaches without turning the wrist back)."""
+SELF_LOCAL_M = (0.55, 0.0, 0.0)
+"""Where the user points to call the robot to themself: the floor just in front of their feet,
+inside the cylinder of radius t_f around their face (003 sec IV-D: the human button). Not their
+own body: the sim casts the pointer's ray past the user's whole body (so that their own hand and
+arm never block it), so a spot aimed at their lap lands on the floor behind it — measured 73 cm
+off, 1.5 cm from the true spot — and sometimes outside t_f."""
 
 
 def in_hand_zone(person: Any, p_world: np.ndarray) -> bool:
@@ -200,12 +202,12 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
         return
     # -- 2. the person -------------------------------------------------------------------------------
     chest = person_point_world(scenario.person, SELF_LOCAL_M)
-    n.step("the user points the laser at themself")
+    n.step("the user points the laser at the floor at their feet (the human button, radius t_f around their face)")
     await states.wait_for(lambda s: s.mode == "waiting", 30)
     c3 = await user.point_at(chest)
     e, s3 = user.click_error_m(c3, chest)
     n.info(f"click {c3.id}: ({c3.point_m[0]:.2f}, {c3.point_m[1]:.2f}, {c3.point_m[2]:.2f}) m in base, {e * 100:.1f} cm from "
-           "the point on the user's lap they aimed at" + (f", {s3 * 100:.1f} cm from the true spot at its time" if s3 is not None else ""))
+           "the floor point at the user's feet they aimed at" + (f", {s3 * 100:.1f} cm from the true spot at its time" if s3 is not None else ""))
     zone_hits = 0
     watch_zone = True
 
