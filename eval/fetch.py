@@ -24,6 +24,7 @@ import numpy as np
 from schemas.click import Click, ClickRequest
 from schemas.executive import BehaviourOutcome, ExecutiveState
 from schemas.sim import LaserPointerCmd, SnapshotReply, SnapshotRequest, Truth
+from eval.harness.stack import TruthLog
 from services.common.bus import Bus, Fifo, Latest
 from eval.finger_plot import plot_finger_forces, record_fingers
 from services.executive.cli import format_state
@@ -59,32 +60,18 @@ def in_hand_zone(person: Any, p_world: np.ndarray) -> bool:
 
 
 class SimUser:
-    """The seated user with the laser pointer, and the truth history to referee clicks."""
+    """The seated user with the laser pointer; the truth history (the harness's `TruthLog`) to
+    referee clicks at their own time."""
 
     def __init__(self, bus: Bus):
         k = bus.keys
         self.bus = bus
-        self.truth = bus.subscribe(k.sim_truth("state"), Truth, Fifo(64), callback=self._on_truth)
-        self.history: list[Truth] = []
+        self.truth = TruthLog(bus)
         self.clicks = bus.subscribe(k.click, Click, Fifo(16))
         self.requests = bus.subscribe(k.click_request, ClickRequest, Fifo(8))
 
-    def _on_truth(self, t: Truth) -> None:
-        self.history.append(t)
-        del self.history[:-600]
-
     async def first_truth(self, timeout_s: float = 30.0) -> Truth:
-        t_end = time.monotonic() + timeout_s
-        while not self.history:
-            if time.monotonic() > t_end:
-                raise asyncio.TimeoutError("no ground truth from the sim")
-            await asyncio.sleep(0.05)
-        return self.history[-1]
-
-    def truth_at(self, stamp_s: float) -> Truth | None:
-        if not self.history:
-            return None
-        return min(self.history, key=lambda t: abs(t.header.stamp_s - stamp_s))
+        return await self.truth.wait(lambda _t: True, timeout_s)
 
     async def point_at(self, target_world: np.ndarray, *, request_id: str = "", timeout_s: float = 60.0) -> Click:
         """Shine the laser at ``target_world`` until a click comes (answering ``request_id`` if
@@ -103,7 +90,7 @@ class SimUser:
     def click_error_m(self, click: Click, target_world: np.ndarray) -> tuple[float, float | None]:
         """The click's error against the point aimed at, and against the true spot at the
         click's time (both in base, by truth at the click's time)."""
-        t = self.truth_at(click.header.stamp_s) or self.history[-1]
+        t = self.truth.at(click.header.stamp_s)
         aim = float(np.linalg.norm(np.asarray(click.point_m) - t.world_to_base(target_world)))
         spot = None
         if t.laser_spot_world_m is not None:
@@ -191,7 +178,7 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
     for stp in res.steps:
         n.info(f"    {stp.started_s - res.steps[0].started_s:6.1f} s  {stp.name:28s} {stp.outcome} {stp.detail}")
     await snapshot(bus, out, "2_grasped")
-    t = user.history[-1]
+    t = user.truth.latest
     ph = next(o for o in t.objects if o.name == phone.name)
     lifted = ph.pose.position_m[2] - phone.pose.position_m[2]
     held = {c.finger for c in t.gripper_contacts if c.body == phone.name} >= {"left", "right"}
@@ -214,7 +201,7 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
     async def referee_zone() -> None:
         nonlocal zone_hits
         while watch_zone:
-            tt = user.history[-1]
+            tt = user.truth.latest
             p = next(o for o in tt.objects if o.name == phone.name)
             fingers = {c.finger for c in tt.gripper_contacts if c.body == phone.name}
             if in_hand_zone(scenario.person, np.asarray(p.pose.position_m)) and fingers >= {"left", "right"}:

@@ -27,7 +27,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
-import math
 import os
 import time
 from pathlib import Path
@@ -218,9 +217,6 @@ class ExecutiveService(Service):
             return
         if self.faults:
             self._refuse(click, "I cannot act now: " + "; ".join(f.reason for f in self.faults))
-            return
-        if not all(math.isfinite(v) for v in click.point_m):
-            self._refuse(click, "the point you selected is not a valid 3D point")
             return
         if click.header.frame not in ("base", ""):
             self._refuse(click, f"I act on clicks in the base frame, not {click.header.frame!r}")
