@@ -105,6 +105,9 @@ class GoalContext(Generic[F]):
         self.goal_id = goal_id
         self.deadline_s = deadline_s
         self.cancel_requested = False
+        self.started = False
+        """Set when the handler's task takes its first step (a goal cancelled just after it was
+        accepted may never start; its terminal state is published all the same)."""
         self.children: list[GoalHandle] = []
         self.partial: Any = None
         """What the handler leaves here (typically in a ``finally``) is the result of a goal that
@@ -233,12 +236,19 @@ class ActionServer(Generic[G, F, R]):
             task = asyncio.ensure_future(self._execute(req, ctx))
             self.running[req.goal_id] = task
             self.contexts[req.goal_id] = ctx
-            task.add_done_callback(lambda _t, gid=req.goal_id: (self.running.pop(gid, None), self.contexts.pop(gid, None)))
+            task.add_done_callback(lambda _t, gid=req.goal_id, c=ctx: self._goal_task_done(gid, c))
             self._status(req.goal_id, "accepted")
             return GoalResponse(goal_id=req.goal_id, accepted=True)
 
+    def _goal_task_done(self, gid: str, ctx: GoalContext) -> None:
+        self.running.pop(gid, None)
+        self.contexts.pop(gid, None)
+        if not ctx.started:  # cancelled before its first step: _execute never ran, so say how it ended here
+            self._result(gid, "canceled", "canceled before it started")
+
     async def _execute(self, req: Any, ctx: GoalContext) -> None:
         gid = req.goal_id
+        ctx.started = True
         self._status(gid, "executing")
         state: GoalState = "succeeded"
         reason, result = "", None

@@ -148,3 +148,30 @@ async def test_a_goal_whose_sender_is_cancelled_while_it_is_being_accepted_does_
             await asyncio.sleep(0.05)
         assert not running, f"goals left running on the server after their sender was cancelled: {running}"
         await client.close()
+
+
+async def test_a_goal_cancelled_before_its_handler_starts_still_ends_canceled(router, namespace):
+    """A cancel that lands between a goal's acceptance and its handler's first step (the task is
+    cancelled before it ever runs): the server must still publish the goal's terminal state and
+    keep its result — else the goal stays "accepted" for ever and its client waits out the timeout."""
+    from schemas.action import CancelRequest
+
+    from services.common.actions import ActionServer
+
+    async def never(goal, ctx):  # pragma: no cover - cancelled before it runs
+        raise AssertionError("the handler must not run")
+
+    async with router.bus(namespace) as bus:
+        spec = count_spec("inproc")
+        server = ActionServer(bus, spec, never)
+        status = bus.subscribe(spec.key(bus.keys, "status"), ActionStatus, Fifo(16))
+        resp = await server._on_goal(server.GoalReq(goal_id="g0", timeout_s=10, goal=CountGoal(n=1)))
+        assert resp.accepted
+        task = server.running["g0"]
+        cancel = await server._on_cancel(CancelRequest(goal_id="g0"))  # no await point in between: not started yet
+        assert cancel.accepted
+        await asyncio.gather(task, return_exceptions=True)
+        assert server.results["g0"].state == "canceled"
+        ended = await status.wait_for(lambda s: s.goal_id == "g0" and s.state == "canceled", 5)
+        assert ended.reason
+        await server.close()
