@@ -117,6 +117,9 @@ class ScreenConfig(BaseModel):
                                                         "beyond the stopping envelope slows the base")
     slow_factor: float = Field(0.5, gt=0, le=1, description="not in the papers: the gate's speed scale in the slow band")
     latency_s: float = Field(0.10, ge=0, description="line to gate to wheels: a 40 Hz line, the gate's 50 ms period, the bus")
+    at_rest_speed_mps: float = Field(0.02, ge=0, description="not in the papers: a measured forward speed below this "
+                                                             "with no forward command is odometry noise (turning in "
+                                                             "place), not forward motion (as motion.settled_speed_mps)")
     turning_yaw_rate_radps: float = Field(0.2, ge=0, description="above this the base is turning: obstacles within its "
                                                                   "turning circle stop it")
     memory_s: float = Field(10.0, gt=0, description="not in the papers: obstacle returns are kept in odom this long "

@@ -5,7 +5,10 @@ safety screen on; the base goals are pure geometry (`goals.py`).
 - ``follow`` (003 sec III, Fig. 8, Follow_Laserpoint): drive so that the front of the robot just
   reaches the floor point; a click higher than 30 cm is no floor button and is refused.
 - ``back_away`` (002 sec 4.5): back away 40 cm (blind: the laser looks ahead; at most
-  ``motion.max_reverse_m``, at ``motion.reverse_speed_mps``), then turn 180 deg in place.
+  ``motion.max_reverse_m``, at ``motion.reverse_speed_mps``), then turn 180 deg in place. Not in
+  the papers: if the screen's memory still has the surface inside the fingertips' turning circle
+  after the 40 cm, the base backs on just enough to clear it (within ``motion.max_reverse_m`` in
+  all; else the goal fails ``blocked`` with the reason) rather than being stopped mid-turn.
 - ``approach_person`` (002 sec 4.5): to 35 cm from the face (horizontally, from the robot's
   nearest part at that height: the folded gripper's fingertips, `screen.front_profile`), facing it;
   stopped short by the safety screen (a seated person's knees stand ~30 cm ahead of the face and
@@ -158,6 +161,25 @@ class PointBehaviours:
             run.check(d, "backing away")
         if abs(goal.turn_rad) > 1e-6:
             o = self._pose()
+            # the surface just left may still be inside the turning circle of the fingertips (how far
+            # Fine Navigation had brought the body varies with where the object lay): back on, within
+            # motion.max_reverse_m in all, until the screen's memory says the turn is clear
+            need = self.svc.screen.reverse_to_turn_m((o.x_m, o.y_m, o.theta_rad))
+            if need > 0.0:
+                need += self.svc.config.motion.position_tolerance_m  # the drive ends within its tolerance
+                total = goal.distance_m + need
+                if not math.isfinite(need) or total > self.svc.config.motion.max_reverse_m:
+                    run.fail("I cannot turn here: something is inside my turning circle"
+                             + ("" if not math.isfinite(need) else
+                                f" and backing {total:.2f} m in all would exceed motion.max_reverse_m = "
+                                f"{self.svc.config.motion.max_reverse_m:.2f} m"), "blocked")
+                ctx.feedback(BehaviourFeedback(phase="drive", text=f"backing {need:.2f} m more to turn clear"))
+                g = base_to_odom((-need, 0.0), o)
+                d = await self.b.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), theta_rad=o.theta_rad,
+                                                      frame="odom", reverse=True), f"back {need:.2f} m more")
+                run.check(d, "backing away to turn clear")
+                run.info["extra_reverse_m"] = need
+                o = self._pose()
             turn = goal.turn_rad
             ctx.feedback(BehaviourFeedback(phase="face", text=f"turning {math.degrees(turn):.0f} deg"))
             # the motion primitive turns the short way; a turn past 180 deg goes in two halves

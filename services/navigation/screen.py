@@ -21,7 +21,7 @@ smallest for which the expected false stops over an hour of driving (every beam 
 every line) stay below ``false_stops_per_hour``: ``N_beams * rate * 3600 * p^n <= budget``
 (`min_run`). A real obstacle of 2 cm width at the line's range already spans more beams.
 
-Pure: `line_points`, `min_run`, `detect` and `assess` take arrays and configs; `SafetyScreen`
+Pure: `line_points`, `min_run`, `detect`, `screened_motion` and `assess` take arrays and configs; `SafetyScreen`
 holds the odom memory. The service wires it (leases, carriage and tilt, the gate stop).
 
     python -c "from services.navigation.screen import min_run; from services.navigation.config import ScreenConfig; print(min_run(ScreenConfig()))"
@@ -183,6 +183,55 @@ def _front_at(z: np.ndarray, profile) -> tuple[np.ndarray, np.ndarray]:
     return front, half
 
 
+def screened_motion(cmd_linear_mps: float, cmd_angular_radps: float, odom_linear_mps: float,
+                    odom_angular_radps: float, cfg: ScreenConfig) -> tuple[float, float]:
+    """The motion the screen judges: the larger of the commanded and the measured speed (a base
+    still coasting after its command dropped is still moving), except that a measured forward
+    speed under ``cfg.at_rest_speed_mps`` with no forward command is the odometry's noise — the
+    wheels' jitter while turning in place — not forward motion, so it does not put the forward
+    envelope on a turn (the turning circle governs turns). A commanded forward speed counts from
+    any value."""
+    v_odom = odom_linear_mps if (cmd_linear_mps > 0.0 or odom_linear_mps >= cfg.at_rest_speed_mps) else 0.0
+    v = max(cmd_linear_mps, v_odom)
+    w = cmd_angular_radps if abs(cmd_angular_radps) > abs(odom_angular_radps) else odom_angular_radps
+    return v, w
+
+
+def _obstacle_fronts(pts: np.ndarray, profile, cfg: ScreenConfig, known_top_m: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """For each obstacle point (``base``), the body's front and half-width it counts against (see
+    `assess`)."""
+    x, y = pts[:, 0], pts[:, 1]
+    far_front = max(f for _z, f, _h in profile)
+    far_half = max(h for _z, _f, h in profile)
+    front, half_w = _front_at(pts[:, 2], profile)
+    unbounded = np.full(x.shape, known_top_m is None)
+    # an obstacle already under the gripper's reach evidently does not reach up to it: its own height's front
+    under = (x > 0.0) & (x < far_front - cfg.stop_margin_m) & (np.abs(y) <= far_half + cfg.side_margin_m)
+    unbounded &= ~under
+    return np.where(unbounded, far_front, front), np.where(unbounded, far_half, half_w)
+
+
+def reverse_to_turn_m(obstacles_base: np.ndarray, cfg: ScreenConfig, robot: RobotDescription,
+                      known_top_m: float | None = None) -> float:
+    """How much farther the base must back straight up (m) before a turn in place clears every
+    obstacle point (``base``): 0 when the turning circle (`assess`'s, through the body's corners
+    at each point's height) is clear already; ``inf`` when a point inside it is not ahead of the
+    base (backing up would not clear it, or would drive into it)."""
+    if len(obstacles_base) == 0:
+        return 0.0
+    front, half_w = _obstacle_fronts(obstacles_base, front_profile(cfg, robot), cfg, known_top_m)
+    radius = np.hypot(front, half_w) + cfg.side_margin_m
+    x, y = obstacles_base[:, 0], obstacles_base[:, 1]
+    inside = np.hypot(x, y) <= radius
+    if not np.any(inside):
+        return 0.0
+    if np.any(inside & (x <= 0.0)):
+        return math.inf
+    xi, yi, ri = x[inside], y[inside], radius[inside]
+    # backing d moves a point ahead to (x + d, y): clear once (x + d)^2 + y^2 > r^2
+    return float(np.max(np.sqrt(np.maximum(ri**2 - yi**2, 0.0)) - xi))
+
+
 def assess(obstacles_base: np.ndarray, drops_base: np.ndarray, linear_mps: float, angular_radps: float,
            cfg: ScreenConfig, robot: RobotDescription, known_top_m: float | None = None) -> Verdict:
     """stop / slow / clear for the base moving at (``linear_mps``, ``angular_radps``) with these
@@ -198,8 +247,6 @@ def assess(obstacles_base: np.ndarray, drops_base: np.ndarray, linear_mps: float
     already closer than the fingertips evidently does not reach up to them (or the gripper would
     be in it): it counts at its own height too. Drop-offs count against the footprint's front."""
     profile = front_profile(cfg, robot)
-    far_front = max(f for _z, f, _h in profile)
-    far_half = max(h for _z, _f, h in profile)
     stop_d = stopping_distance_m(max(linear_mps, 0.0), robot.base.max_accel_mps2, cfg.latency_s) + cfg.stop_margin_m
     best: Verdict = Verdict("clear", "")
     for pts, what in ((obstacles_base, "obstacle"), (drops_base, "drop-off")):
@@ -209,13 +256,7 @@ def assess(obstacles_base: np.ndarray, drops_base: np.ndarray, linear_mps: float
         if what == "drop-off":
             front, half_w = np.full(x.shape, profile[0][1]), np.full(x.shape, profile[0][2])
         else:
-            front, half_w = _front_at(pts[:, 2], profile)
-            unbounded = np.full(x.shape, known_top_m is None)
-            # an obstacle already under the gripper's reach evidently does not reach up to it: its own height's front
-            under = (x > 0.0) & (x < far_front - cfg.stop_margin_m) & (np.abs(y) <= far_half + cfg.side_margin_m)
-            unbounded &= ~under
-            front = np.where(unbounded, far_front, front)
-            half_w = np.where(unbounded, far_half, half_w)
+            front, half_w = _obstacle_fronts(pts, profile, cfg, known_top_m)
         half = half_w + cfg.side_margin_m
         ahead = (np.abs(y) <= half) & (x >= front - cfg.stop_margin_m)
         gap = (x - front)[ahead]
@@ -275,6 +316,10 @@ class SafetyScreen:
         obst = _to_base(_stack(self.obstacles), pose_odom)
         drop = _to_base(_stack(self.drops), pose_odom)
         return assess(obst, drop, linear_mps, angular_radps, self.cfg, self.robot, known_top_m)
+
+    def reverse_to_turn_m(self, pose_odom: tuple[float, float, float], known_top_m: float | None = None) -> float:
+        """`reverse_to_turn_m` of the remembered obstacles seen from ``pose_odom``."""
+        return reverse_to_turn_m(_to_base(_stack(self.obstacles), pose_odom), self.cfg, self.robot, known_top_m)
 
     def clear(self) -> None:
         self.obstacles.clear()

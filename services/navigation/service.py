@@ -47,7 +47,7 @@ from services.navigation.gate import BaseGate, GateOutput
 from services.navigation.io import IO
 from services.navigation.motion import MotionGoal, MotionState, step, wrap
 from services.navigation.point_behaviours import PointBehaviours
-from services.navigation.screen import SafetyScreen, Verdict
+from services.navigation.screen import SafetyScreen, Verdict, screened_motion
 
 SOURCE = "navigation"
 """The gate source of this service's own behaviours (its priority is in ``gate.sources``)."""
@@ -83,6 +83,7 @@ class NavigationService(Service):
         self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd)
         self.pub_tilt = bus.publisher(k.tilt_cmd, TiltCmd)
         self.screen = SafetyScreen(cfg.screen, rd)
+        self.screen_errors = 0  # laser lines the screen failed on (each one a stop)
         self.robot = rd
         self._laser = None  # subscribed while a drive runs with the screen on
         self._screen_on = False
@@ -358,12 +359,18 @@ class NavigationService(Service):
             self._engage(Verdict("stop", f"stale odometry: {exc.reason}"))
             return
         pose = (o.pose.x_m, o.pose.y_m, o.pose.theta_rad)
-        self.screen.add_line(line.ranges_m, line.angle_min_rad, line.angle_increment_rad, line.carriage_height_m,
-                             line.tilt_rad, pose, line.header.stamp_s or self.now())
-        src = self.gate.sources[SOURCE]
-        v = max(src.linear_mps, o.linear_mps)
-        w = src.angular_radps if abs(src.angular_radps) > abs(o.angular_radps) else o.angular_radps
-        self._engage(self.screen.assess(pose, v, w, self._known_top))
+        try:
+            self.screen.add_line(line.ranges_m, line.angle_min_rad, line.angle_increment_rad, line.carriage_height_m,
+                                 line.tilt_rad, pose, line.header.stamp_s or self.now())
+            src = self.gate.sources[SOURCE]
+            v, w = screened_motion(src.linear_mps, src.angular_radps, o.linear_mps, o.angular_radps, self.config.screen)
+            verdict = self.screen.assess(pose, v, w, self._known_top)
+        except Exception as exc:  # a line the screen could not judge is a stop, never a pass (fail closed)
+            self.screen_errors += 1
+            if self.screen_errors == 1 or self.screen_errors % 100 == 0:
+                self.log.exception("safety screen failed on a laser line (%d so far): stopping", self.screen_errors)
+            verdict = Verdict("stop", f"the safety screen failed on a laser line: {exc!r}")
+        self._engage(verdict)
 
     def _check_laser_fresh(self) -> None:
         if self._laser is None:

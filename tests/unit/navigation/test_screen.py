@@ -172,3 +172,55 @@ def test_the_folded_gripper_sets_the_front_unless_the_obstacle_top_is_known():
     # turning in place: the fingertips sweep a circle of ~0.62 m radius
     beside = np.array([[0.0, 0.5, 0.5]])
     assert assess(beside, empty, 0.0, 0.8, CFG, RD).kind == "stop"
+
+
+def test_odometry_jitter_while_turning_in_place_is_not_forward_motion():
+    """Backing away from a table and turning 180 deg (002 sec 4.5): a table corner 4.5 cm ahead of
+    the fingertips' line, at the side, outside their turning circle. Turning in place, the odometry reads a few
+    mm/s of forward speed (the wheels' per-tick noise): that is not forward motion and must not
+    stop the turn (CI saw the demo's turn stopped so). A commanded forward speed, or a measured one
+    above the at-rest speed, still counts."""
+    from services.navigation.screen import front_profile, screened_motion
+
+    fingertips = front_profile(CFG, RD)[-1][1]
+    empty = np.zeros((0, 3))
+    edge = np.array([[fingertips + 0.045, 0.245, 0.72]])
+    radius = math.hypot(fingertips, RD.base.footprint_width_m / 2) + CFG.side_margin_m
+    assert math.hypot(*edge[0, :2]) > radius, "outside the turning circle"
+    jitter = screened_motion(0.0, 0.1, 0.004, 0.12, CFG)
+    assert jitter == (0.0, 0.12)
+    assert assess(edge, empty, *jitter, CFG, RD).kind == "clear"
+    # the old rule (the larger of command and odometry) stopped it
+    assert assess(edge, empty, 0.004, 0.12, CFG, RD).kind == "stop"
+    # a forward command counts from any value; a coasting base above the at-rest speed counts
+    assert assess(edge, empty, *screened_motion(0.01, 0.0, 0.004, 0.0, CFG), CFG, RD).kind == "stop"
+    assert screened_motion(0.0, 0.0, 0.3, 0.0, CFG)[0] == 0.3
+    assert assess(edge, empty, *screened_motion(0.0, 0.0, 0.3, 0.0, CFG), CFG, RD).kind == "stop"
+
+
+def test_how_far_to_back_up_before_a_turn_clears_the_table():
+    """After a grasp the base backs 40 cm (002 sec 4.5) and turns in place; the fingertips sweep a
+    circle of ~0.67 m. A table edge inside it, ahead: back up until it is outside (and no more);
+    something inside it behind or beside the base: backing up cannot clear it."""
+    from services.navigation.screen import reverse_to_turn_m
+
+    fingertips = front_profile_far()
+    radius = math.hypot(fingertips, RD.base.footprint_width_m / 2) + CFG.side_margin_m
+    assert reverse_to_turn_m(np.zeros((0, 3)), CFG, RD) == 0.0
+    edge = np.array([[x, y, 0.72] for x in (0.64,) for y in np.linspace(-0.6, 0.6, 25)])  # a table edge 0.64 m ahead
+    d = reverse_to_turn_m(edge, CFG, RD)
+    assert d == pytest.approx(radius - 0.64, abs=1e-6)
+    moved = edge + np.array([d + 1e-6, 0.0, 0.0])
+    assert reverse_to_turn_m(moved, CFG, RD) == 0.0
+    assert assess(moved, np.zeros((0, 3)), 0.0, 0.8, CFG, RD).kind == "clear", "the turn is clear after backing d"
+    assert assess(edge, np.zeros((0, 3)), 0.0, 0.8, CFG, RD).kind == "stop"
+    far = edge + np.array([0.2, 0.0, 0.0])
+    assert reverse_to_turn_m(far, CFG, RD) == 0.0
+    behind = np.vstack([edge, [[-0.3, 0.1, 0.5]]])
+    assert reverse_to_turn_m(behind, CFG, RD) == math.inf
+
+
+def front_profile_far() -> float:
+    from services.navigation.screen import front_profile
+
+    return front_profile(CFG, RD)[-1][1]
