@@ -7,6 +7,8 @@ its default was chosen."""
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 from services.common.robot import RobotDescription
@@ -57,6 +59,13 @@ class GraspConfig(_Frozen):
     close_effort_n: float = Field(10.0, gt=0, le=_GRIP.max_effort_n,
                                   description="not in the papers: the finger effort cap while closing, above the 8 N stop")
     stop_force_n: float = Field(_GRIP.grasp_stop_force_n, gt=0, description="001 sec 4.4.1: close until a finger > 8 N")
+    close_stop_force: Literal["squeeze", "magnitude"] = Field(
+        "squeeze", description="which finger force the close's 8 N stop reads. 'magnitude' (literal 001 sec 4.4.1: 'either "
+        "of the two fingers senses a force > 8N'): the whole tared force, so the axial force of the fingertips still "
+        "pressing down after the descent's contact (its overshoot: 9-12 N seen under load) ends the close before the "
+        "fingers have moved and the grasp lifts nothing; 'squeeze' (not in the papers): the force across the fingers "
+        "(finger y, z), what closing on the object (or the surface) produces, the axial x being the descent's contact "
+        "direction")
     min_aperture_m: float = Field(_GRIP.min_aperture_m, gt=0, description="001 sec 4.4.1: the minimum gap, fingers "
                                                                            "not touching (robot description)")
     close_settled_mps: float = Field(0.002, gt=0, description="not in the papers: the fingers count as stopped (pressed "

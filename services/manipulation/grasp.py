@@ -8,7 +8,9 @@ the commanded yaw (the service moves it there: step ``approach``). Then:
    (finger x, along the fingers); or until it has descended too far (``bottom``).
 2. ``close``: close the gripper until it presses against the object or the surface; if neither
    finger feels more than 8 N and the fingers did not reach their minimum gap, ``raise`` by a
-   small amount and close again, repeatedly.
+   small amount and close again, repeatedly. The 8 N is read across the fingers by default
+   (``close_stop_force="squeeze"``), so the fingertips' axial press left from the descent does not
+   end the close before the fingers move; ``"magnitude"`` is the literal whole force.
 3. ``lift``: move the gripper up by 10 cm.
 4. ``check``: if both fingers read less than 1.5 N nothing is held: a grasp failure.
 
@@ -156,7 +158,10 @@ class OverheadGrasp:
             return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True)  # the descent seeks contact
 
         if self.phase == "close":
-            fmax = max(float(np.linalg.norm(lt)), float(np.linalg.norm(rt)))
+            if c.close_stop_force == "squeeze":  # across the fingers: what the closing produces (config)
+                fmax = max(float(np.linalg.norm(lt[1:])), float(np.linalg.norm(rt[1:])))
+            else:  # the whole force (literal 001), the descent's axial press included
+                fmax = max(float(np.linalg.norm(lt)), float(np.linalg.norm(rt)))
             elapsed = r.t_s - self._phase_t0
             if fmax > c.stop_force_n:
                 return self._start_lift(r, f"a finger feels {fmax:.2f} N (> {c.stop_force_n:.0f} N)")

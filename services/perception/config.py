@@ -194,6 +194,15 @@ class SegmentationConfig(_Frozen):
     cell_z_m: float = Field(0.0025, gt=0)
     min_length_m: float = Field(0.01, ge=0)
     max_length_m: float = Field(0.50, gt=0)
+    noise_filter: Literal["none", "column_fraction"] = Field(
+        "column_fraction", description="not in the paper. 'none' (001 literal): every component 1-50 cm long above the "
+        "surface's top bin is an object. With the UTM-30LX's 10 mm range noise the surface's own returns above that bin "
+        "(the Gaussian tail past the n_max/5 crossing, ~4% of them) join into 1-5 cm components 4-9 mm up on a bare "
+        "floor, so every floor click had an 'object' within t. 'column_fraction': only the returns of 1 cm (x, y) "
+        "columns of which at least min_above_fraction are above the surface go into the grid (an object hides the "
+        "surface under it; the noise tail is a few % of a column)")
+    min_above_fraction: float = Field(0.5, gt=0, le=1, description="not in the paper: see noise_filter (the noise "
+                                                                    "tail's expected fraction is ~0.04)")
 
 
 class CoarseNavConfig(_Frozen):

@@ -7,6 +7,13 @@ object is rejected when its length along its direction of maximum variance is be
 (noise from the surface) or above 50 cm (too large to grasp). The 1 cm grid is also why two
 objects 1 cm apart merge while 2 cm apart stay two (001 Fig. 15).
 
+Not in the paper (``SegmentationConfig.noise_filter``, default ``column_fraction``; ``none`` is
+the literal 001): the 1 cm length test does not reject the surface's own range-noise tail, whose
+returns above the top bin join into 1-5 cm components on a bare floor. Only the returns of 1 cm
+(x, y) columns whose returns are mostly above the surface, and of their neighbours (the object's
+edges), go into the grid (`_object_columns`): an object hides the surface under it, the noise
+tail is a few % of a column.
+
 Everything is vectorised (one bincount pass for the moments, one batched eigh) so that surface
 + segmentation + grasp feature run in a few ms on a 64k-point cloud (see bench.py).
 
@@ -56,7 +63,10 @@ def segment_objects(points_base: np.ndarray, surface: SurfaceResult,
     """
     pts = check_points(points_base)
     labels_out = np.full(len(pts), -1, dtype=np.int32)
-    above_idx = np.nonzero(pts[:, 2] > surface.top_bound_m)[0]
+    above = pts[:, 2] > surface.top_bound_m
+    if config.noise_filter == "column_fraction":
+        above &= _object_columns(pts, above, config)
+    above_idx = np.nonzero(above)[0]
     empty = SegmentationResult(labels_out, [], 0, np.zeros(0))
     if above_idx.size == 0:
         return empty
@@ -103,6 +113,24 @@ def segment_objects(points_base: np.ndarray, surface: SurfaceResult,
         labels_out[idx] = len(objects)
         objects.append(SegmentedObject(idx, mean[k].copy(), axis[k].copy(), float(length[k]), int(n_cells[k])))
     return SegmentationResult(labels_out, objects, int(n), length[~keep].copy())
+
+
+def _object_columns(pts: np.ndarray, above: np.ndarray, config: SegmentationConfig) -> np.ndarray:
+    """Per return: whether its 1 cm (x, y) column is an object's. An object on the surface hides
+    the surface under it, so its columns' returns are nearly all above the surface; the surface's
+    range-noise tail is a few % of a column's returns. An object column has at least
+    ``min_above_fraction`` of its returns (and two or more) above the surface; the columns next to
+    one are its edges (a front face shares its column with the surface just before it)."""
+    cxy = np.floor(pts[:, :2].astype(np.float64) / config.cell_xy_m).astype(np.int64)
+    cxy -= cxy.min(axis=0)
+    shape = (int(cxy[:, 0].max()) + 1, int(cxy[:, 1].max()) + 1)
+    total = np.zeros(shape)
+    up = np.zeros(shape)
+    np.add.at(total, (cxy[:, 0], cxy[:, 1]), 1.0)
+    np.add.at(up, (cxy[:, 0], cxy[:, 1]), above.astype(np.float64))
+    obj = (up >= 2) & (up >= config.min_above_fraction * total)
+    obj = ndimage.binary_dilation(obj, structure=np.ones((5, 5), dtype=bool))
+    return obj[cxy[:, 0], cxy[:, 1]]
 
 
 def closest_object(objects: list[SegmentedObject], points_base: np.ndarray,

@@ -142,3 +142,25 @@ def test_close_and_raise_repeats_while_pressed_below_8_n():
             raises += 1
     assert raises == CFG.max_raises
     assert m.phase == "lift"
+
+
+@pytest.mark.parametrize("rule, phase_after", [("squeeze", "close"), ("magnitude", "lift")])
+def test_the_descents_axial_press_does_not_end_the_close(rule, phase_after):
+    """Under load the descent overshoots its 1 N contact (a control tick of 0.1-0.46 s of robot
+    time): the fingertips still press down 12 N on the phone's top or the floor as the close
+    begins. Read across the fingers (``squeeze``, the default), that is not the close's 8 N: the
+    fingers go on closing. Read whole (``magnitude``, literal), the close ends before the fingers
+    move and the grasp lifts nothing (three demo/test runs on 2026-12-15)."""
+    cfg = CFG.model_copy(update={"close_stop_force": rule})
+    m = OverheadGrasp(cfg, SURFACE, 0.12, 50.0)
+    rest = np.array([0.3, 0.0, 0.0])
+    m.step(Readings(0.0, SURFACE + 0.2, 0.12, 0.0, rest, rest, False, 32.0))
+    press = np.array([0.3 + 12.0, 0.4, 0.0])     # axial (finger x): pressing down; little across
+    m.step(Readings(0.02, SURFACE + 0.01, 0.12, 0.0, press, rest, False, 32.0))
+    assert m.phase == "close" and m.contact == "finger"
+    m.step(Readings(0.04, SURFACE + 0.008, 0.119, -0.05, press, rest, False, 32.0))
+    assert m.phase == phase_after, m.events
+    if rule == "squeeze":  # a squeeze across the fingers still ends it
+        grip = np.array([0.3 + 12.0, 9.0, 0.0])
+        m.step(Readings(0.06, SURFACE + 0.008, 0.05, 0.0, grip, rest, False, 32.0))
+        assert m.phase == "lift"
