@@ -202,7 +202,8 @@ async def _main(args) -> dict:
         tmp = Path(tmpd)
         first = tmp / "start.toml"
         first.write_text(_scenario("", "floor", (0, 0), 0, args.seed))
-        async with local_stack({"sim": {"speed": "max", "scenario": str(first)}, "perception": {}, "manipulation": {}},
+        async with local_stack({"sim": {"speed": "max", "scenario": str(first), "scenario_dirs": [str(tmp)]},
+                                "perception": {}, "manipulation": {}},
                                namespace=f"benchmanip{os.getpid()}") as bus:
             bus.clock = Clock(bus)
             truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())

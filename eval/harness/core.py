@@ -275,9 +275,11 @@ def _toml_value(v: Any) -> str:
 
 
 def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None = None, speed: float | str = "max",
-                     without: tuple[str, ...] = ()) -> str:
+                     without: tuple[str, ...] = (), scenario_dirs: tuple[str, ...] = ()) -> str:
     """compose/sim.toml with the sim at ``speed`` on ``scenario``, truth at 60 Hz, and
-    ``executive`` settings (dotted keys allowed: ``{"pipeline": "2008"}``)."""
+    ``executive`` settings (dotted keys allowed: ``{"pipeline": "2008"}``); ``scenario_dirs`` are
+    the folders of the trials' scenario files, which the sim's ``sim/reset`` may then load
+    (it refuses any other path)."""
     lines = base.read_text().splitlines()
     try:
         a = lines.index("[services.sim.config]")
@@ -285,7 +287,10 @@ def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None
         raise ValueError(f"{base} has no [services.sim.config] table") from None
     b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("[")), len(lines))
     body = ["[services.sim.config]", f"scenario = {_toml_value(scenario)}", f"speed = {_toml_value(speed)}",
-            f"rates = {{ truth_hz = {TRUTH_HZ} }}", ""]
+            f"rates = {{ truth_hz = {TRUTH_HZ} }}"]
+    if scenario_dirs:
+        body.append(f"scenario_dirs = {_toml_value(list(scenario_dirs))}")
+    body.append("")
     lines = lines[:a] + body + lines[b:]
     for svc in without:  # e.g. the stages driver sequences the stages itself: no executive
         a = lines.index(f"[services.{svc}]")

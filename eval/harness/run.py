@@ -158,8 +158,9 @@ async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, 
 
     speed = args.speed if args.speed == "max" else float(args.speed)
     # the stages driver is the executive itself: the stack runs without one (its monitors would act on the robot too)
+    dirs = tuple(sorted({str(Path(s.scenario).resolve().parent) for s in specs if Path(s.scenario).suffix == ".toml"}))
     stack = EvalStack(run_dir, specs[0].scenario, protocol.executive_config, speed=speed,
-                      without=("executive",) if via == "stages" else ())
+                      without=("executive",) if via == "stages" else (), scenario_dirs=dirs)
     results = [] if results is None else results
     t0 = time.monotonic()
     timeout = args.timeout or protocol.trial_timeout_s

@@ -129,8 +129,9 @@ class EvalStack:
     """A whole stack under the supervisor, for one protocol run."""
 
     def __init__(self, run_dir: Path, scenario: str, executive: dict[str, Any] | None = None,
-                 base: Path = REPO / "compose" / "sim.toml", speed: float | str = "max", without: tuple[str, ...] = ()) -> None:
-        self.speed, self.without = speed, without
+                 base: Path = REPO / "compose" / "sim.toml", speed: float | str = "max", without: tuple[str, ...] = (),
+                 scenario_dirs: tuple[str, ...] = ()) -> None:
+        self.speed, self.without, self.scenario_dirs = speed, without, scenario_dirs
         self.run_dir = run_dir
         self.scenario = scenario
         self.executive = executive or {}
@@ -146,7 +147,8 @@ class EvalStack:
         self.ns = f"eval{os.getpid()}x{self.starts}"
         self.starts += 1
         compose = self.run_dir / "stack.toml"
-        compose.write_text(compose_for_eval(self.base, self.scenario, self.executive, self.speed, self.without))
+        compose.write_text(compose_for_eval(self.base, self.scenario, self.executive, self.speed, self.without,
+                                            self.scenario_dirs))
         self.log = open(self.run_dir / f"stack{self.starts}.log", "w")
         env = dict(os.environ, PYTHONPATH=str(REPO), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
         self.proc = subprocess.Popen([sys.executable, "-m", "services.cli", "up", str(compose), "--no-colour",

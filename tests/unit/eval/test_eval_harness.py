@@ -126,6 +126,12 @@ def test_the_eval_stack_runs_the_sim_at_max_speed_on_the_trials_scenario():
     assert sim["speed"] == "max" and sim["scenario"] == "/tmp/s.toml" and sim["rates"]["truth_hz"] == 60.0
     assert cfg["services"]["executive"]["config"] == {"pipeline": "2008"}
     assert set(cfg["services"]) >= {"sim", "interface", "perception", "navigation", "manipulation", "executive"}
+    # the sim refuses sim/reset to a file outside its scenario folders: the trials' folder is one
+    # (without it every trial after the first failed its reset)
+    assert "scenario_dirs" not in sim
+    cfg = tomllib.loads(compose_for_eval(REPO / "compose" / "sim.toml", "/tmp/run/scenarios/a.toml", None,
+                                         scenario_dirs=("/tmp/run/scenarios",)))
+    assert cfg["services"]["sim"]["config"]["scenario_dirs"] == ["/tmp/run/scenarios"]
 
 
 def test_the_stages_driver_runs_without_the_executive():
