@@ -124,7 +124,9 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     p0, _ = _obj(world, kind)
     s_h = TABLE_H if surface == "table" else 0.0
     click = (float(p0[0]), float(p0[1]), s_h + 0.01)
-    sc = await scan.run(ScanGoal(preset="grasp", carriage_height_m=s_h + 0.20), timeout_s=120)
+    # aimed as the executive aims it (the tilt sweep centred on the click)
+    tilt = math.degrees(RD.tilt_to_see_rad(s_h + 0.20, click))
+    sc = await scan.run(ScanGoal(preset="grasp", carriage_height_m=s_h + 0.20, tilt_center_deg=tilt), timeout_s=120)
     if sc.state != "succeeded":
         return {**out, "attempted": False, "reason": f"scan: {sc.reason}"}
     g = await bus.ask(_grasp_spec(), FeatureRequest(click_m=click, scan_id=sc.result.scan_id), timeout=20)

@@ -253,6 +253,15 @@ class RobotDescription(_Frozen):
         tilt = _tf(_rot_y(tilt_rad), np.add(self.zenither_carriage_xyz(carriage_height_m), self.laser.mount_in_carriage_m))
         return tilt @ _tf(np.eye(3), self.laser.optical_offset_in_tilt_m)
 
+    def tilt_to_see_rad(self, carriage_height_m: float, point_base_m) -> float:
+        """The laser tilt (rad, positive down) whose scan plane passes through a point (``base``):
+        the tilt pitches the plane about the horizontal axis through the laser, so only the
+        point's height below the laser and its distance ahead of it (x) matter. A grasp scan
+        centred here sees the point mid-sweep (001 sec 4.4: the grasp scan from where Fine
+        Navigation stopped, the object 10-35 cm from the manipulator, steeply below the laser)."""
+        o = self.laser_in_base(carriage_height_m, 0.0)[:3, 3]
+        return math.atan2(float(o[2]) - float(point_base_m[2]), float(point_base_m[0]) - float(o[0]))
+
     def zenither_carriage_xyz(self, carriage_height_m: float) -> np.ndarray:
         return np.array([self.zenither.carriage_x_m, 0.0, carriage_height_m])
 

@@ -159,8 +159,12 @@ class ClickRun:
         rd = self.svc.robot
         carriage = min(max(carriage_m, rd.zenither.min_height_m), rd.zenither.max_height_m)
         cb = self.click_base()
+        # the grasp scan's tilt sweep centred on the click: from where Fine Navigation stops, the
+        # object lies 57-61 deg below the laser, past the preset's 0-60 deg (its near half unseen)
+        tilt = (float(np.clip(math.degrees(rd.tilt_to_see_rad(carriage, cb)), -60.0, 90.0))
+                if preset == "grasp" else None)
         goal = ScanGoal(preset=preset, carriage_height_m=carriage if preset != "zenither_sweep" else None,
-                        azimuth_rad=float(np.clip(math.atan2(cb[1], cb[0]), -2.3, 2.3)))
+                        azimuth_rad=float(np.clip(math.atan2(cb[1], cb[0]), -2.3, 2.3)), tilt_center_deg=tilt)
         return await self.action(PERCEPTION_SCAN, goal, self.svc.config.timeouts.scan_s, what)
 
     # -- the cascade ---------------------------------------------------------------------------------

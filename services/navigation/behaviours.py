@@ -171,8 +171,12 @@ class Behaviours:
         tb = self._base_now(target_odom)
         az = max(-2.3, min(2.3, math.atan2(tb[1], tb[0])))
         ctx.feedback(BehaviourFeedback(phase="scan", text=f"{preset} scan, carriage {carriage:.2f} m"))
-        res = await ctx.run(self.scan_client, ScanGoal(preset=preset, carriage_height_m=carriage, azimuth_rad=az),
-                            timeout_s=180)
+        # a grasp scan's tilt sweep centred on the target (the preset's 0-60 deg misses an object
+        # steeply below the laser: 57-61 deg where Fine Navigation leaves it)
+        tilt = (max(-60.0, min(90.0, math.degrees(rd.tilt_to_see_rad(carriage, tb))))
+                if preset == "grasp" else None)
+        res = await ctx.run(self.scan_client, ScanGoal(preset=preset, carriage_height_m=carriage, azimuth_rad=az,
+                                                       tilt_center_deg=tilt), timeout_s=180)
         if res.state != "succeeded" or res.result is None:
             fail(f"the {preset} scan {res.state}: {res.reason}")
         if res.result.odom_start is None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from schemas.sim import Truth
 from tests.helpers.stack import FullStack
@@ -56,6 +57,7 @@ async def _row(st: FullStack, click_base, behaviour: str, timeout_s: float = 400
     return out
 
 
+@pytest.mark.timeout(900)
 async def test_follow_grasp_on_floor_follow_holding_and_deliver_to_table(tmp_path):
     async with FullStack(tmp_path, "clickable_rows") as st:
         await st.ready()
