@@ -71,11 +71,13 @@ class BehaviourOutcome(Message):
     """A behaviour ended: how, why (for a person), and its timeline."""
 
     header: Header = Header()
-    click_id: str
+    click_id: str = Field(description="the click that started it (a two-step run's first click)")
     behaviour: BehaviourName
     outcome: Literal["succeeded", "failed", "refused", "cancelled"]
     reason: str = ""
-    click_m: Vec3 = (0.0, 0.0, 0.0)
+    click_m: Vec3 = Field((0.0, 0.0, 0.0), description="the click it acted on (base, at that click's time): the "
+                                                       "second click of a two-step run")
+    second_click_id: str = Field("", description="a two-step run's second click (002 sec 4.2); empty otherwise")
     steps: list[StepRecord] = Field(default_factory=list)
     robot_state_after: RobotState = "unknown"
     duration_s: Finite = 0.0

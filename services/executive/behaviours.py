@@ -12,8 +12,8 @@ Sequences (001 Fig. 5 for grasp and place; 003 sec IV):
 
 | behaviour | steps |
 |---|---|
-| Grasp_On_Table | (context: Coarse, zenither sweep, classifier) Medium, Fine, grasp scan, grasp feature, grasp, back away |
-| Grasp_On_Floor | (context: Coarse, Fine: the object within t) grasp scan, grasp feature, grasp, back away |
+| Grasp_On_Table | (context: Coarse, zenither sweep, classifier) Medium, Fine, grasp scan, grasp feature, grasp, fold the arm (holding), back away |
+| Grasp_On_Floor | (context: Coarse, Fine: the object within t) grasp scan, grasp feature, grasp, fold the arm (holding), back away |
 | Follow_Laserpoint | follow (the front of the robot just reaches the point) |
 | Reachout_And_Touch | (context: Coarse, sweep, classifier) align to the wall, touch, stow |
 | Deliver_To_Person | (context: face near the click) approach the person, deliver, stow |
@@ -91,6 +91,7 @@ class ClickRun:
     def __init__(self, svc: "ExecutiveService", click: Click, robot_state: str):
         self.svc = svc
         self.click = click
+        self.first_click = click  # the run's identity (its outcome's click_id), whatever clicks follow
         self.robot_state = robot_state
         self.behaviour = ""
         self.steps: list[StepRecord] = []
@@ -302,6 +303,13 @@ class ClickRun:
                                           self.svc.config.timeouts.grasp_s, "grasp the object"))
         if not res.holding or not await self.svc.confirm_robot_state("Object_In_Gripper"):
             raise BehaviourFailed("I tried to grasp the object but I am not holding it", res.reason)
+        # carry it folded: the base moves next (the safety screen's front is the folded arm's), and
+        # the zenither sweep of the next click's classifier moves the laser with the carriage — an
+        # arm held out would put the object in the laser's plane at every height (a 'wall')
+        await self.step("fold the arm", 0.85, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
+                                                          "fold the arm with the object"))
+        if not await self.svc.confirm_robot_state("Object_In_Gripper"):
+            raise BehaviourFailed("I dropped the object while folding my arm")
         if self.svc.config.back_away_after_grasp:
             await self.step("back away and turn", 0.9,
                             self.action(NAV_BACK_AWAY, BackAwayGoal(), self.svc.config.timeouts.navigation_s,

@@ -60,7 +60,7 @@ async def test_grasp_on_table_sequence_then_deliver_to_table(router, namespace):
         assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
         assert robot.calls == ["navigation/coarse", "perception/scan", "perception/classify", "navigation/medium",
                                "navigation/fine", "perception/scan", "perception/grasp", "manipulation/grasp",
-                               "navigation/back_away"], robot.calls
+                               "manipulation/stow", "navigation/back_away"], robot.calls  # carried folded
         assert [s.name for s in out.steps][:3] == ["table or wall?", "Coarse Navigation", "zenither sweep"]
         assert out.robot_state_after == "Object_In_Gripper"
         st = await w.state.wait_for(lambda s: s.robot_state == "Object_In_Gripper" and s.mode == "waiting", 5)
@@ -198,14 +198,16 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         w = Watch(bus)
         requests = bus.subscribe(bus.keys.click_request, ClickRequest, Fifo(4))
         await w.ready()
-        w.click((2.5, 0.0, 0.72))
+        c1 = w.click((2.5, 0.0, 0.72))
         req = await requests.get(timeout=10)
         assert robot.calls == ["navigation/drive_to"] and "again" in req.reason
         st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
         assert st.step == "wait for a second click"
-        w.click((0.9, 0.0, 0.72), request_id=req.id)
+        c2 = w.click((0.9, 0.0, 0.72), request_id=req.id)
         out = await w.outcome()
         assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
+        # the outcome belongs to the click that started it (a client waits for that id), and names the second
+        assert (out.click_id, out.second_click_id) == (c1.id, c2.id), out
         assert robot.calls[1] == "navigation/coarse"
 
 

@@ -18,12 +18,15 @@ as a person looking at the room would; the robot only gets the click.
 
 from __future__ import annotations
 
+import asyncio
 import math
 
 import numpy as np
 import pytest
 
+from schemas.click import ClickRequest
 from schemas.sim import Truth
+from services.common.bus import Fifo
 from tests.helpers.stack import FullStack
 
 FOOTPRINT_FRONT_M = 0.20     # half the 0.40 m footprint (services.common.robot)
@@ -46,13 +49,30 @@ def _front(w: Truth) -> np.ndarray:
     return np.array([r.x_m + FOOTPRINT_FRONT_M * math.cos(r.theta_rad), r.y_m + FOOTPRINT_FRONT_M * math.sin(r.theta_rad)])
 
 
-async def _row(st: FullStack, click_base, behaviour: str, timeout_s: float = 400.0):
-    c = st.click(tuple(float(v) for v in click_base))
-    out = await st.outcome(timeout_s)
-    assert out.click_id == c.id, out
+async def _row(st: FullStack, target_world, behaviour: str, timeout_s: float = 400.0):
+    """Click the world point (aimed from the truth at that instant); answer the robot's requests
+    for a second click (the two-step rule, 002 sec 4.2) by clicking it again from where it stands."""
+    requests = st.bus.subscribe(st.bus.keys.click_request, ClickRequest, Fifo(8))
+
+    async def answer() -> None:
+        while True:
+            req = await requests.get()
+            w = await st.truth.get(timeout=10)
+            st.click(tuple(float(v) for v in w.world_to_base(target_world)), request_id=req.id)
+            print(f"    (second click asked: {req.reason})")
+
+    w = await st.truth.get(timeout=10)
+    c = st.click(tuple(float(v) for v in w.world_to_base(target_world)))
+    answering = asyncio.ensure_future(answer())
+    try:
+        out = await st.outcome(timeout_s)
+    finally:
+        answering.cancel()
+        requests.close()
     print(f"{behaviour}: {out.outcome} in {out.duration_s:.0f} s robot: {out.reason}")
     for s in out.steps:
-        print(f"    {s.name:28s} {s.outcome} {s.detail}")
+        print(f"    {s.started_s:7.1f} s  {s.name:28s} {s.outcome} {s.detail}")
+    assert out.click_id == c.id, out
     assert out.behaviour == behaviour and out.outcome == "succeeded", (out, st.output()[-4000:])
     return out
 
@@ -65,7 +85,7 @@ async def test_follow_grasp_on_floor_follow_holding_and_deliver_to_table(tmp_pat
 
         # 1. Follow_Laserpoint, empty-handed: a bare floor spot 0.45 m ahead, off the phone's line
         spot_w = np.array([w0.robot.x_m + 0.45, w0.robot.y_m + 0.30, 0.0])
-        await _row(st, w0.world_to_base(spot_w), "Follow_Laserpoint")
+        await _row(st, spot_w, "Follow_Laserpoint")
         w1 = await st.truth.get(timeout=10)
         err = float(np.linalg.norm(_front(w1) - spot_w[:2]))
         print(f"row 1: the footprint's front {100 * err:.1f} cm from the spot")
@@ -73,17 +93,18 @@ async def test_follow_grasp_on_floor_follow_holding_and_deliver_to_table(tmp_pat
 
         # 2. Grasp_On_Floor: the phone
         phone_w = _phone(w1)
-        await _row(st, w1.world_to_base((phone_w[0], phone_w[1], 0.01)), "Grasp_On_Floor")
+        await _row(st, (phone_w[0], phone_w[1], 0.01), "Grasp_On_Floor")
         t = st.bus.clock.now()
         w2 = await st.truth.wait_for(lambda w: w.header.stamp_s > t + 1.0, 20)
         held = _touching(w2)
         print(f"row 2: the phone {100 * _phone(w2)[2]:.0f} cm up, touched by {sorted(held)}")
         assert _phone(w2)[2] > 0.05 and held == {"left", "right"}, (w2.gripper_contacts, _phone(w2))
-        assert math.cos(w2.robot.theta_rad) < -0.9, "backed away and turned about (002 sec 4.5)"
+        where = w2.world_to_base((phone_w[0], phone_w[1], 0.0))
+        assert where[0] < -0.3 and abs(where[1]) < 0.25, f"backed away and turned about (002 sec 4.5): the phone's spot at {where} in base"
 
         # 3. Follow_Laserpoint, holding: the floor 0.5 m ahead of the front, toward the table
         spot_w = np.array([*(_front(w2) + 0.5 * np.array([math.cos(w2.robot.theta_rad), math.sin(w2.robot.theta_rad)])), 0.0])
-        out = await _row(st, w2.world_to_base(spot_w), "Follow_Laserpoint")
+        out = await _row(st, spot_w, "Follow_Laserpoint")
         assert out.robot_state_after == "Object_In_Gripper"
         w3 = await st.truth.get(timeout=10)
         err = float(np.linalg.norm(_front(w3) - spot_w[:2]))
@@ -92,8 +113,8 @@ async def test_follow_grasp_on_floor_follow_holding_and_deliver_to_table(tmp_pat
         assert err < 0.08 and held == {"left", "right"}
 
         # 4. Deliver_To_Table: a spot on the low table 12 cm behind its edge
-        goal_w = np.array([TABLE_EDGE_X_M - 0.12, w3.robot.y_m, TABLE_TOP_M])
-        out = await _row(st, w3.world_to_base(goal_w), "Deliver_To_Table")
+        goal_w = np.array([TABLE_EDGE_X_M - 0.12, float(np.clip(w3.robot.y_m, -0.4, 0.4)), TABLE_TOP_M])  # on the 1.2 m wide top
+        out = await _row(st, goal_w, "Deliver_To_Table")
         assert out.robot_state_after == "Free_To_Grasp"
         t = st.bus.clock.now()
         w4 = await st.truth.wait_for(lambda w: w.header.stamp_s > t + 1.0, 20)
