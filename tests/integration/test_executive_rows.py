@@ -26,7 +26,8 @@ import pytest
 
 from schemas.click import ClickRequest
 from schemas.sim import Truth
-from services.common.bus import Fifo
+from schemas.manipulation import GripperStatus
+from services.common.bus import Fifo, Latest
 from tests.helpers.stack import FullStack
 
 FOOTPRINT_FRONT_M = 0.20     # half the 0.40 m footprint (services.common.robot)
@@ -81,6 +82,16 @@ async def _row(st: FullStack, target_world, behaviour: str, timeout_s: float = 4
 async def test_follow_grasp_on_floor_follow_holding_and_deliver_to_table(tmp_path):
     async with FullStack(tmp_path, "clickable_rows") as st:
         await st.ready()
+        # the gripper's state as the robot senses it, printed on change (what a failure is read against)
+        last = {"state": ""}
+
+        def on_gripper(g: GripperStatus) -> None:
+            if g.state != last["state"]:
+                last["state"] = g.state
+                print(f"    [{g.header.stamp_s:7.1f} s] gripper {g.state} ({g.left_force_n:.1f} / {g.right_force_n:.1f} N, "
+                      f"{100 * g.aperture_m:.1f} cm) {g.reason}")
+
+        st.bus.subscribe(st.bus.keys.service("manipulation", "gripper"), GripperStatus, Latest(), on_gripper)
         w0 = await st.truth.get(timeout=10)
 
         # 1. Follow_Laserpoint, empty-handed: a bare floor spot 0.45 m ahead, off the phone's line
