@@ -46,12 +46,14 @@ class ObjectTruth(Struct):
 
 
 class ContactTruth(Struct):
-    """A contact of a finger pad with something (the object's body name, the normal force)."""
+    """A contact of a finger pad with something (the object's body name, the normal force, and
+    where it is in the world frame)."""
 
     finger: str
     geom: str
     body: str
     normal_force_n: float
+    position_m: tuple[float, float, float] | None = None   # world frame
 
 
 class Truth(Message):

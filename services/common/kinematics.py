@@ -97,6 +97,31 @@ def ik_overhead(tcp_in_arm_base_m, finger_yaw: float, arm: ArmSpec = ArmSpec(), 
     return q
 
 
+def ik_horizontal(tcp_in_arm_base_m, roll_rad: float = 0.0, arm: ArmSpec = ArmSpec(), elbow_up: bool = True) -> np.ndarray:
+    """Joint angles putting the TCP at a point with the last link horizontal, pointing away from
+    the yaw axis (the reach-out pose of Reachout_And_Touch, 003 sec IV-A: the fingertips lead).
+    ``roll_rad`` turns the closing axis about the approach direction (0: the closing axis
+    horizontal). Raises :class:`IKError`."""
+    x, y, z = (float(v) for v in tcp_in_arm_base_m)
+    r = math.hypot(x, y)
+    q0 = math.atan2(y, x) if r > 1e-9 else 0.0
+    # Wrist pitch axis behind the TCP along the (horizontal, radial) last link.
+    wx, wz = r - arm.wrist_to_tcp_m, z - arm.base_height_m
+    l1, l2 = arm.upper_arm_m, arm.forearm_m
+    d2 = wx * wx + wz * wz
+    c2 = (d2 - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    if wx <= 0.0 or not -1.0 <= c2 <= 1.0:
+        raise IKError(f"wrist point ({wx:.3f}, {wz:.3f}) m out of reach")
+    q2 = -math.acos(c2) if elbow_up else math.acos(c2)
+    q1 = math.atan2(wz, wx) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+    q3 = -q1 - q2
+    q = np.array([q0, q1, q2, _wrap(q3), _wrap(roll_rad)])
+    lo, hi = np.asarray(arm.q_min_rad), np.asarray(arm.q_max_rad)
+    if np.any(q < lo - 1e-9) or np.any(q > hi + 1e-9):
+        raise IKError(f"joint limits violated: q={np.round(q, 3).tolist()}")
+    return q
+
+
 if __name__ == "__main__":
     arm = ArmSpec()
     for p in [(0.25, 0.0, -0.15), (0.33, 0.1, -0.16), (0.15, -0.1, 0.04)]:

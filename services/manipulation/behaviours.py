@@ -16,11 +16,14 @@ from schemas.manipulation import (
     TouchGoal, TouchResult,
 )
 from services.common.actions import ActionFailed, GoalContext
-from services.manipulation.arm import Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead
+from services.manipulation.arm import (
+    Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid, trapezoid_duration,
+)
 from services.manipulation.grasp import OverheadGrasp, Readings
 from services.manipulation.kinematics import (
-    OutsideWorkspace, carriage_for_surface, plan_overhead, solve_overhead, tips_z_in_base,
+    OutsideWorkspace, fingertips_in_base, plan_overhead, solve_overhead, tips_z_in_base,
 )
+from services.manipulation.touch import TouchContact, TouchHold, joint_path_lead_m, plan_touch
 
 if TYPE_CHECKING:
     from services.manipulation.service import ManipulationService
@@ -343,70 +346,127 @@ class Behaviours:
 
     # -- reach out and touch (003 sec IV-A) --------------------------------------------------------------
     async def touch(self, goal: TouchGoal, ctx: GoalContext[ManipFeedback]) -> TouchResult:
+        """The fingertips to the wall point along the wall's normal, the last link horizontal (the
+        fingertips lead, `touch.py`), until a finger feels the contact; hold; back to the start.
+        The stowed arm (fingertips 12 cm off a wall at navigation's standoff) rides the carriage to
+        the point's height first, so no motion sweeps the hand along the wall."""
         cfg, rd, t = self.cfg, self.rd, self.cfg.touch
         self._preflight(TouchResult, "touch")
-        n = np.asarray(goal.normal_xy, float)
-        if np.linalg.norm(n) < 1e-6:
-            self._refuse(TouchResult, "the wall normal is zero")
-        n = n / np.linalg.norm(n)
-        p = np.asarray(goal.point_m, float)
-        carriage = carriage_for_surface(p[2] - 0.10, 0.10, rd)
-        yaw = math.atan2(-n[0], n[1]) % math.pi  # the closing axis along the wall
-        start_xy = p[:2] + n * t.approach_offset_m
-        end_xy = p[:2] - n * t.max_travel_past_m
         try:
-            for xy in (start_xy, p[:2], end_xy):
-                solve_overhead(xy, p[2], yaw, carriage, rd)
+            plan = plan_touch(goal.point_m, goal.normal_xy, rd, offset_m=t.approach_offset_m, past_m=t.max_travel_past_m)
         except OutsideWorkspace as exc:
-            self._refuse(TouchResult, f"the wall point cannot be reached: {exc.reason}")
+            self._refuse(TouchResult, exc.reason)
+        start = plan.pose_at(-plan.offset_m, rd)
+        stow_q = np.asarray(cfg.motion.stow_q_rad, float)
+        stow_depth = plan.depth_of(fingertips_in_base(stow_q, plan.carriage_m, rd))
+        if stow_depth > -0.02 or joint_path_lead_m(stow_q, start.q_rad, plan.carriage_m, plan, rd) > -0.02:
+            self._refuse(TouchResult, f"the wall point is too close: the folded fingertips are {100 * -stow_depth:.0f} cm "
+                                      "off the wall, the arm cannot unfold in front of it (back up a little)")
+        p = plan.point_m
         with self.svc.running("touch"):
             sess = await self._session("touch", ["zenither", "arm", "gripper"])
             step = "approach"
             try:
                 async with sess:
                     self.svc.session = sess
-                    self._fb(ctx, "approach", f"to {100 * t.approach_offset_m:.0f} cm off the wall point "
-                                              f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})")
-                    await self._clear_above(sess, "approach")
-                    await sess.carriage_to(carriage, "approach")
-                    await sess.move_joints(solve_overhead(start_xy, p[2], yaw, carriage, rd).q_rad, "approach")
-                    s = await sess.wait(0.3, "approach")
-                    ref = np.array(_norms(s))
+                    self._fb(ctx, "approach", f"fold, carriage to {plan.carriage_m:.2f} m, then {100 * t.approach_offset_m:.0f} "
+                                              f"cm off the wall point ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})")
+                    await self._gripper_settle(sess, t.aperture_m, "approach")
+                    s = self.svc.io.snapshot()
+                    if np.max(np.abs(s.q_rad - stow_q)) > cfg.motion.at_target_rad:
+                        await self._clear_above(sess, "approach")
+                        await sess.move_joints(stow_q, "approach")
+                    await sess.carriage_to(plan.carriage_m, "approach")
+                    await sess.move_joints(start.q_rad, "approach")
+                    s = await sess.wait(0.3, "approach")  # at rest: the contact's reference
+                    contact = TouchContact(_norms(s), t.contact_force_n)
                     step = "reach"
-                    self._fb(ctx, "reach", "along the wall's normal until contact", s)
-                    sess.start_motion(True)
-                    dist = float(np.linalg.norm(end_xy - start_xy))
-                    t_start, force = self.svc.now(), 0.0
-                    while True:
-                        travelled = min(dist, t.speed_mps * (self.svc.now() - t_start))
-                        xy = start_xy + (end_xy - start_xy) * (travelled / dist)
-                        sess.stream_to(solve_overhead(xy, p[2], yaw, carriage, rd).q_rad)
-                        s = await sess.tick("reach")
-                        force = float(np.max(np.abs(np.array(_norms(s)) - ref)))
-                        if force > t.contact_force_n:
-                            sess.hold_arm()
-                            break
-                        if travelled >= dist:
-                            await sess.move_joints(solve_overhead(start_xy, p[2], yaw, carriage, rd).q_rad, "retract")
-                            self._fail(TouchResult, "failed", f"no contact {100 * t.max_travel_past_m:.0f} cm past the "
-                                                              "point: the wall is not where it was seen", "reach")
-                    contact = s.tips_m(rd)
+                    self._fb(ctx, "reach", "along the wall's normal until a finger feels the wall "
+                                           f"(> {t.contact_force_n:.1f} N)", s)
+                    s, touched = await self._along(sess, plan, -plan.offset_m, plan.past_m, "reach", contact)
+                    if not touched:
+                        await self._along(sess, plan, plan.depth_of(s.tips_m(rd)), -plan.offset_m, "retract", None)
+                        self._fail(TouchResult, "failed", f"no contact {100 * t.max_travel_past_m:.0f} cm past the point: "
+                                                          "the wall is not where it was seen", "reach")
                     step = "hold"
-                    self._fb(ctx, "hold", f"contact at ({contact[0]:.3f}, {contact[1]:.3f}, {contact[2]:.3f}), "
-                                          f"{force:.2f} N", s)
-                    await sess.wait(t.hold_s, "hold")
+                    depth = plan.depth_of(s.tips_m(rd))
+                    self._fb(ctx, "hold", f"contact {depth * 100:+.1f} cm from the point along the normal, "
+                                          f"{contact.value_n:.2f} N; holding", s)
+                    hold = TouchHold(depth, t.contact_force_n, t.hold_max_force_n, t.hold_step_m,
+                                     depth + t.max_travel_past_m)
+                    tips_seen = []
+                    t_hold = self.svc.now() + t.hold_s
+                    while self.svc.now() < t_hold:
+                        f = float(np.max(np.abs(np.array(_norms(s)) - contact.ref)))
+                        sess.stream_to(plan.pose_at(hold.update(f), rd).q_rad, ahead_s=0.1)
+                        if f >= t.contact_force_n:
+                            tips_seen.append(s.tips_m(rd))
+                        s = await sess.tick("hold")
+                    force = hold.median_force_n
+                    if hold.touching_fraction < 0.5 or not tips_seen:
+                        await self._along(sess, plan, plan.depth_of(s.tips_m(rd)), -plan.offset_m, "retract", None)
+                        self._fail(TouchResult, "failed", f"the fingertips did not stay on the wall while holding (in "
+                                                          f"contact {100 * hold.touching_fraction:.0f} % of the hold)", "hold")
+                    tips = np.mean(np.array(tips_seen), axis=0)
+                    self._fb(ctx, "hold", f"touched at ({tips[0]:.3f}, {tips[1]:.3f}, {tips[2]:.3f}), "
+                                          f"{force:.2f} N (median), in contact {100 * hold.touching_fraction:.0f} % of "
+                                          f"{t.hold_s:.1f} s", s)
                     step = "retract"
-                    s = await sess.move_joints(solve_overhead(start_xy, p[2], yaw, carriage, rd).q_rad, "retract",
-                                               expect_contact=True)
+                    s, _ = await self._along(sess, plan, plan.depth_of(s.tips_m(rd)), -plan.offset_m, "retract", None)
                     lf, rf = _norms(s)
+                    self._fb(ctx, "done", "touched and retracted", s)
                     return TouchResult(header=self.svc.header("base"), outcome="succeeded", reason="touched", step="retract",
                                        left_force_n=lf, right_force_n=rf, aperture_m=s.aperture_m,
-                                       holding=self.svc.holding(), contact_m=tuple(float(v) for v in contact),
+                                       holding=self.svc.holding(), contact_m=tuple(float(v) for v in tips),
                                        contact_force_n=force)
             except Abort as exc:
                 self._fail(TouchResult, exc.outcome, exc.reason, exc.step or step)
             finally:
                 self.svc.session = None
+
+    async def _gripper_settle(self, sess: ArmSession, aperture_m: float, step: str, timeout_s: float = 3.0) -> None:
+        """The gripper to ``aperture_m`` and at rest before the next motion takes its references."""
+        sess.gripper_to(aperture_m, self.cfg.grasp.close_effort_n)
+        t_end = self.svc.now() + timeout_s
+        s = self.svc.io.snapshot()
+        while self.svc.now() < t_end:
+            if abs(s.aperture_m - aperture_m) < 0.005 and abs(s.aperture_vel_mps) < 0.002:
+                break
+            s = await sess.tick(step)
+
+    async def _along(self, sess: ArmSession, plan, d0_m: float, d1_m: float, step: str,
+                     contact: TouchContact | None) -> tuple[Snapshot, bool]:
+        """The fingertips along the wall's normal from depth ``d0_m`` to ``d1_m`` (an acceleration
+        -limited profile at ``touch.speed_mps``), contact expected: the touch's own criterion
+        (``contact``) governs, not the collision monitor's unexpected-contact checks. Returns
+        (the last snapshot, whether the contact ended it; the arm is then held there)."""
+        rd, t, m = self.rd, self.cfg.touch, self.cfg.motion
+        sess.start_motion(True)
+        length = abs(d1_m - d0_m)
+        sgn = 1.0 if d1_m >= d0_m else -1.0
+        T = trapezoid_duration(length, t.speed_mps, m.line_accel_mps2)
+        t0 = self.svc.now()
+        t_end = t0 + T + m.move_timeout_s
+        s = self.svc.io.snapshot()
+        while True:
+            el = self.svc.now() - t0
+            d = d0_m + sgn * trapezoid(el + sess.lookahead_s(), length, t.speed_mps, m.line_accel_mps2)
+            try:
+                sess.stream_to(plan.pose_at(d, rd).q_rad)
+            except OutsideWorkspace as exc:
+                sess.hold_arm()
+                raise Abort("failed", exc.reason, step) from None
+            s = await sess.tick(step)
+            if contact is not None and contact.update(s.left_f, s.right_f):
+                sess.hold_arm()
+                return s, True
+            if el >= T and abs(plan.depth_of(s.tips_m(rd)) - d1_m) < 0.003:
+                return s, False
+            if self.svc.now() > t_end:
+                sess.hold_arm()
+                if contact is not None:
+                    return s, False  # held back by something the fingers did not feel
+                raise Abort("timeout", f"the fingertips did not get back to {100 * -d1_m:.0f} cm off the wall", step)
 
 
 __all__ = ["Behaviours", "tips_z_in_base"]

@@ -101,7 +101,8 @@ class DeliverConfig(_Frozen):
 
 
 class TouchConfig(_Frozen):
-    """Reach out and touch (003 sec IV-A)."""
+    """Reach out and touch (003 sec IV-A): the last link horizontal, the fingertips leading along
+    the wall's normal (`touch.py`)."""
 
     approach_offset_m: float = Field(0.10, gt=0, description="not in the papers: start 10 cm off the wall along its normal")
     speed_mps: float = Field(0.03, gt=0, description="not in the papers: the approach speed along the normal")
@@ -109,6 +110,13 @@ class TouchConfig(_Frozen):
                                                            "touch (the grasp's 1.5 N detection threshold, 001 sec 4.4.1)")
     max_travel_past_m: float = Field(0.05, gt=0, description="not in the papers: no contact 5 cm past the point = failure")
     hold_s: float = Field(1.0, gt=0, description="not in the papers: 'hold briefly'")
+    hold_max_force_n: float = Field(5.0, gt=0, description="not in the papers: while holding, the fingertips back off "
+                                                            "above 5 N and creep in below contact_force_n (`TouchHold`)")
+    hold_step_m: float = Field(0.0005, gt=0, description="not in the papers: the hold's creep per control tick "
+                                                         "(2.5 cm/s at 50 Hz)")
+    aperture_m: float = Field(0.02, ge=0, description="not in the papers: the fingers 2 cm apart (not touching each "
+                                                      "other: a squeeze would mask the wall's push on the sensors), so "
+                                                      "both fingertips meet the wall at the point")
 
 
 class MonitorConfig(_Frozen):

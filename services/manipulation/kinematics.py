@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.common.kinematics import IKError, fk_tcp_in_arm_base, ik_overhead
+from services.common.kinematics import IKError, fk_tcp_in_arm_base, ik_horizontal, ik_overhead
 from services.common.robot import RobotDescription
 
 
@@ -85,6 +85,37 @@ def solve_overhead(xy_base_m, tips_z_m: float, finger_yaw_base_rad: float, carri
     except IKError as exc:
         raise OutsideWorkspace(f"the fingertips cannot reach ({vals[0]:.3f}, {vals[1]:.3f}, {vals[2]:.3f}) m with the "
                                f"carriage at {carriage_m:.3f} m: {exc}") from None
+    return ArmPose(float(carriage_m), q)
+
+
+def reach_carriage(tips_z_m: float, rd: RobotDescription) -> float:
+    """The carriage height for a horizontal reach at ``tips_z_m``: the shoulder at that height
+    (the two links then reach farthest), clamped to the zenither's travel."""
+    z = rd.zenither
+    shoulder = float(rd.arm.mount_in_carriage_m[2]) + rd.arm.base_height_m
+    return float(min(max(tips_z_m - shoulder, z.min_height_m), z.max_height_m))
+
+
+def solve_reach(tips_base_m, carriage_m: float, rd: RobotDescription, roll_rad: float = 0.0) -> ArmPose:
+    """The arm's joints putting the fingertips' midpoint at ``tips_base_m`` (base) with the last
+    link horizontal and pointing away from the arm's yaw axis (the fingertips lead: the reach-out
+    of 003 sec IV-A); raises `OutsideWorkspace` with the reason."""
+    vals = [*(float(v) for v in tips_base_m), float(carriage_m), float(roll_rad)]
+    if not all(math.isfinite(v) for v in vals):
+        raise OutsideWorkspace("a coordinate of the goal is not a number")
+    ab = rd.arm_base_in_base(carriage_m)[:3, 3]
+    d = np.array(vals[:3]) - ab
+    r = float(math.hypot(d[0], d[1]))
+    if r <= tip_offset_m(rd) + rd.arm.wrist_to_tcp_m:
+        raise OutsideWorkspace(f"the point ({vals[0]:.3f}, {vals[1]:.3f}, {vals[2]:.3f}) m is too close to the arm's axis "
+                               "for a horizontal reach")
+    tcp = d.copy()
+    tcp[:2] *= (r - tip_offset_m(rd)) / r
+    try:
+        q = ik_horizontal(tcp, roll_rad, rd.arm)
+    except IKError as exc:
+        raise OutsideWorkspace(f"the fingertips cannot reach ({vals[0]:.3f}, {vals[1]:.3f}, {vals[2]:.3f}) m horizontally "
+                               f"with the carriage at {carriage_m:.3f} m: {exc}") from None
     return ArmPose(float(carriage_m), q)
 
 

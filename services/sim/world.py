@@ -555,7 +555,8 @@ class SimWorld:
                 if mine in self._finger_geoms and other not in self._finger_geoms:
                     mujoco.mj_contactForce(m, d, i, f6)
                     out.append({"finger": self._finger_geoms[mine], "geom": m.geom(other).name,
-                                "body": m.body(m.geom_bodyid[other]).name, "normal_force_n": float(f6[0])})
+                                "body": m.body(m.geom_bodyid[other]).name, "normal_force_n": float(f6[0]),
+                                "position_m": tuple(float(v) for v in c.pos)})
         return out
 
     def truth(self) -> dict:
