@@ -450,9 +450,12 @@ class Behaviours:
         s = self.svc.io.snapshot()
         while True:
             el = self.svc.now() - t0
-            d = d0_m + sgn * trapezoid(el + sess.lookahead_s(), length, t.speed_mps, m.line_accel_mps2)
+            # a short lead (the plate is not watched here): the set-point runs a few mm ahead, so the
+            # servos do not drive the fingertips deep into the wall before the contact is felt
+            look = max(t.lookahead_s, 2.0 * self.svc.io.tick_s)
+            d = d0_m + sgn * trapezoid(el + look, length, t.speed_mps, m.line_accel_mps2)
             try:
-                sess.stream_to(plan.pose_at(d, rd).q_rad)
+                sess.stream_to(plan.pose_at(d, rd).q_rad, ahead_s=look)
             except OutsideWorkspace as exc:
                 sess.hold_arm()
                 raise Abort("failed", exc.reason, step) from None

@@ -110,6 +110,9 @@ class TouchConfig(_Frozen):
                                                            "touch (the grasp's 1.5 N detection threshold, 001 sec 4.4.1)")
     max_travel_past_m: float = Field(0.05, gt=0, description="not in the papers: no contact 5 cm past the point = failure")
     hold_s: float = Field(1.0, gt=0, description="not in the papers: 'hold briefly'")
+    lookahead_s: float = Field(0.1, gt=0, description="not in the papers: the approach's set-points run 0.1 s (3 mm) ahead "
+                                                      "of the arm (the joint moves' 0.3 s drove the fingertips into the "
+                                                      "wall at 16-23 N before the contact was felt)")
     hold_max_force_n: float = Field(5.0, gt=0, description="not in the papers: while holding, the fingertips back off "
                                                             "above 5 N and creep in below contact_force_n (`TouchHold`)")
     hold_step_m: float = Field(0.0005, gt=0, description="not in the papers: the hold's creep per control tick "

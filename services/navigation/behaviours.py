@@ -129,16 +129,26 @@ class Behaviours:
                                result("perception_failed", exc.reason, scan_id=sr.scan_id)) from None
         obstacle = None if cr.obstacle_m is None else tuple(float(v) for v in base_to_odom(cr.obstacle_m, sr.odom_start))
         # 4. straight ahead by the drive distance, the goal tracked in odom from the scan's pose
-        g = base_to_odom((cr.drive_distance_m * math.cos(cr.heading_rad), cr.drive_distance_m * math.sin(cr.heading_rad)),
-                         sr.odom_start)
-        text = (f"{cr.drive_distance_m:.2f} m ahead ({cr.free_distance_m:.2f} m free, stop 0.5 m short of the "
-                f"{'obstacle' if cr.obstacle_m is not None else 'click'})")
+        drive_m = float(cr.drive_distance_m)
+        stop = "0.5 m short of the " + ("obstacle" if cr.obstacle_m is not None else "click")
+        bcfg = svc.config.behaviours
+        if float(click_odom[2]) > bcfg.floor_click_max_height_m:
+            # a click above the floor may be on a wall (003's table-vs-wall classifier comes after
+            # Coarse): 001's 0.5 m is from the base, and the folded gripper reaches 0.59 m ahead of
+            # it, so stop where align_wall would stand from a wall through the click
+            stand = bcfg.wall_standoff_m + float(rd.arm_base_in_base(svc.config.screen.carriage_height_m)[0, 3])
+            d_click = float(math.hypot(click_at_scan[0], click_at_scan[1]))
+            if d_click - stand < drive_m:
+                drive_m = max(0.0, d_click - stand)
+                stop = f"{stand:.2f} m short of the click (the wall standoff: the folded gripper off a wall there)"
+        g = base_to_odom((drive_m * math.cos(cr.heading_rad), drive_m * math.sin(cr.heading_rad)), sr.odom_start)
+        text = f"{drive_m:.2f} m ahead ({cr.free_distance_m:.2f} m free, stop {stop})"
         # the drive approaches the clicked surface (its top at about the click's height; the scan's
         # corridor keeps 0.5 m from anything else): the screen counts obstacles at their own height
         d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom",
                                             known_top_m=_top(float(click_odom[2]))), text)
         res = result(d.outcome, d.reason, scan_id=sr.scan_id, free_distance_m=cr.free_distance_m,
-                     drive_distance_m=cr.drive_distance_m, obstacle_odom_m=obstacle, drive=d)
+                     drive_distance_m=drive_m, obstacle_odom_m=obstacle, drive=d)
         if d.outcome != "reached":
             raise ActionFailed(f"{d.outcome}: {d.reason}", res)
         return res

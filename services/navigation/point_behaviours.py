@@ -93,6 +93,17 @@ class _Run:
             self.fail(f"{what}: {d.reason}", d.outcome)
 
 
+def _back_out_goal(b, theta_rad: float) -> DriveGoal:
+    """Straight back from a wall, blind (the laser looks ahead) and slow. The screen is off for
+    it: its front view sees only the wall the base backs away from, and with the folded gripper
+    inside the stopping envelope (where Coarse Navigation's 0.5 m stop from the click leaves a
+    base facing a wall) it would stop the reverse at once whenever odometry reads a hair forward."""
+    return DriveGoal(x_m=float(b[0]), y_m=float(b[1]), theta_rad=theta_rad, frame="odom", reverse=True,
+                     contact_permitted=True,
+                     contact_reason="backing straight out from the wall to touch (align_wall): the screen looks ahead "
+                                    "at the wall only")
+
+
 class PointBehaviours:
     """follow, back_away, approach_person, align_wall (the service owns bus, drive and screen)."""
 
@@ -216,6 +227,17 @@ class PointBehaviours:
         o = self._pose()
         if math.hypot(click[0] - o.x_m, click[1] - o.y_m) < 1e-6:
             run.fail("the click is at the robot's own position")
+        # the click is on the wall: a base nearer to it than the goal is nearer to the wall too;
+        # back straight out before turning to face it (the screen stops turns next to the wall)
+        o = self._pose()
+        deficit = standoff + ref - math.hypot(click[0] - o.x_m, click[1] - o.y_m)
+        if deficit > svc.config.motion.position_tolerance_m:
+            back = min(deficit + svc.config.motion.position_tolerance_m, svc.config.motion.max_reverse_m)
+            b = base_to_odom((-back, 0.0), o)
+            text = f"backing {back:.2f} m straight out: the click is nearer than the standoff"
+            ctx.feedback(BehaviourFeedback(phase="drive", text=text))
+            d = await self.b.drive(ctx, _back_out_goal(b, o.theta_rad), text)
+            run.check(d, "backing out from the wall")
         f = await self.b._face(ctx, click, "facing the click")  # noqa: SLF001
         run.check(f, "facing the click")
         # scan, fit, stand on the normal; then again from there (behaviours.wall_refine_scans):
@@ -231,8 +253,30 @@ class PointBehaviours:
                 break
             if k > 0 and g.distance_m <= cfg.wall_refine_turn_only_m:
                 g = BaseGoal(o.x_m, o.y_m, g.heading_rad, 0.0)  # close enough: square up by a turn in place
+            else:
+                g, target = await self._back_out(ctx, run, click, foot, n, standoff, ref, g, target)
             await self._go(ctx, run, g, f"perpendicular to the wall, {standoff * 100:.0f} cm from it")
         return run.result("reached")
+
+    async def _back_out(self, ctx, run: _Run, click, foot, n, standoff: float, ref: float, g: BaseGoal, target):
+        """Nearer the wall than the goal (Coarse Navigation stops 0.5 m short of the click, closer
+        than the standoff): back straight out first, without turning (the safety screen stops a
+        turn with the wall inside its turning circle), then the goal from there."""
+        mcfg = self.svc.config.motion
+        o = self._pose()
+        gap = float((np.array([o.x_m, o.y_m]) - np.asarray(target, float)[:2]) @ n)  # the base origin off the wall
+        need = standoff + ref
+        if gap >= need - mcfg.position_tolerance_m:
+            return g, target
+        cos_a = max(0.5, -(math.cos(o.theta_rad) * n[0] + math.sin(o.theta_rad) * n[1]))  # heading vs the wall normal
+        back = min((need - gap) / cos_a + mcfg.position_tolerance_m, mcfg.max_reverse_m)
+        b = base_to_odom((-back, 0.0), o)
+        text = f"backing {back:.2f} m straight out from the wall ({gap:.2f} m off it, the goal {need:.2f} m)"
+        ctx.feedback(BehaviourFeedback(phase="drive", text=text))
+        d = await self.b.drive(ctx, _back_out_goal(b, o.theta_rad), text)
+        run.check(d, "backing out from the wall")
+        o = self._pose()
+        return wall_goal(click[:2], foot, n, (o.x_m, o.y_m), standoff, ref)
 
     async def _wall_fit(self, ctx, run: _Run, click: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
         """A scan aimed at the click and perception's least-squares wall line near it, in odom:
