@@ -1,6 +1,7 @@
 """``elle bench manipulation [--json]``: issue 11's benchmark of the arm behaviours, seeded.
 
-A private stack (sim at speed max, perception, manipulation) on a loopback router. Each trial
+A private stack (sim at speed max, perception, manipulation) on a loopback router (the touch
+trials on a second one, sim and manipulation, the sim at ``--touch-speed``, 2 by default). Each trial
 loads a generated scenario: one object of 001 Table 3 on the floor or on rect_table_1 (0.715 m),
 the robot where Fine Navigation leaves it (the manipulator 17 cm from the table's front edge, the
 object 5-15 cm behind it; on the floor, 20-30 cm from the manipulator), at a seeded position and
@@ -12,10 +13,16 @@ failures). A held object is then placed 10 cm to the side on the same surface (0
 success = resting upright (< 15 deg) within 3 cm of the goal. Every collision stop during these
 collision-free trials is a false alarm (001 sec 4.6.3). Collision trials put a wall segment in the
 arm's sweep to a grasp point: detected = the action ended ``collision``; the peak is the
-monitor's reading.
+monitor's reading. Touch trials (003 sec IV-A, Fig. 9) put a wall where navigation's align_wall
+leaves the robot (the manipulator's mount 45 cm from it, with a seeded alignment error of up to
+3 cm and 3 deg) and a Post-it at 0.7-1.1 m, up to 8 cm to the side; the touch gets the Post-it's
+centre as the click and the wall's normal with a 1 deg (sd) fit error. Success by truth (003
+Fig. 9): a fingertip pressed on the wall within the 7.6 cm Post-it, and nothing touching after the
+retract; the contact-point error is the truth contacts' distance from the click.
 
     elle bench manipulation --json
     elle bench manipulation --objects cellphone,tv_remote --surfaces table --trials 2 --collisions 3
+    elle bench manipulation --objects "" --collisions 0 --touches 20 --json     # touch trials only
 """
 
 from __future__ import annotations
@@ -32,10 +39,10 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from schemas.manipulation import ArmMonitorEvent, GraspGoal, PlaceGoal, StowGoal  # noqa: E402
+from schemas.manipulation import ArmMonitorEvent, GraspGoal, PlaceGoal, StowGoal, TouchGoal  # noqa: E402
 from schemas.perception import FeatureRequest, GraspReply, ScanGoal  # noqa: E402
 from schemas.sim import ResetRequest, Truth  # noqa: E402
-from schemas.specs import MANIP_GRASP, MANIP_PLACE, MANIP_STOW, PERCEPTION_SCAN, SIM_RESET  # noqa: E402
+from schemas.specs import MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH, PERCEPTION_SCAN, SIM_RESET  # noqa: E402
 from services.common.actions import ActionClient  # noqa: E402
 from services.common.bus import Fifo, Latest  # noqa: E402
 from services.common.clock import Clock  # noqa: E402
@@ -43,6 +50,8 @@ from services.common.local_stack import local_stack  # noqa: E402
 from services.common.robot import RobotDescription  # noqa: E402
 
 RD = RobotDescription.default()
+WALL_STANDOFF_M = 0.45   # navigation behaviours.wall_standoff_m: the manipulator's mount from the wall after align_wall
+POSTIT_HALF_M = 0.038    # the 3 in Post-it (003 Fig. 9: success = touching the square)
 TABLE_H = 0.715          # rect_table_1 (001 Table 1)
 EDGE_X = 0.43            # the front edge: the manipulator (x 0.26) 17 cm from it (001 sec 4.3.3)
 DEFAULT_OBJECTS = ("cellphone", "tv_remote", "cordless_phone", "toothbrush", "pill_bottle", "soap", "medicine_box",
@@ -192,17 +201,87 @@ async def _collision_trial(bus, clients, events, seed, tmp: Path) -> dict:
             "peak": max((e.value for e in ev), default=0.0), "kind": ev[0].kind if ev else ""}
 
 
+def _touch_scenario(rng, seed: int) -> tuple[str, np.ndarray, np.ndarray]:
+    """A wall where align_wall leaves the robot (seeded alignment error) and a Post-it on it:
+    (the scenario, the Post-it's centre in world = base, the wall's true unit normal)."""
+    mount_x = float(RD.arm_base_in_base(0.9)[0, 3])
+    dist = WALL_STANDOFF_M + float(rng.uniform(-0.03, 0.03))
+    yaw = math.radians(float(rng.uniform(-3.0, 3.0)))   # the wall's turn from square
+    y_t, z_t = float(rng.uniform(-0.08, 0.08)), float(rng.uniform(0.7, 1.1))
+    u = np.array([-math.sin(yaw), math.cos(yaw)])         # along the wall (start -> end): its front faces -x
+    n = np.array([-u[1], u[0]])                           # the front normal, toward the robot
+    foot = np.array([mount_x + dist, 0.0])
+    post = foot + u * (y_t / u[1])                        # on the wall line, at y = y_t
+    a, b = post - 1.0 * u, post + 1.0 * u
+    lines = [f'name = "bench_touch_{seed}"', f"seed = {seed}", 'floor = "tile"', "",
+             "[robot]", "x_m = 0.0", "y_m = 0.0", "yaw_deg = 0.0", "carriage_height_m = 0.50", "",
+             "[[walls]]", f"start_m = [{a[0]:.4f}, {a[1]:.4f}]", f"end_m = [{b[0]:.4f}, {b[1]:.4f}]", "height_m = 2.0",
+             "thickness_m = 0.10", f"targets_m = [[1.0, {z_t:.3f}]]", ""]
+    return "\n".join(lines), np.array([post[0], post[1], z_t]), n
+
+
+async def _touch_trial(bus, clients, truth, events, rng, seed, tmp: Path, rec: list) -> dict:
+    stow, touch = clients[2], clients[4]
+    text, post, n = _touch_scenario(rng, seed)
+    path = tmp / f"touch_{seed}.toml"
+    path.write_text(text)
+    await _reset(bus, str(path), seed)
+    await _truth_after(bus, truth, 0.5)
+    err = math.radians(float(rng.normal(0.0, 1.0)))      # the wall fit's error in the normal
+    c, s_ = math.cos(err), math.sin(err)
+    normal = (float(c * n[0] - s_ * n[1]), float(s_ * n[0] + c * n[1]))
+    rec.clear()                                         # the truth samples of this touch (recorded from here)
+    n_events = len(events)
+    t0r, t0w = bus.clock.now(), time.monotonic()
+    try:
+        res = await touch.run(TouchGoal(point_m=tuple(float(v) for v in post), normal_xy=normal), timeout_s=120)
+    finally:
+        out: dict = {"seed": seed, "point_m": [round(float(v), 4) for v in post], "robot_s": bus.clock.now() - t0r,
+                     "wall_s": time.monotonic() - t0w}
+    after = await _truth_after(bus, truth, 0.3)
+    samples = list(rec)
+    r = res.result
+    out["outcome"] = r.outcome if r is not None else res.state
+    out["step"] = r.step if r is not None else ""
+    out["reason"] = res.reason
+    out["verdict"] = bool(r is not None and r.outcome == "succeeded")
+    u = np.array([-n[1], n[0]])
+    pressed = np.array([c.position_m for t in samples for c in t.gripper_contacts
+                        if c.body.startswith("wall") and c.normal_force_n > 0.5 and c.position_m is not None])
+    out["truth_contacts"] = len(pressed)
+    if len(pressed):
+        d = pressed.mean(axis=0) - post               # the fingertips' contacts' centroid (both fingers)
+        along, up = float(d[:2] @ u), float(d[2])
+        out["contact_error_m"] = float(math.hypot(along, up))
+        out["contact_along_up_m"] = [round(along, 4), round(up, 4)]
+        inside = bool(abs(along) < POSTIT_HALF_M and abs(up) < POSTIT_HALF_M)
+    else:
+        inside = False
+    left = any(c.body.startswith("wall") for c in after.gripper_contacts)
+    out["truth"] = bool(inside and not left)
+    out["left_on_wall"] = left
+    if r is not None and r.contact_m is not None:
+        out["reported_error_m"] = float(np.linalg.norm(np.subtract(r.contact_m, post)))
+        out["contact_force_n"] = float(r.contact_force_n)
+    out["collision_stops"] = [e.reason for e in events[n_events:]]
+    sres = await stow.run(StowGoal(), timeout_s=60)
+    out["stow_outcome"] = sres.result.outcome if sres.result is not None else sres.state
+    return out
+
+
 async def _main(args) -> dict:
     rng = np.random.default_rng(args.seed)
     objects = [o for o in args.objects.split(",") if o]
     surfaces = [s for s in args.surfaces.split(",") if s]
-    trials, collisions = [], []
+    trials, collisions, touches = [], [], []
     t_wall = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench-manip-") as tmpd:
         tmp = Path(tmpd)
         first = tmp / "start.toml"
         first.write_text(_scenario("", "floor", (0, 0), 0, args.seed))
-        async with local_stack({"sim": {"speed": "max", "scenario": str(first)}, "perception": {}, "manipulation": {}},
+        # the trials' scenario files are written here: the sim loads them from this folder only (scenario_dirs)
+        async with local_stack({"sim": {"speed": "max", "scenario": str(first), "scenario_dirs": [str(tmp)]},
+                                "perception": {}, "manipulation": {}},
                                namespace=f"benchmanip{os.getpid()}") as bus:
             bus.clock = Clock(bus)
             truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
@@ -229,7 +308,37 @@ async def _main(args) -> dict:
                     print(f"  collision trial {i + 1}: {collisions[-1]}", flush=True)
             for c in clients:
                 await c.close()
-    return _summary(trials, collisions, time.monotonic() - t_wall, args)
+        if args.touches:
+            # the touch trials on a stack of their own at a bounded sim speed: a guarded approach
+            # needs its sensors more often than the sim at speed max on two loaded cores gives them
+            async with local_stack({"sim": {"speed": args.touch_speed, "scenario": str(first),
+                                            "scenario_dirs": [str(tmp)]}, "manipulation": {}},
+                                   namespace=f"benchtouch{os.getpid()}") as bus:
+                bus.clock = Clock(bus)
+                truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+                events = []
+                bus.subscribe(bus.keys.service("manipulation", "monitor"), ArmMonitorEvent, Fifo(256), events.append)
+                touch_rec: list[Truth] = []
+                bus.subscribe(bus.keys.sim_truth("state"), Truth, Fifo(512), touch_rec.append)
+                clients = (None, None, ActionClient(bus, MANIP_STOW), None, ActionClient(bus, MANIP_TOUCH))
+                touch_rng = np.random.default_rng([args.seed, 3])   # the same walls whatever grasp trials ran
+                for i in range(args.touches):
+                    seed += 1
+                    try:
+                        touches.append(await _touch_trial(bus, clients, truth, events, touch_rng, seed, tmp, touch_rec))
+                    except Exception as exc:  # a trial that broke is reported, not hidden
+                        touches.append({"seed": seed, "truth": False, "verdict": False, "outcome": "bench_error",
+                                        "reason": f"bench error: {exc!r}"})
+                    if not args.quiet:
+                        t = touches[-1]
+                        print(f"  touch {i + 1}: truth {'TOUCHED' if t['truth'] else 'missed'}, robot says {t['outcome']} "
+                              f"({t.get('step', '')}); contact {100 * t.get('contact_error_m', float('nan')):.1f} cm from the "
+                              f"click (robot's own {100 * t.get('reported_error_m', float('nan')):.1f} cm), "
+                              f"{t.get('robot_s', 0):.1f} s robot; {t.get('reason', '')}", flush=True)
+                for c in clients:
+                    if c is not None:
+                        await c.close()
+    return _summary(trials, collisions, time.monotonic() - t_wall, args, touches)
 
 
 def _line(t: dict) -> str:
@@ -243,7 +352,25 @@ def _line(t: dict) -> str:
                if "place_outcome" in t else "") + (f"  FALSE ALARMS {t['false_alarms']}" if t.get("false_alarms") else ""))
 
 
-def _summary(trials, collisions, wall_s, args) -> dict:
+def _touch_summary(touches: list[dict]) -> dict:
+    errs = [t["contact_error_m"] for t in touches if "contact_error_m" in t]
+    reported = [t["reported_error_m"] for t in touches if "reported_error_m" in t]
+    times = [t["robot_s"] for t in touches if t.get("verdict")]
+    return {
+        "touch_trials": len(touches),
+        "touch_success_rate": (sum(t["truth"] for t in touches) / len(touches)) if touches else 0.0,
+        "touch_robot_success_rate": (sum(t["verdict"] for t in touches) / len(touches)) if touches else 0.0,
+        "touch_verdict_agreement": (sum(t["truth"] == t["verdict"] for t in touches) / len(touches)) if touches else 0.0,
+        "touch_contact_error_p50_m": float(np.median(errs)) if errs else None,
+        "touch_contact_error_max_m": float(np.max(errs)) if errs else None,
+        "touch_reported_error_p50_m": float(np.median(reported)) if reported else None,
+        "touch_time_p50_s": float(np.median(times)) if times else None,
+        "touch_collision_stops": sum(len(t.get("collision_stops", [])) for t in touches),
+        "touch_log": touches,
+    }
+
+
+def _summary(trials, collisions, wall_s, args, touches=()) -> dict:
     att = [t for t in trials if t.get("attempted")]
     by: dict[str, dict] = {}
     for t in trials:
@@ -281,7 +408,12 @@ def _summary(trials, collisions, wall_s, args) -> dict:
         "wall_s": round(wall_s, 1),
         "trial_log": trials,
         "collision_log": collisions,
+        **_touch_summary(list(touches)),
     }
+
+
+def _cm(v) -> str:
+    return "-" if v is None else f"{100 * v:.1f} cm"
 
 
 def report(r: dict) -> str:
@@ -291,7 +423,11 @@ def report(r: dict) -> str:
              f"place {100 * r['place_success_rate']:.0f} % of {r['place_trials']}; collisions detected "
              f"{r['collision_detected']}/{r['collision_trials']} (peaks {r['collision_peak_deviation']}); false alarms "
              f"{r['false_alarms']} over {r['false_alarm_motions']} motions; grasp p50 {r['grasp_time_p50_s']} s robot, "
-             f"{r['grasp_wall_p50_s']} s wall; {r['wall_s']} s in all", "",
+             f"{r['grasp_wall_p50_s']} s wall; {r['wall_s']} s in all",
+             f"touch {100 * r['touch_success_rate']:.0f} % of {r['touch_trials']} (truth: pressed within the Post-it; "
+             f"003 Fig. 10: 80 %), robot said {100 * r['touch_robot_success_rate']:.0f} %, contact "
+             f"{_cm(r['touch_contact_error_p50_m'])} from the click (p50, max {_cm(r['touch_contact_error_max_m'])}), "
+             f"{r['touch_collision_stops']} collision stops", "",
              "| object / surface | trials | attempted | held (truth) | robot said held |", "|---|---|---|---|---|"]
     for k, v in r["by_object"].items():
         lines.append(f"| {k} | {v['trials']} | {v['attempted']} | {v['held']} | {v['robot_said_held']} |")
@@ -304,6 +440,8 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--surfaces", default="floor,table")
     ap.add_argument("--trials", type=int, default=1, help="per object and surface")
     ap.add_argument("--collisions", type=int, default=3)
+    ap.add_argument("--touches", type=int, default=10, help="touch trials (003 sec IV-A)")
+    ap.add_argument("--touch-speed", type=float, default=2.0, help="the sim's speed for the touch trials")
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")

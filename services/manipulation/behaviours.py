@@ -17,7 +17,7 @@ from schemas.manipulation import (
 )
 from services.common.actions import ActionFailed, GoalContext
 from services.manipulation.arm import (
-    Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid, trapezoid_duration,
+    Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid,
 )
 from services.manipulation.grasp import OverheadGrasp, Readings
 from services.manipulation.kinematics import (
@@ -392,18 +392,21 @@ class Behaviours:
                     depth = plan.depth_of(s.tips_m(rd))
                     self._fb(ctx, "hold", f"contact {depth * 100:+.1f} cm from the point along the normal, "
                                           f"{contact.value_n:.2f} N; holding", s)
-                    hold = TouchHold(depth, t.contact_force_n, t.hold_max_force_n, t.hold_step_m,
+                    hold = TouchHold(depth, t.contact_force_n, t.hold_max_force_n, t.hold_creep_mps,
                                      depth + t.max_travel_past_m)
                     tips_seen = []
                     t_hold = self.svc.now() + t.hold_s
+                    t_last = self.svc.now()
                     while self.svc.now() < t_hold:
                         f = float(np.max(np.abs(np.array(_norms(s)) - contact.ref)))
-                        sess.stream_to(plan.pose_at(hold.update(f), rd).q_rad, ahead_s=0.1)
-                        if f >= t.contact_force_n:
+                        now = self.svc.now()
+                        sess.stream_to(plan.pose_at(hold.update(f, now - t_last), rd).q_rad, ahead_s=t.lookahead_s)
+                        t_last = now
+                        if f >= hold.touching_n:
                             tips_seen.append(s.tips_m(rd))
                         s = await sess.tick("hold")
                     force = hold.median_force_n
-                    if hold.touching_fraction < 0.5 or not tips_seen:
+                    if hold.touching_fraction < t.hold_min_contact_fraction or not tips_seen:
                         await self._along(sess, plan, plan.depth_of(s.tips_m(rd)), -plan.offset_m, "retract", None)
                         self._fail(TouchResult, "failed", f"the fingertips did not stay on the wall while holding (in "
                                                           f"contact {100 * hold.touching_fraction:.0f} % of the hold)", "hold")
@@ -438,24 +441,25 @@ class Behaviours:
                      contact: TouchContact | None) -> tuple[Snapshot, bool]:
         """The fingertips along the wall's normal from depth ``d0_m`` to ``d1_m`` (an acceleration
         -limited profile at ``touch.speed_mps``), contact expected: the touch's own criterion
-        (``contact``) governs, not the collision monitor's unexpected-contact checks. Returns
-        (the last snapshot, whether the contact ended it; the arm is then held there)."""
+        (``contact``) governs, not the collision monitor's unexpected-contact checks. The set-point
+        runs ``touch.lookahead_s`` ahead and never more than ``touch.max_lead_m`` beyond where the
+        fingertips are: a control tick that spans long robot time (a loaded machine, the sim at
+        speed max) cannot drive them deep into the wall before the next reading. Returns (the
+        last snapshot, whether the contact ended it; the arm is then held there)."""
         rd, t, m = self.rd, self.cfg.touch, self.cfg.motion
         sess.start_motion(True)
         length = abs(d1_m - d0_m)
         sgn = 1.0 if d1_m >= d0_m else -1.0
-        T = trapezoid_duration(length, t.speed_mps, m.line_accel_mps2)
         t0 = self.svc.now()
-        t_end = t0 + T + m.move_timeout_s
         s = self.svc.io.snapshot()
+        best, t_best = 0.0, t0
         while True:
             el = self.svc.now() - t0
-            # a short lead (the plate is not watched here): the set-point runs a few mm ahead, so the
-            # servos do not drive the fingertips deep into the wall before the contact is felt
+            done = sgn * (plan.depth_of(s.tips_m(rd)) - d0_m)   # progress along the line, measured
             look = max(t.lookahead_s, 2.0 * self.svc.io.tick_s)
-            d = d0_m + sgn * trapezoid(el + look, length, t.speed_mps, m.line_accel_mps2)
+            ahead = min(trapezoid(el + look, length, t.speed_mps, m.line_accel_mps2), done + t.max_lead_m, length)
             try:
-                sess.stream_to(plan.pose_at(d, rd).q_rad, ahead_s=look)
+                sess.stream_to(plan.pose_at(d0_m + sgn * ahead, rd).q_rad, ahead_s=look)
             except OutsideWorkspace as exc:
                 sess.hold_arm()
                 raise Abort("failed", exc.reason, step) from None
@@ -463,9 +467,12 @@ class Behaviours:
             if contact is not None and contact.update(s.left_f, s.right_f):
                 sess.hold_arm()
                 return s, True
-            if el >= T and abs(plan.depth_of(s.tips_m(rd)) - d1_m) < 0.003:
+            done = sgn * (plan.depth_of(s.tips_m(rd)) - d0_m)
+            if done >= length - 0.003:
                 return s, False
-            if self.svc.now() > t_end:
+            if done > best + 0.001:
+                best, t_best = done, self.svc.now()
+            elif self.svc.now() - t_best > m.move_timeout_s:
                 sess.hold_arm()
                 if contact is not None:
                     return s, False  # held back by something the fingers did not feel

@@ -113,13 +113,20 @@ class TouchConfig(_Frozen):
     lookahead_s: float = Field(0.1, gt=0, description="not in the papers: the approach's set-points run 0.1 s (3 mm) ahead "
                                                       "of the arm (the joint moves' 0.3 s drove the fingertips into the "
                                                       "wall at 16-23 N before the contact was felt)")
+    max_lead_m: float = Field(0.006, gt=0, description="not in the papers: ... and never more than 6 mm beyond where the "
+                                                       "fingertips are (a control tick of 0.5 s of robot time at speed max "
+                                                       "drove them 1.5 cm into the wall, 80 N)")
     hold_max_force_n: float = Field(5.0, gt=0, description="not in the papers: while holding, the fingertips back off "
                                                             "above 5 N and creep in below contact_force_n (`TouchHold`)")
-    hold_step_m: float = Field(0.0005, gt=0, description="not in the papers: the hold's creep per control tick "
-                                                         "(2.5 cm/s at 50 Hz)")
-    aperture_m: float = Field(0.02, ge=0, description="not in the papers: the fingers 2 cm apart (not touching each "
-                                                      "other: a squeeze would mask the wall's push on the sensors), so "
-                                                      "both fingertips meet the wall at the point")
+    hold_creep_mps: float = Field(0.02, gt=0, description="not in the papers: the hold's creep toward (or off) the wall")
+    hold_min_contact_fraction: float = Field(0.5, gt=0, le=1, description="not in the papers: the touch succeeded if a "
+                                                                          "finger felt at least half contact_force_n for "
+                                                                          "this share of the hold (robot time)")
+    aperture_m: float = Field(0.005, ge=0, description="not in the papers: the fingers 5 mm apart, not touching each "
+                                                       "other (a squeeze would mask the wall's push on the sensors), so the "
+                                                       "fingertips meet the wall as one point (at 2 cm only the leading "
+                                                       "finger touched, 1.9 cm to the side, when the point is off the "
+                                                       "arm's axis)")
 
 
 class MonitorConfig(_Frozen):

@@ -123,32 +123,36 @@ class TouchContact:
 
 class TouchHold:
     """'Hold briefly' (003 sec IV-A) with the fingertips resting on the wall: the set-point's depth
-    creeps in by ``step_m`` per control tick while a finger feels less than ``force_n`` and backs
-    off while it feels more than ``max_force_n`` (the first contact of a position-controlled arm
-    with a stiff wall is an impact that bounces the fingertips off; holding where the contact was
-    felt leaves them a hair off the wall). ``touching`` counts the ticks in contact."""
+    creeps in at ``creep_mps`` while a finger feels less than ``force_n`` and backs off while it
+    feels more than ``max_force_n`` (the first contact of a position-controlled arm with a stiff
+    wall is an impact that bounces the fingertips off; holding where the contact was felt leaves
+    them a hair off the wall). Robot time, so a slow control tick creeps as far as fast ones.
+    ``touching_fraction``: the share of the hold's time a finger felt at least ``touching_n``."""
 
-    def __init__(self, depth_m: float, force_n: float, max_force_n: float, step_m: float, max_depth_m: float):
+    def __init__(self, depth_m: float, force_n: float, max_force_n: float, creep_mps: float, max_depth_m: float,
+                 touching_n: float | None = None):
         self.depth_m = float(depth_m)
-        self.force_n, self.max_force_n, self.step_m, self.max_depth_m = force_n, max_force_n, step_m, max_depth_m
-        self.ticks = 0
-        self.touching = 0
+        self.force_n, self.max_force_n, self.creep_mps, self.max_depth_m = force_n, max_force_n, creep_mps, max_depth_m
+        self.touching_n = 0.5 * force_n if touching_n is None else touching_n
+        self.time_s = 0.0
+        self.touching_s = 0.0
         self.forces: list[float] = []
 
-    def update(self, force_change_n: float) -> float:
-        self.ticks += 1
+    def update(self, force_change_n: float, dt_s: float) -> float:
+        dt = max(0.0, float(dt_s))
+        self.time_s += dt
         self.forces.append(float(force_change_n))
-        if force_change_n >= self.force_n:
-            self.touching += 1
+        if force_change_n >= self.touching_n:
+            self.touching_s += dt
         if force_change_n < self.force_n:
-            self.depth_m = min(self.depth_m + self.step_m, self.max_depth_m)
+            self.depth_m = min(self.depth_m + self.creep_mps * dt, self.max_depth_m)
         elif force_change_n > self.max_force_n:
-            self.depth_m -= self.step_m
+            self.depth_m -= self.creep_mps * dt
         return self.depth_m
 
     @property
     def touching_fraction(self) -> float:
-        return self.touching / self.ticks if self.ticks else 0.0
+        return self.touching_s / self.time_s if self.time_s > 0 else 0.0
 
     @property
     def median_force_n(self) -> float:

@@ -13,8 +13,8 @@ import numpy as np
 
 from schemas.common import Header, Wrench
 from schemas.hw import ArmState, FingerWrenches, ForcePlateWrench, GripperState, PalmIR, ZenitherState
-from schemas.manipulation import GraspGoal, GripperStatus, PlaceGoal, StowGoal
-from schemas.specs import MANIP_GRASP, MANIP_PLACE, MANIP_STOW
+from schemas.manipulation import GraspGoal, GripperStatus, PlaceGoal, StowGoal, TouchGoal
+from schemas.specs import MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
 from services.common.actions import ActionClient
 from services.common.bus import Latest
 from services.common.robot import RobotDescription
@@ -88,6 +88,18 @@ async def test_bad_goals_are_refused_with_a_reason(router, namespace):
             # a place with nothing in the gripper
             res = await place.run(PlaceGoal(place_m=(_ab()[0] + 0.25, 0.0, 0.57), surface_height_m=0.57), timeout_s=10)
             assert res.result.outcome == "refused" and "holds nothing" in res.reason, res
+            # touches (003 sec IV-A): a wall facing away, out of reach, or too near to unfold in front of
+            touch = ActionClient(bus, MANIP_TOUCH)
+            for point, normal, words in (((0.71, 0.0, 0.9), (1.0, 0.0), "faces the other way"),
+                                         ((0.95, 0.0, 0.9), (-1.0, 0.0), "cannot be touched"),
+                                         ((0.55, 0.0, 0.9), (-1.0, 0.0), "too close")):
+                res = await touch.run(TouchGoal(point_m=point, normal_xy=normal), timeout_s=10)
+                assert res.state == "failed" and res.result.outcome == "refused" and words in res.reason, res
+                assert res.result.step == "check_goal"
+            # ... while a wall where navigation's align_wall stands the robot (the mount 45 cm from it) is
+            # reachable: it gets as far as the leases (none without a hardware driver)
+            res = await touch.run(TouchGoal(point_m=(0.71, 0.05, 1.0), normal_xy=(-1.0, 0.0)), timeout_s=20)
+            assert res.result.outcome == "refused" and "cannot take" in res.reason, res
             # now the fingers feel 10 N at a 5 cm gap: holding (001 sec 4.4.1), and a grasp is refused
             sensors.grip_n, sensors.aperture_m = 10.0, 0.05
             st = await status.wait_for(lambda s: s.state == "holding", 10)

@@ -81,3 +81,49 @@ async def test_a_click_on_a_wall_touches_it_where_it_was_clicked(tmp_path):
         names = [s.name for s in out.steps]
         assert names.index("face the wall") < names.index("touch") < names.index("stow the arm"), names
         assert math.isfinite(out.duration_s)
+
+
+MANIP_WALL_POINT = (0.71, 0.0, 0.9)   # the Post-it of scenario manip_wall (its wall's face at x 0.71 m, base = world)
+
+
+@pytest.mark.timeout(120)
+async def test_the_touch_action_presses_the_fingertips_on_the_wall_and_retracts(router, namespace):
+    """The sim and manipulation alone, the robot where align_wall leaves it (manip_wall): the
+    touch ends succeeded with the contact point it reports near the wall point; by truth both
+    fingertips pressed on the wall there for most of the hold (no other contact), and none is
+    left after the retract. Fails on the touch before the horizontal reach: it refused the point
+    (the overhead pose cannot reach a wall at the alignment's standoff)."""
+    from schemas.manipulation import TouchGoal
+    from schemas.specs import MANIP_TOUCH
+    from services.common.actions import ActionClient
+    from services.common.clock import Clock
+    from tests.harness import ServiceUnderTest
+
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": 2.0, "scenario": "manip_wall"},
+                             env={"MUJOCO_GL": "egl"}, start_timeout_s=60), \
+            ServiceUnderTest("manipulation", router, namespace) as manip:
+        bus.clock = Clock(bus)
+        samples: list[Truth] = []
+        bus.subscribe(bus.keys.sim_truth("state"), Truth, Fifo(256), samples.append)
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        await truth.get(timeout=20)
+        res = await ActionClient(bus, MANIP_TOUCH).run(TouchGoal(point_m=MANIP_WALL_POINT, normal_xy=(-1.0, 0.0)),
+                                                       timeout_s=90)
+        assert res.state == "succeeded", (res.reason, manip.read_output()[-3000:])
+        r = res.result
+        assert r.outcome == "succeeded" and r.step == "retract" and r.contact_m is not None
+        assert np.linalg.norm(np.subtract(r.contact_m, MANIP_WALL_POINT)) < 0.02, r.contact_m
+        assert r.contact_force_n >= 1.5
+        walls = [(t.header.stamp_s, c) for t in samples for c in t.gripper_contacts if c.body.startswith("wall")]
+        others = [c for t in samples for c in t.gripper_contacts if not c.body.startswith("wall")]
+        assert not others, others
+        pressed = [(ts, c) for ts, c in walls if c.normal_force_n > 0.5]
+        assert {c.finger for _, c in pressed} == {"left", "right"}, walls
+        err = [np.linalg.norm(np.subtract(c.position_m, MANIP_WALL_POINT)) for _, c in pressed]
+        assert max(err) < POSTIT_HALF_M, err
+        in_contact = {round(ts, 2) for ts, _ in pressed}
+        assert len(in_contact) >= 5, f"pressed in only {len(in_contact)} truth samples (10 Hz) of the 1 s hold"
+        t_done = bus.clock.now()
+        later = await truth.wait_for(lambda w: w.header.stamp_s > t_done + 0.3, 10)
+        assert not later.gripper_contacts, later.gripper_contacts

@@ -83,17 +83,16 @@ def test_the_contact_is_a_finger_force_change_over_a_median():
 
 
 def test_the_hold_creeps_in_until_the_wall_is_felt_and_backs_off_when_pressed_hard():
-    h = TouchHold(0.0, T.contact_force_n, T.hold_max_force_n, T.hold_step_m, max_depth_m=0.01)
-    # bounced off: no force, the set-point creeps toward the wall, bounded
+    h = TouchHold(0.0, T.contact_force_n, T.hold_max_force_n, T.hold_creep_mps, max_depth_m=0.01)
+    # bounced off: no force, the set-point creeps toward the wall at the creep speed (robot time), bounded
     for _ in range(10):
-        h.update(0.0)
-    assert h.depth_m == pytest.approx(10 * T.hold_step_m)
-    for _ in range(100):
-        h.update(0.0)
+        h.update(0.0, 0.02)
+    assert h.depth_m == pytest.approx(0.2 * T.hold_creep_mps)
+    h.update(0.0, 5.0)                 # one slow tick creeps as far as many fast ones, up to the bound
     assert h.depth_m == pytest.approx(0.01)
     d = h.depth_m
-    h.update(3.0)                      # resting on the wall within the band: stays
+    h.update(3.0, 0.02)                # resting on the wall within the band: stays
     assert h.depth_m == d
-    h.update(12.0)                     # pressed too hard: backs off
+    h.update(12.0, 0.02)               # pressed too hard: backs off
     assert h.depth_m < d
-    assert h.touching == 2 and 0 < h.touching_fraction < 0.1
+    assert h.touching_s == pytest.approx(0.04) and 0 < h.touching_fraction < 0.01
