@@ -88,7 +88,9 @@ async def test_coarse_navigation_toward_the_phone_on_the_table(router, namespace
     """001 sec 4.3.1 on phone_on_table: a click on the phone (from the sim's truth, as a perfect
     user); Coarse Navigation faces it, runs perception's edge scan as a child goal, asks for the
     free distance and drives; it stops 0.5 m short of the table's edge (the closest obstacle in
-    the corridor), facing the phone; the click it tracked in odom is where the phone is."""
+    the corridor), or, the click being above the floor, no nearer the click than the wall
+    standoff (navigation README), facing the phone; the click it tracked in odom is where the
+    phone is."""
     import numpy as np
 
     from schemas.navigation import CoarseGoal
