@@ -229,10 +229,14 @@ class Lease:
                 await asyncio.gather(task, return_exceptions=True)
 
     async def _renew(self) -> None:
+        """Every ``ttl_s / 4``, all the actuators' renewals at once: one after the other, a loaded
+        machine's query round trips (~0.7 s each) added up past the TTL for three actuators, and
+        the first lapsed while its holder was alive (a touch lost its zenither lease that way)."""
         while True:
             await self.clock.sleep(self.ttl_s / 4.0)
-            for a in list(self.ids):
-                rep = await self._ask(a, "renew")
+            held = list(self.ids)
+            reps = await asyncio.gather(*(self._ask(a, "renew") for a in held))
+            for a, rep in zip(held, reps):
                 if not rep.granted:
                     self._lose(a, rep.reason)
 

@@ -68,3 +68,44 @@ def test_unknown_actuator_is_refused():
 
 def test_a_nameless_holder_is_refused():
     assert "holder name" in LeaseTable().request(req(holder=""), 0.0, 0.0).reason
+
+
+def test_the_renewals_of_several_actuators_go_out_together():
+    """A holder's renewals are in flight at once, not one round trip after another (sequential
+    round trips on a loaded machine added up past the TTL and the first actuator lapsed)."""
+    import asyncio
+
+    from schemas.hw import LeaseReply
+    from services.common.lease import Lease
+
+    class Clock:
+        async def sleep(self, s):
+            await asyncio.sleep(0)
+
+    class Bus:
+        def __init__(self):
+            self.in_flight = self.max_in_flight = 0
+            self.renewals = 0
+            self.gate = asyncio.Event()
+
+        async def ask(self, spec, req, timeout=None):
+            if req.op == "renew":
+                self.in_flight += 1
+                self.max_in_flight = max(self.max_in_flight, self.in_flight)
+                self.renewals += 1
+                if self.renewals >= 3:
+                    self.gate.set()
+                await self.gate.wait()   # every renewal waits until three are out: sequential ones never get there
+                self.in_flight -= 1
+            return LeaseReply(actuator=req.actuator, granted=True, lease_id=req.lease_id or f"id-{req.actuator}")
+
+    async def main():
+        bus = Bus()
+        lease = await Lease(bus, Clock(), "manipulation", ["zenither", "arm", "gripper"], driver="").acquire()
+        try:
+            await asyncio.wait_for(bus.gate.wait(), 2.0)
+        finally:
+            lease._task.cancel()
+        assert bus.max_in_flight == 3 and lease.held
+
+    asyncio.run(main())
