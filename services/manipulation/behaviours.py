@@ -393,7 +393,7 @@ class Behaviours:
                     self._fb(ctx, "hold", f"contact {depth * 100:+.1f} cm from the point along the normal, "
                                           f"{contact.value_n:.2f} N; holding", s)
                     hold = TouchHold(depth, t.contact_force_n, t.hold_max_force_n, t.hold_creep_mps,
-                                     depth + t.max_travel_past_m)
+                                     depth + t.max_travel_past_m, t.hold_gain_mps_per_n)
                     tips_seen = []
                     t_hold = self.svc.now() + t.hold_s
                     t_last = self.svc.now()

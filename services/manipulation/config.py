@@ -116,9 +116,11 @@ class TouchConfig(_Frozen):
     max_lead_m: float = Field(0.006, gt=0, description="not in the papers: ... and never more than 6 mm beyond where the "
                                                        "fingertips are (a control tick of 0.5 s of robot time at speed max "
                                                        "drove them 1.5 cm into the wall, 80 N)")
-    hold_max_force_n: float = Field(5.0, gt=0, description="not in the papers: while holding, the fingertips back off "
-                                                            "above 5 N and creep in below contact_force_n (`TouchHold`)")
-    hold_creep_mps: float = Field(0.02, gt=0, description="not in the papers: the hold's creep toward (or off) the wall")
+    hold_max_force_n: float = Field(5.0, gt=0, description="not in the papers: the hold keeps a finger's force between "
+                                                            "contact_force_n and 5 N (`TouchHold`, aiming midway)")
+    hold_gain_mps_per_n: float = Field(0.002, gt=0, description="not in the papers: the hold's admittance, 2 mm/s per N "
+                                                                "off its target")
+    hold_creep_mps: float = Field(0.01, gt=0, description="not in the papers: the hold's set-point moves at most 1 cm/s")
     hold_min_contact_fraction: float = Field(0.5, gt=0, le=1, description="not in the papers: the touch succeeded if a "
                                                                           "finger felt at least half contact_force_n for "
                                                                           "this share of the hold (robot time)")

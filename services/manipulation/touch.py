@@ -122,17 +122,21 @@ class TouchContact:
 
 
 class TouchHold:
-    """'Hold briefly' (003 sec IV-A) with the fingertips resting on the wall: the set-point's depth
-    creeps in at ``creep_mps`` while a finger feels less than ``force_n`` and backs off while it
-    feels more than ``max_force_n`` (the first contact of a position-controlled arm with a stiff
-    wall is an impact that bounces the fingertips off; holding where the contact was felt leaves
-    them a hair off the wall). Robot time, so a slow control tick creeps as far as fast ones.
-    ``touching_fraction``: the share of the hold's time a finger felt at least ``touching_n``."""
+    """'Hold briefly' (003 sec IV-A) with the fingertips resting on the wall: an admittance law on
+    the set-point's depth, ``v = gain * (target - f)`` (``target`` midway between ``force_n`` and
+    ``max_force_n``), at most ``creep_mps`` either way, in robot time. The first contact of a
+    position-controlled arm with a stiff wall is an impact that bounces the fingertips off, and
+    holding where the contact was felt leaves them a hair off the wall or pressed hard; a bang-bang
+    creep overshot the band on the stiff wall at every slow control tick (in contact 45-50 % of
+    the hold). ``touching_fraction``: the share of the hold's time a finger felt at least
+    ``touching_n``."""
 
     def __init__(self, depth_m: float, force_n: float, max_force_n: float, creep_mps: float, max_depth_m: float,
-                 touching_n: float | None = None):
+                 gain_mps_per_n: float = 0.002, touching_n: float | None = None):
         self.depth_m = float(depth_m)
         self.force_n, self.max_force_n, self.creep_mps, self.max_depth_m = force_n, max_force_n, creep_mps, max_depth_m
+        self.target_n = 0.5 * (force_n + max_force_n)
+        self.gain = float(gain_mps_per_n)
         self.touching_n = 0.5 * force_n if touching_n is None else touching_n
         self.time_s = 0.0
         self.touching_s = 0.0
@@ -140,14 +144,13 @@ class TouchHold:
 
     def update(self, force_change_n: float, dt_s: float) -> float:
         dt = max(0.0, float(dt_s))
+        f = float(force_change_n)
         self.time_s += dt
-        self.forces.append(float(force_change_n))
-        if force_change_n >= self.touching_n:
+        self.forces.append(f)
+        if f >= self.touching_n:
             self.touching_s += dt
-        if force_change_n < self.force_n:
-            self.depth_m = min(self.depth_m + self.creep_mps * dt, self.max_depth_m)
-        elif force_change_n > self.max_force_n:
-            self.depth_m -= self.creep_mps * dt
+        v = min(max(self.gain * (self.target_n - f), -self.creep_mps), self.creep_mps)
+        self.depth_m = min(self.depth_m + v * dt, self.max_depth_m)
         return self.depth_m
 
     @property
