@@ -395,21 +395,30 @@ class Behaviours:
                     hold = TouchHold(depth, t.contact_force_n, t.hold_max_force_n, t.hold_creep_mps,
                                      depth + t.max_travel_past_m, t.hold_gain_mps_per_n)
                     tips_seen = []
-                    t_hold = self.svc.now() + t.hold_s
+                    t_settle = self.svc.now() + t.hold_s   # the bounce settles within a hold's time, or it failed
+                    t_hold = None
                     t_last = self.svc.now()
-                    while self.svc.now() < t_hold:
+                    while t_hold is None or self.svc.now() < t_hold:
+                        if t_hold is None and self.svc.now() > t_settle:
+                            break
                         f = float(np.max(np.abs(np.array(_norms(s)) - contact.ref)))
                         now = self.svc.now()
                         sess.stream_to(plan.pose_at(hold.update(f, now - t_last), rd).q_rad, ahead_s=t.lookahead_s)
                         t_last = now
-                        if f >= hold.touching_n:
-                            tips_seen.append(s.tips_m(rd))
+                        if hold.settled:
+                            if t_hold is None:
+                                t_hold = now + t.hold_s
+                            if f >= hold.touching_n:
+                                tips_seen.append(s.tips_m(rd))
                         s = await sess.tick("hold")
                     force = hold.median_force_n
-                    if hold.touching_fraction < t.hold_min_contact_fraction or not tips_seen:
+                    if not hold.settled or hold.touching_fraction < t.hold_min_contact_fraction or not tips_seen:
                         await self._along(sess, plan, plan.depth_of(s.tips_m(rd)), -plan.offset_m, "retract", None)
-                        self._fail(TouchResult, "failed", f"the fingertips did not stay on the wall while holding (in "
-                                                          f"contact {100 * hold.touching_fraction:.0f} % of the hold)", "hold")
+                        why = (f"in contact {100 * hold.touching_fraction:.0f} % of the hold" if hold.settled else
+                               f"their force never settled between {hold.touching_n:.2f} and {t.hold_max_force_n:.1f} N "
+                               f"within {t.hold_s:.1f} s")
+                        self._fail(TouchResult, "failed", f"the fingertips did not stay on the wall while holding ({why})",
+                                   "hold")
                     tips = np.mean(np.array(tips_seen), axis=0)
                     self._fb(ctx, "hold", f"touched at ({tips[0]:.3f}, {tips[1]:.3f}, {tips[2]:.3f}), "
                                           f"{force:.2f} N (median), in contact {100 * hold.touching_fraction:.0f} % of "

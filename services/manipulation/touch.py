@@ -128,8 +128,9 @@ class TouchHold:
     position-controlled arm with a stiff wall is an impact that bounces the fingertips off, and
     holding where the contact was felt leaves them a hair off the wall or pressed hard; a bang-bang
     creep overshot the band on the stiff wall at every slow control tick (in contact 45-50 % of
-    the hold). ``touching_fraction``: the share of the hold's time a finger felt at least
-    ``touching_n``."""
+    the hold). The hold's clock starts once it has ``settled`` (a finger's force first within
+    ``touching_n`` .. ``max_force_n``: the impact's bounce is not the hold); ``touching_fraction``
+    is the share of the hold's time since then a finger felt at least ``touching_n``."""
 
     def __init__(self, depth_m: float, force_n: float, max_force_n: float, creep_mps: float, max_depth_m: float,
                  gain_mps_per_n: float = 0.002, touching_n: float | None = None):
@@ -140,15 +141,19 @@ class TouchHold:
         self.touching_n = 0.5 * force_n if touching_n is None else touching_n
         self.time_s = 0.0
         self.touching_s = 0.0
+        self.settled = False
         self.forces: list[float] = []
 
     def update(self, force_change_n: float, dt_s: float) -> float:
         dt = max(0.0, float(dt_s))
         f = float(force_change_n)
-        self.time_s += dt
-        self.forces.append(f)
-        if f >= self.touching_n:
-            self.touching_s += dt
+        if not self.settled and self.touching_n <= f <= self.max_force_n:
+            self.settled = True
+        elif self.settled:
+            self.time_s += dt
+            self.forces.append(f)
+            if f >= self.touching_n:
+                self.touching_s += dt
         v = min(max(self.gain * (self.target_n - f), -self.creep_mps), self.creep_mps)
         self.depth_m = min(self.depth_m + v * dt, self.max_depth_m)
         return self.depth_m

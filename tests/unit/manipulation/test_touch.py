@@ -85,25 +85,29 @@ def test_the_contact_is_a_finger_force_change_over_a_median():
 def test_the_hold_creeps_in_until_the_wall_is_felt_and_backs_off_when_pressed_hard():
     h = TouchHold(0.0, T.contact_force_n, T.hold_max_force_n, T.hold_creep_mps, 0.01, T.hold_gain_mps_per_n)
     target = 0.5 * (T.contact_force_n + T.hold_max_force_n)
-    # bounced off: no force, the set-point creeps toward the wall (robot time), bounded
+    # bounced off: no force, the set-point creeps toward the wall (robot time), bounded; not settled yet
     h.update(0.0, 0.1)
     assert h.depth_m == pytest.approx(0.1 * min(T.hold_gain_mps_per_n * target, T.hold_creep_mps))
     h.update(0.0, 50.0)                # one slow tick creeps as far as many fast ones, up to the bound
     assert h.depth_m == pytest.approx(0.01)
+    assert not h.settled and h.time_s == 0.0
     d = h.depth_m
-    h.update(target, 0.02)             # resting on the wall at the target: stays
-    assert h.depth_m == pytest.approx(d)
+    h.update(target, 0.02)             # resting on the wall at the target: stays, and the hold's clock starts
+    assert h.depth_m == pytest.approx(d) and h.settled
+    h.update(target, 0.02)
     h.update(12.0, 0.02)               # pressed too hard: backs off
     assert h.depth_m < d
-    assert h.touching_s == pytest.approx(0.04) and 0 < h.touching_fraction < 0.01
+    h.update(0.0, 0.02)                # lost the wall
+    assert h.touching_s == pytest.approx(0.04) and h.touching_fraction == pytest.approx(2 / 3)
 
 
 def test_the_hold_settles_on_a_stiff_wall_at_slow_ticks():
-    """A wall 5 N/mm stiff behind the set-point: the admittance converges into the band at 20 ms
-    and at 200 ms control ticks (a bang-bang creep did not)."""
+    """A wall 5 N/mm stiff behind the set-point, the impact's 8 N to start: the admittance
+    converges into the band at 20 ms and at 200 ms control ticks (a bang-bang creep did not)."""
     for dt in (0.02, 0.2):
         h = TouchHold(0.0, T.contact_force_n, T.hold_max_force_n, T.hold_creep_mps, 0.05, T.hold_gain_mps_per_n)
-        f = 8.0                        # the impact: pressed 1.6 mm in
+        f = 8.0
         for _ in range(int(3.0 / dt)):
-            f = max(0.0, 5000.0 * h.update(f, dt) - 0.0)   # the wall's face at depth 0
+            f = max(0.0, 5000.0 * h.update(f, dt))   # the wall's face at depth 0
         assert T.contact_force_n <= f <= T.hold_max_force_n, (dt, f)
+        assert h.settled and h.touching_fraction > 0.5
