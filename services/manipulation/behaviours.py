@@ -393,7 +393,7 @@ class Behaviours:
                     self._fb(ctx, "hold", f"contact {depth * 100:+.1f} cm from the point along the normal, "
                                           f"{contact.value_n:.2f} N; holding", s)
                     hold = TouchHold(depth, t.contact_force_n, t.hold_max_force_n, t.hold_creep_mps,
-                                     depth + t.max_travel_past_m, t.hold_gain_mps_per_n)
+                                     depth + t.max_travel_past_m, t.hold_gain_mps_per_n, min_depth_m=depth)
                     tips_seen = []
                     t_settle = self.svc.now() + t.hold_s   # the bounce settles within a hold's time, or it failed
                     t_hold = None
@@ -404,6 +404,8 @@ class Behaviours:
                         f = float(np.max(np.abs(np.array(_norms(s)) - contact.ref)))
                         now = self.svc.now()
                         sess.stream_to(plan.pose_at(hold.update(f, now - t_last), rd).q_rad, ahead_s=t.lookahead_s)
+                        self.svc.log.debug("hold: dt %.3f f %.2f depth %.4f tips %.4f", now - t_last, f, hold.depth_m,
+                                           plan.depth_of(s.tips_m(rd)))
                         t_last = now
                         if hold.settled:
                             if t_hold is None:

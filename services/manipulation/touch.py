@@ -128,13 +128,19 @@ class TouchHold:
     position-controlled arm with a stiff wall is an impact that bounces the fingertips off, and
     holding where the contact was felt leaves them a hair off the wall or pressed hard; a bang-bang
     creep overshot the band on the stiff wall at every slow control tick (in contact 45-50 % of
-    the hold). The hold's clock starts once it has ``settled`` (a finger's force first within
-    ``touching_n`` .. ``max_force_n``: the impact's bounce is not the hold); ``touching_fraction``
-    is the share of the hold's time since then a finger felt at least ``touching_n``."""
+    the hold). The set-point never backs off behind ``min_depth_m`` (where the contact was felt:
+    the wall is no nearer). The hold's clock starts once it has ``settled`` (a finger's force
+    within ``touching_n`` .. ``max_force_n`` for ``settle_ticks`` ticks in a row: the impact's
+    bounce, passing through the band on its way down, is not the hold); ``touching_fraction`` is
+    the share of the hold's time since then a finger felt at least ``touching_n``."""
 
     def __init__(self, depth_m: float, force_n: float, max_force_n: float, creep_mps: float, max_depth_m: float,
-                 gain_mps_per_n: float = 0.002, touching_n: float | None = None):
+                 gain_mps_per_n: float = 0.002, touching_n: float | None = None, min_depth_m: float | None = None,
+                 settle_ticks: int = 3):
         self.depth_m = float(depth_m)
+        self.min_depth_m = -math.inf if min_depth_m is None else float(min_depth_m)
+        self.settle_ticks = settle_ticks
+        self._in_band = 0
         self.force_n, self.max_force_n, self.creep_mps, self.max_depth_m = force_n, max_force_n, creep_mps, max_depth_m
         self.target_n = 0.5 * (force_n + max_force_n)
         self.gain = float(gain_mps_per_n)
@@ -147,15 +153,16 @@ class TouchHold:
     def update(self, force_change_n: float, dt_s: float) -> float:
         dt = max(0.0, float(dt_s))
         f = float(force_change_n)
-        if not self.settled and self.touching_n <= f <= self.max_force_n:
-            self.settled = True
-        elif self.settled:
+        if not self.settled:
+            self._in_band = self._in_band + 1 if self.touching_n <= f <= self.max_force_n else 0
+            self.settled = self._in_band >= self.settle_ticks
+        else:
             self.time_s += dt
             self.forces.append(f)
             if f >= self.touching_n:
                 self.touching_s += dt
         v = min(max(self.gain * (self.target_n - f), -self.creep_mps), self.creep_mps)
-        self.depth_m = min(self.depth_m + v * dt, self.max_depth_m)
+        self.depth_m = min(max(self.depth_m + v * dt, self.min_depth_m), self.max_depth_m)
         return self.depth_m
 
     @property

@@ -92,7 +92,8 @@ def test_the_hold_creeps_in_until_the_wall_is_felt_and_backs_off_when_pressed_ha
     assert h.depth_m == pytest.approx(0.01)
     assert not h.settled and h.time_s == 0.0
     d = h.depth_m
-    h.update(target, 0.02)             # resting on the wall at the target: stays, and the hold's clock starts
+    for _ in range(3):                 # resting on the wall at the target: stays; three ticks in the band settle it
+        h.update(target, 0.02)
     assert h.depth_m == pytest.approx(d) and h.settled
     h.update(target, 0.02)
     h.update(12.0, 0.02)               # pressed too hard: backs off
@@ -111,3 +112,14 @@ def test_the_hold_settles_on_a_stiff_wall_at_slow_ticks():
             f = max(0.0, 5000.0 * h.update(f, dt))   # the wall's face at depth 0
         assert T.contact_force_n <= f <= T.hold_max_force_n, (dt, f)
         assert h.settled and h.touching_fraction > 0.5
+
+
+def test_the_hold_does_not_back_off_behind_where_the_wall_was_felt():
+    h = TouchHold(0.002, T.contact_force_n, T.hold_max_force_n, T.hold_creep_mps, 0.05, T.hold_gain_mps_per_n,
+                  min_depth_m=0.002)
+    for _ in range(10):
+        h.update(20.0, 0.1)            # the impact: pressed hard
+    assert h.depth_m == pytest.approx(0.002)
+    h.update(4.0, 0.02)                # the bounce's force passing through the band on its way down
+    h.update(0.0, 0.02)
+    assert not h.settled
