@@ -110,7 +110,8 @@ class DeliverConfig(_Frozen):
 
 
 class TouchConfig(_Frozen):
-    """Reach out and touch (003 sec IV-A)."""
+    """Reach out and touch (003 sec IV-A): the last link horizontal, the fingertips leading along
+    the wall's normal (`touch.py`)."""
 
     approach_offset_m: float = Field(0.10, gt=0, description="not in the papers: start 10 cm off the wall along its normal")
     speed_mps: float = Field(0.03, gt=0, description="not in the papers: the approach speed along the normal")
@@ -118,6 +119,25 @@ class TouchConfig(_Frozen):
                                                            "touch (the grasp's 1.5 N detection threshold, 001 sec 4.4.1)")
     max_travel_past_m: float = Field(0.05, gt=0, description="not in the papers: no contact 5 cm past the point = failure")
     hold_s: float = Field(1.0, gt=0, description="not in the papers: 'hold briefly'")
+    lookahead_s: float = Field(0.1, gt=0, description="not in the papers: the approach's set-points run 0.1 s (3 mm) ahead "
+                                                      "of the arm (the joint moves' 0.3 s drove the fingertips into the "
+                                                      "wall at 16-23 N before the contact was felt)")
+    max_lead_m: float = Field(0.006, gt=0, description="not in the papers: ... and never more than 6 mm beyond where the "
+                                                       "fingertips are (a control tick of 0.5 s of robot time at speed max "
+                                                       "drove them 1.5 cm into the wall, 80 N)")
+    hold_max_force_n: float = Field(5.0, gt=0, description="not in the papers: the hold keeps a finger's force between "
+                                                            "contact_force_n and 5 N (`TouchHold`, aiming midway)")
+    hold_gain_mps_per_n: float = Field(0.002, gt=0, description="not in the papers: the hold's admittance, 2 mm/s per N "
+                                                                "off its target")
+    hold_creep_mps: float = Field(0.01, gt=0, description="not in the papers: the hold's set-point moves at most 1 cm/s")
+    hold_min_contact_fraction: float = Field(0.5, gt=0, le=1, description="not in the papers: the touch succeeded if a "
+                                                                          "finger felt at least half contact_force_n for "
+                                                                          "this share of the hold (robot time)")
+    aperture_m: float = Field(0.005, ge=0, description="not in the papers: the fingers 5 mm apart, not touching each "
+                                                       "other (a squeeze would mask the wall's push on the sensors), so the "
+                                                       "fingertips meet the wall as one point (at 2 cm only the leading "
+                                                       "finger touched, 1.9 cm to the side, when the point is off the "
+                                                       "arm's axis)")
 
 
 class MonitorConfig(_Frozen):
