@@ -47,6 +47,9 @@ class GripperStatus(Message):
     reason: str = ""
     busy: bool = Field(False, description="an arm action is running")
     action: str = ""
+    arm_stowed: bool | None = Field(None, description="the arm is in its driving pose (manipulation's stow pose, from the "
+                                    "arm's joint state); False after an action that was stopped part-way (estop, a "
+                                    "restart); None: unknown (no fresh arm state)")
 
 
 class ArmMonitorEvent(Message):

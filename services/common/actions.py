@@ -337,6 +337,10 @@ class GoalHandle(Generic[F, R]):
     def done(self) -> bool:
         return self._done.done()
 
+    def add_done_callback(self, fn: Callable[["GoalHandle"], Any]) -> None:
+        """Call ``fn(handle)`` on the loop once the goal has ended (at once if it has)."""
+        self._done.add_done_callback(lambda _f: fn(self))
+
     async def result(self) -> Any:
         """The `Result` envelope (``state`` says how it ended). If the task awaiting it is
         cancelled, the goal is cancelled too and waited for (bounded) before the cancellation

@@ -19,6 +19,10 @@ Sequences (001 Fig. 5 for grasp and place; 003 sec IV):
 | Deliver_To_Person | (context: face near the click) approach the person, deliver, stow |
 | Deliver_To_Table | (context: Coarse, sweep, classifier) Medium, Fine (place), place scan, place feature, place |
 
+With an empty gripper and the arm left out of its driving pose (an arm action stopped part-way:
+the estop, a restarted manipulation, a failed grasp), the run first folds the arm (stow), because
+every Free_To_Grasp branch moves the base next.
+
 The two-step rule (002 sec 4.2): a click farther than 1.0 m -> drive toward it to 1.0 m short,
 facing it, ask for a second click, decide on the second click.
 """
@@ -134,11 +138,8 @@ class ClickRun:
         if not client.server_alive:
             raise BehaviourFailed(f"I could not {what}: the {spec.service} service is not running")
         handle = await client.send(goal, timeout_s)
-        self.svc.children.add(handle)
-        try:
-            env = await handle.result()
-        finally:
-            self.svc.children.discard(handle)
+        self.svc.adopt(handle)
+        env = await handle.result()
         if env.state == "rejected" and "unknown action" in (env.reason or ""):
             raise BehaviourFailed(f"I could not {what}: {spec.title} is not available", env.reason)
         if env.state != "succeeded" or env.result is None:
@@ -167,6 +168,11 @@ class ClickRun:
     async def choose(self) -> str:
         """Gather context until the cascade names a behaviour (or refuses: `BehaviourFailed`)."""
         cfg = self.svc.selection
+        if self.robot_state == "Free_To_Grasp" and self.svc.arm_out():
+            # every Free_To_Grasp branch moves the base next (Coarse, the two-step drive, follow):
+            # never with the arm left out where a stopped action left it (the estop, a restart)
+            await self.step("fold the arm first", 0.02,
+                            self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s, "fold the arm before I move"))
         ctx = Context(robot_state=self.robot_state, click_base_m=self.click_base(), second_click=self.second_click)
         for _ in range(8):  # each need is asked at most once per click (two clicks at most)
             ctx = ctx.with_(click_base_m=self.click_base(), second_click=self.second_click)

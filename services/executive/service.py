@@ -119,6 +119,24 @@ class ExecutiveService(Service):
     def client(self, spec: Any) -> ActionClient:
         return self._clients[spec.title]
 
+    def adopt(self, handle: Any) -> None:
+        """A child goal of the running behaviour stays the executive's until it has *ended*, not
+        only until the behaviour has: a cancelled goal whose clean-up outlasts the behaviour's
+        bound (its own child's cancel cannot reach a hung service) keeps the executive
+        ``stopping`` and refusing clicks, so that the next click never finds that service still
+        busy with the old goal (seen with a SIGSTOPped perception under navigation's Coarse)."""
+        self.children.add(handle)
+
+        def ended(h: Any) -> None:
+            self.children.discard(h)
+            self._check()
+
+        handle.add_done_callback(ended)
+
+    def ending(self) -> list[str]:
+        """The child goals of a finished behaviour that have not ended yet (action titles)."""
+        return sorted({h.client.spec.title for h in self.children if not h.done()})
+
     def odom_pose(self) -> Any:
         try:
             return self._odom.fresh().pose
@@ -153,6 +171,14 @@ class ExecutiveService(Service):
         except StaleInput:
             return "unknown"
         return {"holding": "Object_In_Gripper", "empty": "Free_To_Grasp"}.get(g.state, "unknown")
+
+    def arm_out(self) -> bool:
+        """Manipulation says the arm is not in its driving pose (an action stopped part-way: the
+        estop, a restart, a failed grasp); unknown counts as not out (older manipulation)."""
+        try:
+            return self._gripper.fresh().arm_stowed is False
+        except StaleInput:
+            return False
 
     async def confirm_robot_state(self, want: str, timeout_s: float = 2.0) -> bool:
         """Wait (robot time) until the gripper status says ``want``: a behaviour's post-condition
@@ -218,6 +244,9 @@ class ExecutiveService(Service):
         if self.faults:
             self._refuse(click, "I cannot act now: " + "; ".join(f.reason for f in self.faults))
             return
+        if self.ending():
+            self._refuse(click, f"I am still stopping what I was doing ({', '.join(self.ending())}); click again in a moment")
+            return
         if click.header.frame not in ("base", ""):
             self._refuse(click, f"I act on clicks in the base frame, not {click.header.frame!r}")
             return
@@ -275,10 +304,11 @@ class ExecutiveService(Service):
                                steps=run.steps, robot_state_after=self.robot_state(), duration_s=now - run.t0)
         self.pub_outcome.put(out)
         self._write_timeline(out)
-        mode = "waiting" if not self.faults else ("estop" if any(f.kind == "estop" for f in self.faults) else "fault")
+        mode = self._idle_mode()
         self._update(mode=mode, step="", progress=1.0 if outcome == "succeeded" else self.st.progress,
                      last_outcome=outcome, last_reason=reason, behaviours_run=self.st.behaviours_run + 1,
-                     text="ready for a click" if mode == "waiting" else self.st.text, waiting_for_click=False)
+                     text={"waiting": "ready for a click", "stopping": f"waiting for {', '.join(self.ending())} to end"}.get(
+                         mode, self.st.text), waiting_for_click=False)
 
     def _timeline_dir(self) -> Path:
         if self.config.timeline_dir:
@@ -317,12 +347,21 @@ class ExecutiveService(Service):
                                        reason="; ".join(f.reason for f in faults)[:500] if engage else ""))
             self._stop_engaged = engage
         if not busy:
+            mode = self._idle_mode()
             if faults:
-                mode = "estop" if any(f.kind == "estop" for f in faults) else "fault"
                 self._update(mode=mode, text="; ".join(f.reason for f in faults))
-            elif self.st.mode in ("starting", "fault", "estop"):
+            elif mode == "stopping":
+                self._update(mode=mode, text=f"waiting for {', '.join(self.ending())} to end")
+            elif self.st.mode in ("starting", "fault", "estop", "stopping"):
                 self._update(mode="waiting", text="ready for a click")
         self._update(faults=[f.reason for f in faults], robot_state=self.robot_state())
+
+    def _idle_mode(self) -> str:
+        """The mode with no behaviour running: a fault or the estop; ``stopping`` while a goal of
+        the last behaviour is still ending; else ``waiting`` (ready for a click)."""
+        if self.faults:
+            return "estop" if any(f.kind == "estop" for f in self.faults) else "fault"
+        return "stopping" if self.ending() else "waiting"
 
     async def _monitor_loop(self) -> None:
         period = 1.0 / self.config.monitors.check_hz

@@ -154,6 +154,8 @@ class MotionConfig(_Frozen):
     lease_ttl_s: float = Field(2.0, gt=0, description="the arm / gripper / zenither leases held during an action")
     state_max_age_s: float = Field(0.2, gt=0, description="arm, gripper and zenither state older than this stops the arm")
     stow_q_rad: tuple[float, ...] = Field(_ARM.q_home_rad, description="the driving pose (robot description's home)")
+    stowed_tolerance_rad: float = Field(0.05, gt=0, description="every joint within this of stow_q_rad: the arm is stowed "
+                                        "(GripperStatus.arm_stowed)")
 
 
 class GripperStatusConfig(_Frozen):

@@ -19,6 +19,8 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
+
 from schemas.manipulation import ArmMonitorEvent, GripperStatus
 from schemas.specs import MANIP_DELIVER, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
 
@@ -117,15 +119,24 @@ class ManipulationService(Service):
             self.busy = ""
             self._publish_status(force=True)
 
+    def arm_stowed(self) -> bool | None:
+        """The arm in its driving pose (from a fresh joint state); None when there is none."""
+        if not self.io.arm.is_fresh():
+            return None
+        q = np.asarray(self.io.arm.latest.positions_rad, float)
+        m = self.config.motion
+        return bool(np.max(np.abs(q - np.asarray(m.stow_q_rad, float))) <= m.stowed_tolerance_rad)
+
     def _publish_status(self, force: bool = False) -> None:
         v = self.gripper_verdict()
-        key = (v.state, self.busy)
+        stowed = self.arm_stowed()
+        key = (v.state, self.busy, stowed)
         if not force and key == self._last_status:
             return
         self._last_status = key
         self.pub_status.put(GripperStatus(header=self.header("base"), state=v.state, aperture_m=v.aperture_m,
                                           left_force_n=v.left_n, right_force_n=v.right_n, reason=v.reason,
-                                          busy=bool(self.busy), action=self.busy))
+                                          busy=bool(self.busy), action=self.busy, arm_stowed=stowed))
 
     async def _status_loop(self) -> None:
         period = 1.0 / self.config.gripper.rate_hz

@@ -10,6 +10,7 @@ import math
 
 from schemas.click import Click, ClickStatus
 from schemas.executive import BehaviourOutcome, ExecutiveState, StopRequest
+from schemas.manipulation import GripperStatus
 from schemas.navigation import BaseStop
 from services.common.bus import Fifo, Latest
 from tests.harness import ServiceUnderTest
@@ -223,3 +224,51 @@ async def test_a_lost_click_request_fails_the_behaviour_with_its_reason(router, 
         out = await w.outcome()
         assert out.outcome == "failed" and "second click" in out.reason and "restarted" in out.reason, out
         await w.ready(5)
+
+
+async def test_a_goal_still_ending_keeps_the_executive_stopping_and_an_arm_left_out_is_folded_first(router, namespace):
+    """Two rules found by the whole-stack fault tests (tests/integration/test_executive_arm_faults.py):
+    (1) a child goal whose clean-up outlasts the behaviour's bound (navigation's Coarse waiting
+    on the cancel of a scan a SIGSTOPped perception cannot hear) keeps the executive ``stopping``
+    and refusing clicks until it has ended — before, the executive was ready at once and the next
+    click failed with "coarse is busy"; (2) with an empty gripper and the arm out of its driving
+    pose (an arm action stopped part-way), a click first folds the arm, before the base moves."""
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        await w.ready()
+        robot.blocked.add("navigation/coarse")
+        robot.linger["navigation/coarse"] = 7.0  # > the executive's 5 s clean-up bound
+        c1 = w.click((0.8, 0.1, 0.72))
+        await eventually(lambda: "navigation/coarse" in robot.calls, what="the coarse goal runs")
+        bus.publish(bus.keys.service("executive", "stop"), StopRequest(reason="test"))
+        out = await w.outcome(20)
+        assert out.click_id == c1.id and out.outcome == "cancelled", out
+        assert "navigation/coarse" in robot.cancelled
+        st = await w.state.wait_for(lambda s: s.behaviours_run >= 1, 5)
+        assert st.mode == "stopping" and "navigation/coarse" in st.text, st
+        c2 = w.click((0.8, 0.1, 0.72))
+        refused = await w.status_of(c2.id)
+        assert not refused.accepted and "still stopping" in refused.reason, refused
+        await w.state.wait_for(lambda s: s.mode == "waiting", 15)  # the coarse goal has ended
+        robot.blocked.clear()
+        robot.linger.clear()
+        # the arm left out: folded first, then the cascade as usual
+        grip = bus.subscribe(bus.keys.service("manipulation", "gripper"), GripperStatus, Latest())
+        robot.arm_stowed = False
+        await grip.wait_for(lambda g: g.arm_stowed is False, 5)
+        await grip.wait_for(lambda g: g.arm_stowed is False, 5)  # a second one: the executive has seen one too
+        robot.calls.clear()
+        c3 = w.click((0.8, 0.1, 0.72))
+        assert (await w.status_of(c3.id)).accepted
+        out = await w.outcome()
+        assert out.outcome == "succeeded", out
+        assert robot.calls[:2] == ["manipulation/stow", "navigation/coarse"], robot.calls
+        assert out.steps[0].name == "fold the arm first", out.steps
+        # stowed (the fake's stow folded it): no fold before the next one
+        robot.calls.clear()
+        robot.gripper = "empty"
+        await w.state.wait_for(lambda s: s.robot_state == "Free_To_Grasp" and s.mode == "waiting", 5)
+        w.click((0.8, 0.1, 0.72))
+        await w.outcome()
+        assert robot.calls[0] == "navigation/coarse", robot.calls

@@ -49,6 +49,8 @@ class FakeRobot:
         self.fail: dict[str, str] = {}
         self.results: dict[str, Callable[[Any], Any]] = {}
         self.gripper = "empty"
+        self.arm_stowed: bool | None = None  # GripperStatus.arm_stowed (None: not reported)
+        self.linger: dict[str, float] = {}  # action -> seconds its clean-up takes once cancelled
         self.estop = False
         self.face = False
         self.surface = "table"
@@ -108,6 +110,8 @@ class FakeRobot:
                         await asyncio.sleep(0.05)
             except asyncio.CancelledError:
                 self.cancelled.append(title)
+                if title in self.linger:  # e.g. its own child's cancel cannot reach a hung service
+                    await asyncio.sleep(self.linger[title])
                 raise
             if title in self.fail:
                 raise ActionFailed(self.fail[title])
@@ -139,6 +143,8 @@ class FakeRobot:
         if t in ("manipulation/place", "manipulation/deliver"):
             self.gripper = "empty"
             return R(outcome="succeeded", holding=False)
+        if t == "manipulation/stow":
+            self.arm_stowed = True
         return R(outcome="succeeded", holding=self.gripper == "holding")
 
     def _feature(self, name: str) -> Callable:
@@ -178,6 +184,7 @@ class FakeRobot:
                             bus.publish(bus.keys.estop_state, EStopState(header=Header(stamp_s=now), engaged=self.estop))
                     if name == "manipulation" and i % 4 == 0:
                         bus.publish(bus.keys.service("manipulation", "gripper"),
-                                    GripperStatus(header=Header(stamp_s=now), state=self.gripper))
+                                    GripperStatus(header=Header(stamp_s=now), state=self.gripper,
+                                                  arm_stowed=self.arm_stowed))
             i += 1
             await asyncio.sleep(0.05)

@@ -6,6 +6,9 @@ and a bus client with the robot clock.
         await st.ready()                       # every service alive, the executive waiting
         st.click((1.5, 0.0, 0.72))             # as `elle click` does
         pid = await st.pid("navigation")
+
+Several tests may share one stack (its start-up is the costly part): a module-scoped fixture
+starts a `StackProcess` and each test attaches its own bus to it, ``FullStack(process=proc)``.
 """
 
 from __future__ import annotations
@@ -32,22 +35,57 @@ from services.common.local_stack import free_port
 REPO = Path(__file__).resolve().parents[2]
 
 
-class FullStack:
+class StackProcess:
+    """``elle up`` as a subprocess (synchronous, so a module-scoped fixture can own it)."""
+
     def __init__(self, tmp_path: Path, scenario: str, *, speed: str = "2", sets: tuple[str, ...] = ()):
         self.port = free_port()
         self.ns = f"fs{os.getpid()}x{self.port}"
-        self.log = tmp_path / "stack.log"
+        self.log = Path(tmp_path) / "stack.log"
         self.args = [sys.executable, "-m", "services.cli", "up", "--no-colour", "--listen", f"tcp/127.0.0.1:{self.port}",
                      "--stack-namespace", self.ns, "--set", f"sim.scenario={scenario}", "--set", f"sim.speed={speed}"]
         for s in sets:
             self.args += ["--set", s]
         self.proc: subprocess.Popen | None = None
-        self.bus: Bus | None = None
+        self._fh = None
 
-    async def __aenter__(self) -> "FullStack":
+    def start(self) -> "StackProcess":
         self._fh = open(self.log, "w")
         self.proc = subprocess.Popen(self.args, stdout=self._fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      env=dict(os.environ, PYTHONPATH=str(REPO)), cwd=REPO, start_new_session=True)
+        return self
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(25)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace") if self.log.exists() else ""
+
+
+class FullStack:
+    def __init__(self, tmp_path: Path, scenario: str = "", *, speed: str = "2", sets: tuple[str, ...] = (),
+                 process: StackProcess | None = None):
+        self.owned = process is None
+        self.process = process or StackProcess(tmp_path, scenario, speed=speed, sets=sets)
+        self.port, self.ns, self.log = self.process.port, self.process.ns, self.process.log
+        self.bus: Bus | None = None
+
+    @property
+    def proc(self) -> subprocess.Popen | None:
+        return self.process.proc
+
+    async def __aenter__(self) -> "FullStack":
+        if self.owned:
+            self.process.start()
         t_end = time.monotonic() + 30
         while True:
             try:
@@ -70,17 +108,11 @@ class FullStack:
         if self.bus is not None:
             with contextlib.suppress(Exception):
                 await self.bus.close()
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(25)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        self._fh.close()
+        if self.owned:
+            self.process.stop()
 
     def output(self) -> str:
-        return self.log.read_text(errors="replace") if self.log.exists() else ""
+        return self.process.output()
 
     async def status(self) -> StackStatus:
         return await self.bus.query(self.bus.keys.supervisor("status"), Empty(), StackStatus, timeout=3)
