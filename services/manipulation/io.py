@@ -26,8 +26,9 @@ IO = ServiceIO(
         Port("hw/arm/cmd", ArmCmd, doc="during an action, under its lease"),
         Port("hw/gripper/cmd", GripperCmd, doc="during an action, under its lease"),
         Port("hw/zenither/cmd", ZenitherCmd, doc="during a grasp, place, deliver or touch, under its lease"),
-        Port("manipulation/gripper", GripperStatus, doc="holding / empty from the finger forces and aperture, at "
-             "`gripper.rate_hz` (5 Hz) and on change"),
+        Port("manipulation/gripper", GripperStatus, doc="holding / empty from the finger forces and aperture, and "
+             "`arm_stowed` (the arm in its driving pose, within `motion.stowed_tolerance_rad`), at `gripper.rate_hz` "
+             "(5 Hz) and on change"),
         Port("manipulation/monitor", ArmMonitorEvent, doc="a collision stop of the monitor (001 sec 4.6.3)"),
     ),
     calls=(HW_LEASE,),

@@ -41,6 +41,7 @@ pytestmark = pytest.mark.timeout(300)
 ARM_MOVING_RADPS = 0.03   # a joint faster than this: the arm is moving
 ARM_STILL_RADPS = 0.01    # every joint slower than this: at rest (as tests/integration/test_owner_death.py)
 BASE_STILL_MPS, BASE_STILL_RADPS = 0.01, 0.02
+STEADY_S = 0.3           # the fault comes once the arm has moved this long (robot s): under way, not starting
 LIMIT_S = 0.5             # issue 12: at zero within 0.5 s of robot time
 
 
@@ -85,19 +86,54 @@ MOVING_STEPS = ("descend", "stow")
 grasp's approach starts with the carriage, whose motion swings the joints a little)."""
 
 
-async def wait_arm_moving(st: FullStack, arm, steps: dict[str, str], timeout_s: float) -> tuple[str, ArmState]:
-    """Until an arm action is in a step that moves the arm and the arm moves; (action, arm state)."""
+async def wait_arm_moving(st: FullStack, arm, steps: dict[str, str], timeout_s: float, runs0: int) -> tuple[str, ArmState]:
+    """Until an arm action is in a step that moves the arm and the arm moves; (action, arm state).
+    `NotMoving` if the behaviour ends first (``behaviours_run`` past ``runs0``)."""
     t_end = st.bus.clock.now() + timeout_s
-    runs0 = st.state.latest.behaviours_run if st.state.latest is not None else 0
+    since: float | None = None  # the start of the current stretch of motion
     while st.bus.clock.now() < t_end:
         a = await arm.wait_for(lambda a: True, 5)
         live = [k for k, v in steps.items() if v in MOVING_STEPS]
-        if live and arm_speed(a) > ARM_MOVING_RADPS:
+        moving = bool(live) and arm_speed(a) > ARM_MOVING_RADPS
+        since = (since if since is not None else a.header.stamp_s) if moving else None
+        if moving and a.header.stamp_s - since >= STEADY_S:
             return live[0], a
         if st.state.latest is not None and st.state.latest.behaviours_run > runs0:
-            break  # the behaviour ended before its arm moved
+            raise NotMoving(f"the behaviour ended before the arm moved: {st.state.latest.last_outcome}: "
+                            f"{st.state.latest.last_reason}")
     raise AssertionError(f"the arm never moved in an arm action within {timeout_s} s (robot); steps {steps}; "
                          f"executive {st.state.latest}\n{st.output()[-3000:]}")
+
+
+class NotMoving(Exception):
+    pass
+
+
+async def click_until(st: FullStack, status, reached, what: str):
+    """A click on the phone, then ``await reached()`` (it raises `NotMoving` if the behaviour ends
+    first); (click, what it returned). The faults here are these tests' subject, not the pipeline
+    before them: if the behaviour ends before the moment to fault it (seen under load 10-13 on 2
+    cores: perception's zenither lease lapsed in Fine's grasp scan; the sim's loop stalled 3.9 s
+    and navigation's lease request timed out), that is printed and the click is made once more."""
+    for attempt in (1, 2):
+        await st.ready(90)
+        runs0 = st.state.latest.behaviours_run
+        c = await phone_click(st)
+        assert (await status.wait_for(lambda s: s.id == c.id, 20)).accepted
+        try:
+            return c, await reached(runs0)
+        except NotMoving as exc:
+            await st.outcome(30)
+            print(f"\n{what}, attempt {attempt}: {exc}")
+            if attempt == 2:
+                raise AssertionError(f"{what}: {exc}\n{st.output()[-3000:]}") from None
+
+
+async def click_until_the_arm_moves(st: FullStack, arm, steps: dict[str, str], status, timeout_s: float = 200):
+    """(click, action, arm state) once the arm moves in an arm action."""
+    c, (action, moving) = await click_until(st, status, lambda runs0: wait_arm_moving(st, arm, steps, timeout_s, runs0),
+                                            "waiting for the arm to move")
+    return c, action, moving
 
 
 async def wait_at_rest(st: FullStack, arm, odom, t0: float, what: str) -> tuple[float, float, ArmState]:
@@ -143,22 +179,32 @@ async def test_sigstop_perception_during_a_scan_fails_the_behaviour_and_recovers
         await st.ready()
         bus, k = st.bus, st.bus.keys
         _arm, odom, status, _ = subscriptions(st)
-        scans = bus.subscribe(k.action("perception", "scan", "status"), ActionStatus, Fifo(32))
+        scanning: dict[str, str] = {}
+        bus.subscribe(k.action("perception", "scan", "status"), ActionStatus, Fifo(32),
+                      lambda m: scanning.__setitem__("state", m.state))
         tilt = bus.subscribe(k.tilt_state, TiltState, Latest())
-        rest: dict[str, float] = {}  # robot time each actuator was first seen at rest after the SIGSTOP
+        last_moving: dict[str, float] = {}  # robot time each actuator was last seen moving after the SIGSTOP
+        t_stop: float | None = None
 
-        def at_rest(name: str, stamp_s: float, speed: float) -> None:
-            if speed < 1e-3 and name not in rest and t_stop is not None and stamp_s >= t_stop:
-                rest[name] = stamp_s - t_stop
+        def seen(name: str, stamp_s: float, speed: float) -> None:
+            if t_stop is not None and stamp_s >= t_stop:
+                last_moving.setdefault(name, t_stop)
+                if speed >= 1e-3:
+                    last_moving[name] = stamp_s
 
-        t_stop = None
-        bus.subscribe(k.tilt_state, TiltState, Fifo(256), lambda m: at_rest("tilt servo", m.header.stamp_s, abs(m.velocity_radps)))
-        bus.subscribe(k.zenither_state, ZenitherState, Fifo(256), lambda m: at_rest("carriage", m.header.stamp_s, abs(m.velocity_mps)))
-        bus.subscribe(k.base_odom, Odometry, Fifo(256), lambda m: at_rest("base", m.header.stamp_s, abs(m.linear_mps) + abs(m.angular_radps)))
-        c = await phone_click(st)
-        assert (await status.wait_for(lambda s: s.id == c.id, 20)).accepted
-        await scans.wait_for(lambda s: s.state == "executing", 60)
-        await tilt.wait_for(lambda t: abs(t.velocity_radps) > 0.05, 30)  # the tilt sweep is under way
+        bus.subscribe(k.tilt_state, TiltState, Fifo(256), lambda m: seen("tilt servo", m.header.stamp_s, abs(m.velocity_radps)))
+        bus.subscribe(k.zenither_state, ZenitherState, Fifo(256), lambda m: seen("carriage", m.header.stamp_s, abs(m.velocity_mps)))
+        bus.subscribe(k.base_odom, Odometry, Fifo(256), lambda m: seen("base", m.header.stamp_s, abs(m.linear_mps) + abs(m.angular_radps)))
+
+        async def sweep_under_way(runs0: int) -> None:
+            while True:
+                t = await tilt.wait_for(lambda t: True, 60)
+                if scanning.get("state") == "executing" and abs(t.velocity_radps) > 0.05:
+                    return
+                if st.state.latest.behaviours_run > runs0:
+                    raise NotMoving(f"the behaviour ended before a scan swept: {st.state.latest.last_reason}")
+
+        c, _ = await click_until(st, status, sweep_under_way, "waiting for a scan's sweep")
         pid = await st.pid("perception")
         t_stop, wall0 = bus.clock.now(), time.monotonic()
         os.kill(pid, signal.SIGSTOP)
@@ -170,9 +216,13 @@ async def test_sigstop_perception_during_a_scan_fails_the_behaviour_and_recovers
             assert out.click_id == c.id and out.outcome == "failed" and "perception" in out.reason, out
             o = await odom.wait_for(lambda o: True, 5)
             assert base_still(o), f"the base moves after the behaviour failed: {o}"
-            await tilt.wait_for(lambda t: "tilt servo" in rest, 30)
-            print("at rest after the SIGSTOP (robot s): " + ", ".join(f"{n} {v:.2f}" for n, v in sorted(rest.items()))
-                  + " (a frozen owner's lease lapses after its TTL; the base does not move during a scan)")
+            # quiet for 1 s: each one's last motion is then its stop time
+            await tilt.wait_for(lambda t: len(last_moving) == 3 and all(t.header.stamp_s - v >= 1.0 for v in last_moving.values()), 30)
+            print("at rest (last motion) after the SIGSTOP, robot s: "
+                  + ", ".join(f"{n} {v - t_stop:.2f}" for n, v in sorted(last_moving.items()))
+                  + " (the base does not move during a scan; the frozen scan's lease on the carriage and servo lapses "
+                    "after its TTL)")
+            assert last_moving["base"] - t_stop < LIMIT_S, "the base moved after the SIGSTOP"
         finally:
             try:
                 os.kill(pid, signal.SIGCONT)
@@ -186,9 +236,7 @@ async def test_estop_mid_grasp_stops_arm_and_base_and_refuses_clicks_until_relea
         await st.ready()
         bus, k = st.bus, st.bus.keys
         arm, odom, status, manip = subscriptions(st)
-        c = await phone_click(st)
-        assert (await status.wait_for(lambda s: s.id == c.id, 20)).accepted
-        action, moving = await wait_arm_moving(st, arm, manip, 200)
+        c, action, moving = await click_until_the_arm_moves(st, arm, manip, status)
         assert action == "grasp", action
         t_e = bus.clock.now()
         bus.publish(k.estop, EStop(engaged=True, reason="test: estop mid-grasp"))
@@ -197,6 +245,7 @@ async def test_estop_mid_grasp_stops_arm_and_base_and_refuses_clicks_until_relea
             assert arm_s < LIMIT_S and base_s < LIMIT_S, (arm_s, base_s)
             await assert_arm_holds(arm, still, 1.0)
             out = await st.outcome(60)
+            print(f"behaviour failed {out.header.stamp_s - t_e:.2f} s (robot) after the estop: {out.reason!r}")
             assert out.click_id == c.id and out.outcome == "failed" and "emergency stop" in out.reason, out
             s = await st.state.wait_for(lambda s: s.mode == "estop", 10)
             assert any("emergency stop" in f for f in s.faults), s
@@ -216,9 +265,7 @@ async def test_kill_manipulation_while_the_arm_moves_holds_the_arm_fails_the_beh
         arm, odom, status, manip = subscriptions(st)
         restarts0 = (await st.status())
         restarts0 = next(s.restarts for s in restarts0.services if s.name == "manipulation")
-        c = await phone_click(st)
-        assert (await status.wait_for(lambda s: s.id == c.id, 20)).accepted
-        action, moving = await wait_arm_moving(st, arm, manip, 200)
+        c, action, moving = await click_until_the_arm_moves(st, arm, manip, status)
         pid = await st.pid("manipulation")
         t_kill = bus.clock.now()
         os.kill(pid, signal.SIGKILL)
@@ -229,6 +276,7 @@ async def test_kill_manipulation_while_the_arm_moves_holds_the_arm_fails_the_beh
             "held where it was, not sent on to its last target"
         await assert_arm_holds(arm, still, 1.0)
         out = await st.outcome(60)
+        print(f"behaviour failed {out.header.stamp_s - t_kill:.2f} s (robot) after the kill: {out.reason!r}")
         assert out.click_id == c.id and out.outcome == "failed" and "manipulation" in out.reason, out
         await st.wait_status(lambda s: s["manipulation"].restarts > restarts0 and s["manipulation"].alive, 60,
                              "manipulation restarted")
