@@ -136,8 +136,16 @@ async def click_until_the_arm_moves(st: FullStack, arm, steps: dict[str, str], s
     return c, action, moving
 
 
+def state_logs(st: FullStack):
+    """Every arm and base state in order (a `Latest` subscription skips the samples a busy test
+    loop did not take in time, which once read as a 0.46 s stop on a loaded machine)."""
+    bus, k = st.bus, st.bus.keys
+    return bus.subscribe(k.arm_state, ArmState, Fifo(8192)), bus.subscribe(k.base_odom, Odometry, Fifo(8192))
+
+
 async def wait_at_rest(st: FullStack, arm, odom, t0: float, what: str) -> tuple[float, float, ArmState]:
-    """The robot times (after ``t0``) at which the arm and the base were first seen at rest."""
+    """The robot times (after ``t0``) of the sim's first arm and base states at rest (``arm`` and
+    ``odom`` from `state_logs`, so that no sample is skipped)."""
     still_arm = await arm.wait_for(lambda a: arm_speed(a) < ARM_STILL_RADPS and a.header.stamp_s >= t0, 10)
     still_base = await odom.wait_for(lambda o: base_still(o) and o.header.stamp_s >= t0, 10)
     arm_s, base_s = still_arm.header.stamp_s - t0, still_base.header.stamp_s - t0
@@ -236,12 +244,13 @@ async def test_estop_mid_grasp_stops_arm_and_base_and_refuses_clicks_until_relea
         await st.ready()
         bus, k = st.bus, st.bus.keys
         arm, odom, status, manip = subscriptions(st)
+        logs = state_logs(st)
         c, action, moving = await click_until_the_arm_moves(st, arm, manip, status)
         assert action == "grasp", action
         t_e = bus.clock.now()
         bus.publish(k.estop, EStop(engaged=True, reason="test: estop mid-grasp"))
         try:
-            arm_s, base_s, still = await wait_at_rest(st, arm, odom, t_e, f"estop mid-grasp (arm at {arm_speed(moving):.2f} rad/s)")
+            arm_s, base_s, still = await wait_at_rest(st, *logs, t_e, f"estop mid-grasp (arm at {arm_speed(moving):.2f} rad/s)")
             assert arm_s < LIMIT_S and base_s < LIMIT_S, (arm_s, base_s)
             await assert_arm_holds(arm, still, 1.0)
             out = await st.outcome(60)
@@ -263,13 +272,14 @@ async def test_kill_manipulation_while_the_arm_moves_holds_the_arm_fails_the_beh
         await st.ready()
         bus = st.bus
         arm, odom, status, manip = subscriptions(st)
+        logs = state_logs(st)
         restarts0 = (await st.status())
         restarts0 = next(s.restarts for s in restarts0.services if s.name == "manipulation")
         c, action, moving = await click_until_the_arm_moves(st, arm, manip, status)
         pid = await st.pid("manipulation")
         t_kill = bus.clock.now()
         os.kill(pid, signal.SIGKILL)
-        arm_s, base_s, still = await wait_at_rest(st, arm, odom, t_kill,
+        arm_s, base_s, still = await wait_at_rest(st, *logs, t_kill,
                                                   f"kill -9 manipulation during {action} (arm at {arm_speed(moving):.2f} rad/s)")
         assert arm_s < LIMIT_S and base_s < LIMIT_S, (arm_s, base_s)
         assert float(np.max(np.abs(np.asarray(still.target_rad) - np.asarray(still.positions_rad)))) < 0.02, \
