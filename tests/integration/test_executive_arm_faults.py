@@ -20,7 +20,6 @@ so one failing does not fail the next. Stop times are printed (``pytest -s``).
 
 from __future__ import annotations
 
-import asyncio
 import os
 import signal
 import time
@@ -31,8 +30,8 @@ import pytest
 from schemas.action import ActionStatus, Feedback
 from schemas.click import ClickStatus
 from schemas.executive import StopRequest
-from schemas.manipulation import ManipFeedback
 from schemas.hw import ArmState, EStop, EStopRelease, Odometry, TiltState, ZenitherState
+from schemas.manipulation import ManipFeedback
 from services.common.bus import Fifo, Latest
 from tests.helpers.stack import FullStack, StackProcess
 
