@@ -28,6 +28,7 @@ from schemas.specs import PERCEPTION_FEATURES, PERCEPTION_SCAN
 from services.common.actions import ActionClient, ActionFailed, GoalContext
 from services.common.bus import QueryError, StaleInput
 from services.common.frames import base_to_odom, heading_to_odom, odom_to_base
+from services.navigation.screen import front_profile
 
 if TYPE_CHECKING:
     from services.navigation.service import NavigationService
@@ -141,11 +142,25 @@ class Behaviours:
             if d_click - stand < drive_m:
                 drive_m = max(0.0, d_click - stand)
                 stop = f"{stand:.2f} m short of the click (the wall standoff: the folded gripper off a wall there)"
+            # and the folded arm rides the carriage: the classifier's zenither sweep that follows
+            # lowers it to 2 cm, so the whole folded arm (its front, the screen's `front_profile`)
+            # must stand clear of the surface's edge, not only the base (at 0.5 m arm_link3 met
+            # the table top on the way down); a base already nearer backs straight out
+            reach = max(f for _z, f, _h in front_profile(svc.config.screen, rd)) + svc.config.screen.stop_margin_m
+            if cr.free_distance_m - reach < drive_m:
+                drive_m = cr.free_distance_m - reach
+                stop = f"the folded arm {svc.config.screen.stop_margin_m:.2f} m short of the surface (the zenither sweep lowers it)"
+            if drive_m < -svc.config.motion.max_reverse_m:
+                reason = (f"I am {-drive_m:.2f} m too close to the surface to lower my arm past it, more than I back "
+                          f"up blind (motion.max_reverse_m = {svc.config.motion.max_reverse_m:.2f} m)")
+                raise ActionFailed(f"blocked: {reason}", result("blocked", reason, scan_id=sr.scan_id))
         g = base_to_odom((drive_m * math.cos(cr.heading_rad), drive_m * math.sin(cr.heading_rad)), sr.odom_start)
-        text = f"{drive_m:.2f} m ahead ({cr.free_distance_m:.2f} m free, stop {stop})"
+        text = (f"{drive_m:.2f} m ahead ({cr.free_distance_m:.2f} m free, stop {stop})" if drive_m >= 0 else
+                f"{-drive_m:.2f} m back ({cr.free_distance_m:.2f} m free, stop {stop})")
         # the drive approaches the clicked surface (its top at about the click's height; the scan's
         # corridor keeps 0.5 m from anything else): the screen counts obstacles at their own height
-        d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom",
+        d = await self.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom", reverse=drive_m < 0,
+                                            theta_rad=sr.odom_start.theta_rad if drive_m < 0 else None,
                                             known_top_m=_top(float(click_odom[2]))), text)
         res = result(d.outcome, d.reason, scan_id=sr.scan_id, free_distance_m=cr.free_distance_m,
                      drive_distance_m=drive_m, obstacle_odom_m=obstacle, drive=d)
