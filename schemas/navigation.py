@@ -231,6 +231,10 @@ class NavBehaviourResult(Message):
     wall_normal_base_xy: tuple[Finite, Finite] | None = Field(None, description="align_wall: the wall's unit normal "
                                                                                 "(toward the robot) in base where it stopped")
     rms_m: Finite | None = Field(None, description="align_wall: the wall line's residual")
+    h1_m: Finite | None = Field(None, description="dock: the fast sweep's surface height h1* (002 sec 4.2.1)")
+    h2_m: Finite | None = Field(None, description="dock: the slow sweep's h2*, the laser's height while docking")
+    edge_range_m: Finite | None = Field(None, description="dock: the edge's range from the laser in the last line "
+                                                          "(12 cm when docked, 002 sec 4.3.1)")
 
 
 class FollowGoal(Message):
@@ -271,8 +275,11 @@ class BackAwayGoal(Message):
 
 
 class DockGoal(Message):
-    """Docking to a table edge (002 sec 4.5): the zenither sweep (h1*, h2*), then drive with the
-    laser at h2* until the edge is 12 cm away. Contact permitted, reduced speed."""
+    """Docking to a table edge (002 sec 4.2.1, 4.3.1): face the click, the zenither sweep (h1*,
+    h2*), align with the edge, then drive with the laser level at h2* until the edge is 12 cm
+    from the laser; the laser then moves up to clear the surface. Contact permitted (the screen
+    off for that drive, logged), reduced speed. The result's ``target_odom_m`` is the edge's
+    closest point (z = h2*), for the second step's `Approach2008Goal.edge_m`."""
 
     header: Header = Header()
     click_m: Vec3
@@ -280,10 +287,18 @@ class DockGoal(Message):
 
 
 class Approach2008Goal(Message):
-    """The 2008 two-step approach (002 sec 4.3.1): potential field to within 1.0 m of the click,
-    then (``second_click`` given) the laser-guided step to 15 cm from the object."""
+    """The 2008 two-step approach (002 sec 4.2): the first step (``second_click`` False) drives
+    the potential field (attractive at the click, repulsive from the laser's obstacles, the
+    safety screen on) to within 1.0 m of the click and ends ``second_click``; the second step
+    (the second click) servoes on the level laser to the highest-weight connected component
+    (weights N(p, sigma), perception's ``locate_2d``) and stops 15 cm from it. On the floor
+    (the click below 0.3 m) the laser is 2 cm above the floor; on a surface the robot has docked
+    (``surface_height_m`` = the dock's h2*, ``edge_m`` = the dock's edge point, in ``frame``):
+    the laser 2 cm above it and no forward motion closer than 12 cm to the edge (002 sec 4.3.1)."""
 
     header: Header = Header()
     click_m: Vec3
     frame: Literal["odom", "base"] = "base"
     second_click: bool = False
+    surface_height_m: Finite | None = Field(None, ge=0.0, le=1.0)
+    edge_m: Vec3 | None = None

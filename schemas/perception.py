@@ -15,6 +15,7 @@ from pydantic import Field
 
 from schemas.codec import Message, NDArray
 from schemas.common import Finite, Header, Pose2D, Struct, Vec3
+from schemas.hw import LaserScan
 
 Points3 = Annotated[np.ndarray, NDArray("float32", (None, 3), finite=True, max_abs=1.0e4)]
 ScanPresetName = Literal["grasp", "edge", "safety", "zenither_sweep"]
@@ -212,3 +213,80 @@ class WallLineReply(Message):
     facing_yaw_rad: float
     rms_m: float
     n_points: int
+
+
+# -- the 2008 robot (002 sec 4.2, 4.2.1) -------------------------------------------------------------
+class Sweep2008Goal(Message):
+    """The two-pass zenither sweep (002 sec 4.2.1): the laser level, the carriage moved fast over
+    ``start_m`` .. ``end_m`` (the paper's 2 cm .. 92 cm) for h1*, then slowly over h1* +- 5 cm for h2*;
+    each pass scored by Eq. 1-6 around ``click_m`` (``base``). ``fast_speed_mps`` /
+    ``slow_speed_mps`` override the config's (``algorithms.sweep2008``)."""
+
+    click_m: Vec3
+    start_m: Finite = Field(0.02, ge=0.0, le=1.0)
+    end_m: Finite = Field(0.92, ge=0.0, le=1.0)
+    fast_speed_mps: Finite | None = Field(None, gt=0.0, le=0.5)
+    slow_speed_mps: Finite | None = Field(None, gt=0.0, le=0.5)
+
+
+class Sweep2008Feedback(Message):
+    sweep: Literal[1, 2] = 1
+    phase: Literal["positioning", "sweeping", "scoring"] = "positioning"
+    lines: int = 0
+    height_m: float = 0.0
+    h1_m: float | None = None
+
+
+class SurfaceHypothesisInfo(Struct):
+    """One pass's best hypothesis h* (Eq. 1): its line's height, the beams it spans, its terms."""
+
+    height_m: float
+    bearing_start_rad: float
+    bearing_end_rad: float
+    r_mu_m: float
+    F_z: float
+    F_theta: float
+    f_p: float
+    score: float
+    n_hypotheses: int
+    lines: int
+
+
+class Sweep2008Result(Message):
+    """h1* (fast pass) and h2* (slow pass) heights of the laser (= the carriage height at zero tilt)
+    and the h2* edge: its points in ``base`` (the robot stood still), the closest one's range from
+    the laser and its bearing, and the base's pose in odom during the sweep (to track the edge)."""
+
+    header: Header = Header(frame="base")
+    h1_m: float
+    h2_m: float
+    first: SurfaceHypothesisInfo
+    second: SurfaceHypothesisInfo
+    edge_points_m: Points3
+    edge_range_m: float
+    edge_bearing_rad: float
+    duration_s: float
+    odom_start: Pose2D | None = None
+
+
+class Locate2DRequest(Message):
+    """The 2D-scan object locator (002 sec 4.2) on one laser ``line`` (as the laser published it:
+    it is placed in ``base`` with its own tilt and carriage height), around ``click_m`` (``base``)."""
+
+    click_m: Vec3
+    line: LaserScan
+
+
+class Locate2DReply(Message):
+    """The centroid (``base``) of the highest-weight connected component, weights N(p_l, sigma);
+    ``found`` False with the reason when no component is of an object's size."""
+
+    header: Header = Header(frame="base")
+    found: bool
+    reason: str = ""
+    centroid_xy_m: Vec2 | None = None
+    weight: float = 0.0
+    n_points: int = 0
+    n_components: int = 0
+    range_m: float | None = Field(None, description="the centroid's horizontal distance from the laser")
+    bearing_rad: float | None = Field(None, description="... and its bearing from the laser's x axis")

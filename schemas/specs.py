@@ -38,6 +38,8 @@ from schemas.perception import (
     FeatureRequest,
     FineReply,
     GraspReply,
+    Locate2DReply,
+    Locate2DRequest,
     ObjectsReply,
     PlaceReply,
     SafetyReply,
@@ -45,6 +47,9 @@ from schemas.perception import (
     ScanGoal,
     ScanResult,
     SurfaceReply,
+    Sweep2008Feedback,
+    Sweep2008Goal,
+    Sweep2008Result,
     WallLineReply,
 )
 from schemas.sim import ResetRequest, SnapshotReply, SnapshotRequest, SpawnBoxReply, SpawnBoxRequest
@@ -117,6 +122,12 @@ _FEATURE_REPLIES: dict[str, tuple[type[BaseModel], str]] = {
 PERCEPTION_FEATURES: dict[str, QuerySpec] = {
     name: QuerySpec("perception", name, FeatureRequest, reply, doc) for name, (reply, doc) in _FEATURE_REPLIES.items()
 }
+PERCEPTION_SWEEP_2008 = ActionSpec("perception", "sweep2008", Sweep2008Goal, Sweep2008Feedback, Sweep2008Result,
+                                   "the two-pass zenither sweep: h1* over the full travel, h2* over h1* +- 5 cm, "
+                                   "Eq. 1-6 (002 sec 4.2.1)")
+PERCEPTION_LOCATE_2D = QuerySpec("perception", "locate_2d", Locate2DRequest, Locate2DReply,
+                                 "the 2D-scan object locator on one laser line: the highest-weight connected "
+                                 "component, weights N(p_l, sigma) (002 sec 4.2)")
 
 # -- interface -------------------------------------------------------------------------------------
 INTERFACE_FACE_NEAR = QuerySpec("interface", "face_near", FaceNearRequest, FaceNearReply,
@@ -148,9 +159,11 @@ NAV_APPROACH_PERSON = ActionSpec("navigation", "approach_person", ApproachPerson
 NAV_BACK_AWAY = ActionSpec("navigation", "back_away", BackAwayGoal, BehaviourFeedback, NavBehaviourResult,
                            "back away 40 cm and turn 180 deg after a grasp (002 sec 4.5)")
 NAV_DOCK = ActionSpec("navigation", "dock", DockGoal, BehaviourFeedback, NavBehaviourResult,
-                      "dock to a table edge: zenither sweep, drive until the edge is 12 cm away (002 sec 4.5)")
+                      "dock to a table edge: zenither sweep (h1*, h2*), drive with the laser at h2* until the edge is 12 cm "
+                      "away (002 sec 4.2.1, 4.3.1), contact permitted")
 NAV_APPROACH_2008 = ActionSpec("navigation", "approach_2008", Approach2008Goal, BehaviourFeedback, NavBehaviourResult,
-                               "the 2008 two-step approach: potential field to 1.0 m, second click, 15 cm (002 sec 4.3.1)")
+                               "the 2008 two-step approach: potential field to 1.0 m, second click, the laser-guided step to "
+                               "15 cm from the object (002 sec 4.2)")
 
 # -- manipulation --------------------------------------------------------------------------------
 MANIP_GRASP = ActionSpec("manipulation", "grasp", GraspGoal, ManipFeedback, GraspResult,
@@ -178,10 +191,10 @@ SUPERVISOR_RESTART = QuerySpec("supervisor", "restart", ServiceRequest, Ack, "re
 SUPERVISOR_DOWN = QuerySpec("supervisor", "down", Empty, Ack, "stop the stack", path=("supervisor", "down"))
 
 ALL_ACTIONS: tuple[ActionSpec, ...] = (
-    PERCEPTION_SCAN, NAV_DRIVE_TO, NAV_COARSE, NAV_MEDIUM, NAV_FINE, NAV_FOLLOW, NAV_ALIGN_WALL, NAV_APPROACH_PERSON,
+    PERCEPTION_SCAN, PERCEPTION_SWEEP_2008, NAV_DRIVE_TO, NAV_COARSE, NAV_MEDIUM, NAV_FINE, NAV_FOLLOW, NAV_ALIGN_WALL, NAV_APPROACH_PERSON,
     NAV_BACK_AWAY, NAV_DOCK, NAV_APPROACH_2008, MANIP_GRASP, MANIP_PLACE, MANIP_DELIVER, MANIP_TOUCH, MANIP_STOW,
 )
 ALL_QUERIES: tuple[QuerySpec, ...] = (
-    *PERCEPTION_FEATURES.values(), INTERFACE_FACE_NEAR, HW_LEASE, BASE_GATE_STATUS,
+    *PERCEPTION_FEATURES.values(), PERCEPTION_LOCATE_2D, INTERFACE_FACE_NEAR, HW_LEASE, BASE_GATE_STATUS,
     SIM_RESET, SIM_SPAWN, SIM_SNAPSHOT, SUPERVISOR_STATUS, SUPERVISOR_RESTART, SUPERVISOR_DOWN,
 )

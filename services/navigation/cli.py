@@ -11,7 +11,10 @@ as it goes; Ctrl-C cancels the goal (and so stops the base).
     elle nav back-away [--distance 0.4 --turn 180]  back away 40 cm, turn 180 deg (002 sec 4.5)
     elle nav approach-person 2.1 0.0 1.3            to 35 cm from the face, facing it (002 sec 4.5)
     elle nav align-wall 1.5 1.5 0.9                 perpendicular to the wall at the arm's reach (003 sec IV-A)
-    elle nav dock 1.2 0 0.72 | approach2008 1.5 0 0   (002 sec 4.5, 4.3.1) not built yet: the refusal says what is missing
+    elle nav dock 0.9 0 0.72                        zenither sweep (h1*, h2*), dock until the edge is 12 cm away (002 sec 4.3.1)
+    elle nav approach2008 2.5 0.3 0.0               the potential field to within 1.0 m, then asks for a second click (002 sec 4.2)
+    elle nav approach2008 0.6 0 0 --second-click    the laser-guided second step to 15 cm from the object (floor)
+    elle nav approach2008 0.55 0 0.75 --second-click --surface 0.71 --edge 0.42 0 0.71   ... on a docked surface
     elle nav gate                                   the base-command gate: sources, stops
 """
 
@@ -67,8 +70,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="m: to the face (approach-person) or the wall (align-wall); default: config")
         b.add_argument("--timeout", type=float, default=180.0, help="robot seconds")
         b.set_defaults(fn=_behaviour, behaviour=name)
-    for name, what in (("dock", "dock to a table edge (002 sec 4.5): not built yet, answered with what it needs"),
-                       ("approach2008", "the 2008 two-step approach (002 sec 4.3.1): not built yet, answered with what it needs")):
+    for name, what in (("dock", "dock to a table edge: zenither sweep, the laser at h2* to 12 cm from the edge (002 sec 4.3.1)"),
+                       ("approach2008", "the 2008 two-step approach: potential field to 1.0 m; --second-click: to 15 cm "
+                                        "from the object (002 sec 4.2)")):
         b = ss.add_parser(name, help=what)
         b.add_argument("x", type=float, help="m: the click")
         b.add_argument("y", type=float, help="m")
@@ -76,6 +80,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         b.add_argument("--frame", choices=("base", "odom"), default="base")
         if name == "approach2008":
             b.add_argument("--second-click", action="store_true", help="the second step (after the second click)")
+            b.add_argument("--surface", type=float, default=None, help="m: a docked surface's h2* (the dock's result)")
+            b.add_argument("--edge", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                           help="m: the docked edge's point (the dock's target), in --frame")
         b.add_argument("--timeout", type=float, default=180.0, help="robot seconds")
         b.set_defaults(fn=_behaviour, behaviour=name)
     b = ss.add_parser("back-away", help="back away and turn in place (002 sec 4.5)")
@@ -152,7 +159,9 @@ def _behaviour(args) -> int:
         "align-wall": lambda: (NAV_ALIGN_WALL, AlignWallGoal(click_m=click, frame=args.frame, standoff_m=args.distance)),
         "dock": lambda: (NAV_DOCK, DockGoal(click_m=click, frame=args.frame)),
         "approach2008": lambda: (NAV_APPROACH_2008, Approach2008Goal(click_m=click, frame=args.frame,
-                                                                     second_click=args.second_click)),
+                                                                     second_click=args.second_click,
+                                                                     surface_height_m=args.surface,
+                                                                     edge_m=None if args.edge is None else tuple(args.edge))),
         "back-away": lambda: (NAV_BACK_AWAY, BackAwayGoal(distance_m=args.distance, turn_rad=math.radians(args.turn))),
     }[args.behaviour]()
 

@@ -164,9 +164,68 @@ class BehavioursConfig(BaseModel):
                                                            "(a corner, furniture) is refused")
 
 
+class Field2008Config(BaseModel):
+    """The 2008 robot's behaviours: the two-step potential-field approach (002 sec 4.2) and
+    docking to a surface's edge (002 sec 4.2.1, 4.3.1). The paper gives the distances; it gives
+    no gains (its ref. [5] for the fields): those say "not in 002"."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    first_step_stop_m: float = Field(1.0, gt=0, description="002 sec 4.2: 'drives toward p_l until it is within 1.0m' "
+                                                             "(from the base's centre), then the second click")
+    object_stop_m: float = Field(0.15, gt=0, description="002 sec 4.2: the attractive field's 'influence stops at 15cm "
+                                                          "away from the object' (from the laser scanner to the "
+                                                          "located centroid)")
+    edge_stop_m: float = Field(0.12, gt=0, description="002 sec 4.3.1: 'stopping when the surface is within ... 12 cm of "
+                                                        "the laser scanner'")
+    floor_click_max_height_m: float = Field(0.30, gt=0, description="002 sec 4.2: a point 'less than 0.3 meters in "
+                                                                     "height' is a floor object; higher: dock first")
+    floor_laser_height_m: float = Field(0.02, ge=0.02, description="002 sec 3: 'The URG scans at a height of 2cm above any "
+                                                                   "flat surface on which the carriage is operating' "
+                                                                   "(the second step on the floor)")
+    clear_above_surface_m: float = Field(0.02, gt=0, description="002 sec 3/4.3.1: after docking 'the laser scanner is "
+                                                                  "moved up to clear the surface', to 2 cm above it (h2*)")
+    attract_gain: float = Field(1.0, gt=0, description="not in 002: the attractive force's magnitude (a unit pull)")
+    repulse_gain: float = Field(0.02, ge=0, description="not in 002: k of k (1/rho - 1/rho_0) / rho^2 (at 0.1 m from the "
+                                                         "body a point pushes with 1.0, the pull's size)")
+    repulse_range_m: float = Field(0.5, gt=0, description="not in 002: rho_0, obstacles farther from the body than this "
+                                                           "do not push")
+    body_radius_m: float = Field(0.30, gt=0, description="not in 002: the body as a circle for rho (the carriage's "
+                                                          "front is 0.33 m ahead of the centre)")
+    min_rho_m: float = Field(0.03, gt=0, description="not in 002: rho is clamped here (a point on the body)")
+    goal_clear_radius_m: float = Field(0.25, ge=0, description="not in 002: obstacle points this close to the goal do "
+                                                                "not push (the clicked object or its surface is the "
+                                                                "goal, not an obstacle)")
+    speed_mps: float = Field(0.5, gt=0, description="002 sec 3: the base 'typically moves at 0.5 m/s'")
+    min_speed_mps: float = Field(0.03, gt=0, description="not in 002: the slowest forward command (a stall-free creep)")
+    slow_down_m: float = Field(0.5, gt=0, description="not in 002: full speed until this far from the stop")
+    heading_gain: float = Field(1.5, gt=0, description="not in 002: yaw rate per rad of force-heading error")
+    max_yaw_rate_radps: float = Field(1.0, gt=0, description="as motion.max_yaw_rate_radps")
+    turn_in_place_rad: float = Field(1.2, gt=0, description="not in 002: a force farther off the heading than this turns "
+                                                             "in place first")
+    control_dt_s: float = Field(0.05, gt=0, description="the drive's control period (motion.rate_hz 20 Hz)")
+    locate_max_jump_m: float = Field(0.30, gt=0, description="not in 002: a located centroid this far from the last "
+                                                              "one is another object; the step keeps the old one and "
+                                                              "counts a miss")
+    locate_max_misses: int = Field(20, ge=1, description="not in 002: lines in a row without the object end the second "
+                                                         "step perception_failed")
+    dock_speed_mps: float = Field(0.10, gt=0, description="the docking drive's speed: screen.contact_speed_mps (contact "
+                                                           "permitted: reduced speed, issue 10 item 5)")
+    dock_slow_down_m: float = Field(0.15, gt=0, description="not in 002: slower over the last 15 cm before the stop")
+    dock_corridor_half_width_m: float = Field(0.20, gt=0, description="the edge is looked for in the robot-wide corridor "
+                                                                       "ahead of the laser (the footprint's half width)")
+    dock_max_overshoot_m: float = Field(0.15, ge=0, description="not in 002: driving this much farther than the sweep's "
+                                                                 "edge range less 12 cm without seeing the edge within "
+                                                                 "12 cm ends the dock blocked")
+    align_max_rms_m: float = Field(0.03, gt=0, description="not in 002: the h2* edge points must lie on a line within "
+                                                            "this to align with it (Fig. 7); else face the click")
+    max_click_range_m: float = Field(4.0, gt=0, description="not in 002: farther clicks are refused (odometry-tracked "
+                                                             "drives are short; motion.max_goal_distance_m)")
+
+
 class NavigationConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     gate: GateConfig = GateConfig()
     motion: MotionConfig = MotionConfig()
     screen: ScreenConfig = ScreenConfig()
     behaviours: BehavioursConfig = BehavioursConfig()
+    field2008: Field2008Config = Field2008Config()

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from schemas.navigation import (
-    AlignWallGoal, Approach2008Goal, ApproachPersonGoal, DockGoal, BackAwayGoal, BehaviourFeedback, DriveGoal, DriveResult, FollowGoal,
+    AlignWallGoal, ApproachPersonGoal, BackAwayGoal, BehaviourFeedback, DriveGoal, DriveResult, FollowGoal,
     NavBehaviourResult,
 )
 from schemas.perception import FeatureRequest, ScanGoal, WallLineReply
@@ -44,14 +44,6 @@ from services.common.frames import base_to_odom, heading_to_odom, odom_to_base
 from services.navigation.goals import BaseGoal, reference_to_target, standoff_goal, wall_goal
 from services.navigation.motion import wrap
 from services.navigation.screen import front_profile
-
-DOCK_MISSING = ("not built yet: docking (002 sec 4.5) needs perception's two-pass zenither sweep as a query (h1* over the "
-                "full travel, h2* over h1* +- 5 cm, Eq. 1-6: services/perception/sweep2008.two_pass_surface has the "
-                "algorithm, no query serves it) and a drive servoing on the laser at h2* until the edge is 12 cm away")
-APPROACH_2008_MISSING = ("not built yet: the 2008 two-step approach (002 sec 4.3.1) needs a potential-field drive "
-                         "(attractive at the click, repulsive from laser obstacles, to within 1.0 m) and, for the second "
-                         "step, perception's 2D object locator on live laser lines (sweep2008.locate_object_2d, no query "
-                         "serves it)")
 
 if TYPE_CHECKING:
     from services.navigation.behaviours import Behaviours
@@ -191,17 +183,6 @@ class PointBehaviours:
             # stopped the base short: as close as the screen allows, facing the face
             return run.result("obstacle", f"stopped short by the safety screen: {d.reason}")
         return run.result("reached")
-
-    # -- not built yet: answered at once with what is missing ---------------------------------------------
-    async def dock(self, goal: DockGoal, ctx: GoalContext[BehaviourFeedback]) -> NavBehaviourResult:
-        """002 sec 4.5, not built yet: refused with what it needs."""
-        raise ActionFailed(f"refused: {DOCK_MISSING}", NavBehaviourResult(header=self.svc.header("odom"), outcome="refused",
-                                                                          reason=DOCK_MISSING))
-
-    async def approach_2008(self, goal: Approach2008Goal, ctx: GoalContext[BehaviourFeedback]) -> NavBehaviourResult:
-        """002 sec 4.3.1, not built yet: refused with what it needs."""
-        raise ActionFailed(f"refused: {APPROACH_2008_MISSING}", NavBehaviourResult(
-            header=self.svc.header("odom"), outcome="refused", reason=APPROACH_2008_MISSING))
 
     # -- wall alignment for Reachout_And_Touch (003 sec IV-A) ---------------------------------------------
     async def align_wall(self, goal: AlignWallGoal, ctx: GoalContext[BehaviourFeedback]) -> NavBehaviourResult:

@@ -42,6 +42,7 @@ from services.common.lease import Lease, LeaseRefused, LeaseLost
 from services.common.robot import RobotDescription
 from services.common.service import Service
 from services.navigation.behaviours import Behaviours
+from services.navigation.behaviours2008 import Behaviours2008
 from services.navigation.config import NavigationConfig
 from services.navigation.gate import BaseGate, GateOutput
 from services.navigation.io import IO
@@ -94,10 +95,11 @@ class NavigationService(Service):
         self.medium_server = ActionServer(bus, NAV_MEDIUM, self.behaviours.medium, clock=self.clock)
         self.fine_server = ActionServer(bus, NAV_FINE, self.behaviours.fine, clock=self.clock)
         self.points = PointBehaviours(self.behaviours)
+        self.b2008 = Behaviours2008(self.points)
         self.point_servers = [ActionServer(bus, spec, fn, clock=self.clock) for spec, fn in (
             (NAV_FOLLOW, self.points.follow), (NAV_BACK_AWAY, self.points.back_away),
             (NAV_APPROACH_PERSON, self.points.approach_person), (NAV_ALIGN_WALL, self.points.align_wall),
-            (NAV_DOCK, self.points.dock), (NAV_APPROACH_2008, self.points.approach_2008))]
+            (NAV_DOCK, self.b2008.dock), (NAV_APPROACH_2008, self.b2008.approach_2008))]
         self.spawn(self._keep_lease(), name="lease")
         self.spawn(self._run(), name="gate")
 
@@ -142,7 +144,13 @@ class NavigationService(Service):
         p = self._odom.fresh().pose
         return p.x_m, p.y_m, p.theta_rad
 
-    async def _drive_to(self, goal: DriveGoal, ctx: GoalContext[DriveFeedback]) -> DriveResult:
+    async def _drive_to(self, goal: DriveGoal, ctx: GoalContext[DriveFeedback], control=None,
+                        bound_s: float | None = None) -> DriveResult:
+        """The drive action (and every behaviour's drive). In-process callers may replace the
+        turn-drive-turn controller by ``control(pose_odom, dt) -> cmd`` (``linear_mps``,
+        ``angular_radps``, ``phase``, ``distance_m``, ``done``: the 2008 potential field, the
+        docking servo) with its own bound ``bound_s``; the gate, the screen (or the logged
+        contact permission), the stale-input rules and the result stay the same."""
         mcfg = self.config.motion
         try:
             odom = self._odom.fresh()
@@ -177,7 +185,7 @@ class NavigationService(Service):
         cfg = mcfg.model_copy(update={"speed_mps": speed})
         lease = self.lease
         async with self._screen_session(goal, ctx.goal_id):
-            drive = self._drive_loop(goal, ctx, cfg, odom, target, (gx, gy, gth), start)
+            drive = self._drive_loop(goal, ctx, cfg, odom, target, (gx, gy, gth), start, control, bound_s)
             if lease is None or not lease.held:  # the gate reports the missing lease; the drive ends stale or blocked
                 return await drive
             try:  # the base's driver gone (a dead or restarting sim): the drive fails at once, with why
@@ -187,13 +195,14 @@ class NavigationService(Service):
                 raise ActionFailed(reason, DriveResult(outcome="blocked", reason=reason, pose=odom.pose, goal=target)) from None
 
     async def _drive_loop(self, goal: DriveGoal, ctx: GoalContext[DriveFeedback], cfg, odom: Odometry, target: Pose2D,
-                          g: tuple, start: tuple) -> DriveResult:
+                          g: tuple, start: tuple, control=None, bound_s: float | None = None) -> DriveResult:
         mcfg = self.config.motion
         gx, gy, gth = g
         dist0 = math.hypot(gx - start[0], gy - start[1])
         mgoal = MotionGoal(float(gx), float(gy), None if gth is None else float(gth), reverse=goal.reverse)
         # the drive's own bound: its profile at cruise speed plus a margin (a stuck base ends it)
-        bound_s = dist0 / cfg.speed_mps + 2 * math.pi / cfg.max_yaw_rate_radps + mcfg.timeout_margin_s
+        if bound_s is None:
+            bound_s = dist0 / cfg.speed_mps + 2 * math.pi / cfg.max_yaw_rate_radps + mcfg.timeout_margin_s
         t0 = self.now()
         state = MotionState()
         pose = start
@@ -254,7 +263,10 @@ class NavigationService(Service):
                     break
                 dt = min(max(now - last_t, 1e-3), 5 * period)
                 last_t = now
-                cmd, state = step(state, mgoal, pose, dt, cfg)
+                if control is None:
+                    cmd, state = step(state, mgoal, pose, dt, cfg)
+                else:
+                    cmd = control(pose, dt)
                 self.command_base(cmd.linear_mps, cmd.angular_radps)
                 if n % max(1, int(mcfg.rate_hz / 5)) == 0 or cmd.done:
                     ctx.feedback(DriveFeedback(header=self.header("odom"), phase=cmd.phase, distance_m=cmd.distance_m,
@@ -443,6 +455,7 @@ class NavigationService(Service):
         await self.coarse_server.close()
         await self.drive_server.close()
         await self.behaviours.close()
+        await self.b2008.close()
         # zero first, then let the lease go (the driver holds the base still on release)
         if self.lease is not None:
             self.pub_cmd.put(BaseCmdVel(header=self.header("base"), lease_id=self.lease.id("base")))

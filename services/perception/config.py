@@ -333,6 +333,9 @@ class Sweep2008Config(_Frozen):
     slow_speed_m_s: float = Field(0.02, gt=0, description="not in the paper: 10x slower")
     line_rate_hz: float = Field(10.0, gt=0, description="002 4.2.1: the URG updates at 10 Hz")
     edge_stop_m: float = Field(0.12, gt=0, description="002 4.3.1: stop 12 cm from the surface")
+    urg_max_range_m: float = Field(5.6, gt=0, description="the 2008 robot's Hokuyo URG (002 sec 3): returns beyond its "
+                                                          "5.6 m are no returns in Eq. 1-6 and the locator; a click "
+                                                          "farther is refused")
 
 
 class VisualSegConfig(_Frozen):

@@ -2,7 +2,7 @@
 
 from schemas.hw import EStopState, LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
 from schemas.perception import ScanResult
-from schemas.specs import HW_LEASE, PERCEPTION_FEATURES, PERCEPTION_SCAN
+from schemas.specs import HW_LEASE, PERCEPTION_FEATURES, PERCEPTION_LOCATE_2D, PERCEPTION_SCAN, PERCEPTION_SWEEP_2008
 
 from services.common.io import Port, ServiceIO
 
@@ -12,7 +12,7 @@ IO = ServiceIO(
         Port("hw/zenither/state", ZenitherState, "latest", 0.5, "carriage height: scan start, manipulator position"),
         Port("hw/tilt/state", TiltState, "latest", 0.5, "the servo's encoder"),
         Port("hw/base/odom", Odometry, "latest", 0.5, "the scan's pose in odom at its start and end"),
-        Port("hw/laser/scan", LaserScan, "fifo(4096)", doc="subscribed only during a scan; lines outside the laser's "
+        Port("hw/laser/scan", LaserScan, "fifo(4096)", doc="subscribed only during a scan or a sweep2008 pass; lines outside the laser's "
              "beams, tilt or carriage range are rejected and counted"),
         Port("hw/estop/state", EStopState, "latest", doc="no scan while engaged; a running scan fails with its reason"),
     ),
@@ -23,7 +23,7 @@ IO = ServiceIO(
         *(Port(f"perception/{name}", spec.Reply, doc="each reply, only while subscribed")
           for name, spec in PERCEPTION_FEATURES.items()),
     ),
-    serves=tuple(PERCEPTION_FEATURES.values()),
-    actions=(PERCEPTION_SCAN,),
+    serves=(*PERCEPTION_FEATURES.values(), PERCEPTION_LOCATE_2D),
+    actions=(PERCEPTION_SCAN, PERCEPTION_SWEEP_2008),
     calls=(HW_LEASE,),
 )

@@ -40,11 +40,17 @@ from schemas.perception import (
     ScanFeedback,
     ScanGoal,
     ScanResult,
+    SurfaceHypothesisInfo,
     SurfaceReply,
+    Sweep2008Feedback,
+    Sweep2008Goal,
+    Sweep2008Result,
+    Locate2DReply,
+    Locate2DRequest,
     WallLineReply,
 )
 
-from schemas.specs import PERCEPTION_FEATURES, PERCEPTION_SCAN
+from schemas.specs import PERCEPTION_FEATURES, PERCEPTION_LOCATE_2D, PERCEPTION_SCAN, PERCEPTION_SWEEP_2008
 
 from services.common.actions import ActionFailed, ActionServer, GoalContext
 from services.common.bus import Fifo, Latest, RequestError, StaleInput
@@ -56,11 +62,12 @@ from services.perception import pipeline
 from services.perception.config import (
     EDGE_SCAN, GRASP_SCAN, SAFETY_SCAN, ZENITHER_SWEEP_2008, LaserConfig, PerceptionServiceConfig, ScanPreset,
 )
-from services.perception.classifiers import classify_table_wall, fit_wall_line, range_patch
+from services.perception.classifiers import classify_table_wall, fit_wall_line, range_patch, scan_components
 from services.perception.navigation_features import coarse_free_distance
 from services.perception.safety import safety_screen
 from services.perception.scan import LineAccumulator, Scan, TiltSweep, plan_tilt_scan
 from services.perception.surface import PerceptionError, crop_voi, detect_surface
+from services.perception import sweep2008
 from services.perception.io import IO
 
 PRESETS: dict[str, ScanPreset] = {"grasp": GRASP_SCAN, "edge": EDGE_SCAN, "safety": SAFETY_SCAN, "zenither_sweep": ZENITHER_SWEEP_2008}
@@ -105,6 +112,8 @@ class PerceptionService(Service):
         self.pub_scan = bus.publisher(k.service("perception", "scan"), ScanResult)
         self.scans: collections.OrderedDict[str, CachedScan] = collections.OrderedDict()
         self.scan_server = ActionServer(bus, PERCEPTION_SCAN, self._scan)
+        self.sweep_server = ActionServer(bus, PERCEPTION_SWEEP_2008, self._sweep2008)
+        bus.answer(PERCEPTION_LOCATE_2D, self._locate_2d, max_in_flight=cfg.max_queries_in_flight)
         features = {
             "surface": (SurfaceReply, self._surface), "objects": (ObjectsReply, self._objects), "grasp": (GraspReply, self._grasp),
             "place": (PlaceReply, self._place), "approach": (ApproachReply, self._approach), "fine": (FineReply, self._fine),
@@ -163,6 +172,11 @@ class PerceptionService(Service):
             raise ActionFailed(f"cannot place the scan in odom: {exc.reason}") from None
 
     async def _scan(self, goal: ScanGoal, ctx: GoalContext[ScanFeedback]) -> ScanResult:
+        return await self._with_actuators(lambda: self._scan_leased(goal, ctx))
+
+    async def _with_actuators(self, run):
+        """Run a scan (``run()`` makes its coroutine) with the carriage and the tilt servo leased,
+        refused under the estop or on stale states; on failure the actuators hold where they are."""
         cfg: PerceptionServiceConfig = self.config
         try:
             self.estop.refuse_if_engaged("scan")
@@ -180,7 +194,7 @@ class PerceptionService(Service):
         finished = False
         try:
             # fails at once when the driver (the sim) dies or the estop engages, with that reason
-            result = await self.lease.guard(self.estop.guard(self._scan_leased(goal, ctx), "scan"))
+            result = await self.lease.guard(self.estop.guard(run(), "scan"))
             finished = True
             return result
         except LeaseLost as exc:
@@ -263,11 +277,22 @@ class PerceptionService(Service):
 
     async def _zenither_sweep(self, preset: ScanPreset, goal: ScanGoal, lines, ctx) -> tuple[LineAccumulator, int, Pose2D]:
         """Laser level, carriage moved from start to end (002 sec 4.2.1): one row per line."""
-        await self._position(preset.carriage_start_m, 0.0)
-        expected = int(abs(preset.carriage_end_m - preset.carriage_start_m) / self.rd.zenither.up_speed_mps * self.laser_cfg.line_rate_hz)
+        return await self._carriage_sweep(preset.carriage_start_m, preset.carriage_end_m, None, lines,
+                                          lambda acc, expected: ctx.feedback(ScanFeedback(lines=len(acc), expected_lines=expected)))
+
+    async def _carriage_sweep(self, start_m: float, end_m: float, speed_mps: float | None, lines,
+                              progress) -> tuple[LineAccumulator, int, Pose2D]:
+        """The laser level, the carriage moved up from ``start_m`` to ``end_m``: at the zenither's
+        own speed (``speed_mps`` None, the fast pass), or slower by a ramp of targets, one per laser
+        line (the slow pass of 002 sec 4.2.1: the drivers take a target height, not a speed)."""
+        await self._position(start_m, 0.0)
+        up = self.rd.zenither.up_speed_mps
+        speed = up if speed_mps is None else min(speed_mps, up)
+        expected = int(abs(end_m - start_m) / speed * self.laser_cfg.line_rate_hz)
         odom_start = self._odom_now()
         t_start = self.now()
-        self._cmd_zenither(preset.carriage_end_m)
+        ramp = speed_mps is not None and speed_mps < up
+        self._cmd_zenither(start_m if ramp else end_m)
         acc = LineAccumulator()
         last_h = -1.0
         max_lines = 2 * max(expected, 1) + 4 * int(self.laser_cfg.line_rate_hz)  # a stalled carriage fails the scan
@@ -277,13 +302,15 @@ class PerceptionService(Service):
             seen += 1
             if seen > max_lines:
                 raise ActionFailed(f"the carriage did not finish the sweep within {max_lines} lines "
-                                   f"(at {line.carriage_height_m:.3f} m, target {preset.carriage_end_m:.3f} m)")
+                                   f"(at {line.carriage_height_m:.3f} m, target {end_m:.3f} m)")
+            if ramp:
+                self._cmd_zenither(min(end_m, start_m + speed * (self.now() - t_start)))
             if line.carriage_height_m > last_h + 1e-4:  # skip lines taken while the carriage paused
                 acc.add(line.ranges_m, line.angle_min_rad, line.angle_increment_rad, line.tilt_rad, line.carriage_height_m)
                 last_h = line.carriage_height_m
             if len(acc) % 40 == 0:
-                ctx.feedback(ScanFeedback(lines=len(acc), expected_lines=expected))
-            if line.carriage_height_m >= preset.carriage_end_m - self.config.height_tolerance_m:
+                progress(acc, expected)
+            if line.carriage_height_m >= end_m - self.config.height_tolerance_m:
                 break
         return acc, expected, odom_start
 
@@ -460,5 +487,108 @@ class PerceptionService(Service):
                              distance_m=float(w.distance_m), facing_yaw_rad=float(w.facing_yaw_rad), rms_m=float(w.rms_m),
                              n_points=int(near.sum()))
 
+    # -- the 2008 robot (002 sec 4.2, 4.2.1) -------------------------------------------------------
+    async def _sweep2008(self, goal: Sweep2008Goal, ctx: GoalContext[Sweep2008Feedback]) -> Sweep2008Result:
+        """Fast full sweep -> h1*, slow sweep over h1* +- 5 cm -> h2* (002 sec 4.2.1, Eq. 1-6), the
+        order and the window of `sweep2008.two_pass_surface`, each pass a real carriage sweep."""
+        zs = self.rd.zenither
+        lo, hi = max(goal.start_m, zs.min_height_m), min(goal.end_m, zs.max_height_m)
+        if hi - lo < 0.05:
+            raise ActionFailed(f"refused: the sweep's travel {goal.start_m:.3f} .. {goal.end_m:.3f} m leaves less than 5 cm "
+                               f"inside the zenither's {zs.min_height_m:.3f} .. {zs.max_height_m:.3f} m (start below end)")
+        click = np.asarray(goal.click_m, float)
+        reach = float(np.hypot(click[0], click[1]))
+        if reach > self.algo.sweep2008.urg_max_range_m:
+            raise ActionFailed(f"refused: the click is {reach:.2f} m away, beyond the 2008 laser's "
+                               f"{self.algo.sweep2008.urg_max_range_m:.1f} m (sweep2008.urg_max_range_m, the URG's range)")
+        return await self._with_actuators(lambda: self._sweep2008_leased(goal, ctx, lo, hi, click))
+
+    async def _sweep2008_leased(self, goal: Sweep2008Goal, ctx, lo: float, hi: float, click: np.ndarray) -> Sweep2008Result:
+        cfg: PerceptionServiceConfig = self.config
+        sc = self.algo.sweep2008
+        fast = goal.fast_speed_mps or sc.fast_speed_m_s
+        slow = goal.slow_speed_mps or sc.slow_speed_m_s
+        fov = ZENITHER_SWEEP_2008.line_fov_rad()
+        t0 = self.now()
+
+        async def one_pass(k: int, start: float, end: float, speed: float, h1: float | None):
+            ctx.feedback(Sweep2008Feedback(sweep=k, phase="positioning", h1_m=h1))
+            lines = self.bus.subscribe(self.keys.laser_scan, LaserScan, Fifo(cfg.max_lines))
+            try:
+                acc, _exp, odom = await self._carriage_sweep(
+                    start, end, speed, lines, lambda a, _e: ctx.feedback(Sweep2008Feedback(
+                        sweep=k, phase="sweeping", lines=len(a), height_m=float(a.rows()[2][-1]), h1_m=h1)))
+            finally:
+                lines.close()
+            ctx.feedback(Sweep2008Feedback(sweep=k, phase="scoring", lines=len(acc), height_m=end, h1_m=h1))
+            try:
+                scan = acc.finish(self.rd.laser_in_base, fov, range_min_m=self.rd.laser.range_min_m,
+                                  range_max_m=self.rd.laser.range_max_m)
+            except ValueError as exc:
+                raise ActionFailed(f"cannot assemble sweep {k}: {exc}") from None
+            heights = acc.rows()[2]
+            laser_x = float(self.rd.laser_in_base(float(heights[0]), 0.0)[0, 3])
+            try:
+                res = await asyncio.to_thread(sweep2008.surface_hypotheses, scan.range_image_m, heights, scan.beam_angles_rad,
+                                              click, sc, sc.urg_max_range_m, laser_x)
+            except PerceptionError as exc:
+                raise ActionFailed(f"perception_failed: sweep {k} ({start:.2f} .. {end:.2f} m): {exc}") from None
+            return res, scan, odom, len(acc), laser_x
+
+        # the fast pass over the whole travel (the zenither's own speed, 002 sec 3: 0.2 m/s up)
+        first, scan1, odom_start, n1, _ = await one_pass(1, lo, hi, fast, None)
+        lo2, hi2, _ = sweep2008.plan_refine_sweep(first.height_m, sc, (lo, hi))
+        second, scan2, _, n2, laser_x = await one_pass(2, lo2, hi2, slow, first.height_m)
+
+        def info(r: sweep2008.SweepResult, scan, n: int) -> SurfaceHypothesisInfo:
+            b = r.best
+            ang = scan.beam_angles_rad
+            return SurfaceHypothesisInfo(height_m=float(b.height_m), bearing_start_rad=float(ang[b.col_start]),
+                                         bearing_end_rad=float(ang[b.col_end]), r_mu_m=float(b.r_mu_m), F_z=float(b.F_z),
+                                         F_theta=float(b.F_theta), f_p=float(b.f_p), score=float(b.score),
+                                         n_hypotheses=len(r.hypotheses), lines=n)
+
+        edge = np.asarray(second.edge_points_base, float)
+        d = np.hypot(edge[:, 0] - laser_x, edge[:, 1])
+        i = int(np.argmin(d))
+        self.log.info("sweep2008: h1* %.3f m, h2* %.3f m, edge %.3f m at %.1f deg (%d + %d lines)", first.height_m,
+                      second.height_m, d[i], math.degrees(math.atan2(edge[i, 1], edge[i, 0] - laser_x)), n1, n2)
+        return Sweep2008Result(header=self.header("base"), h1_m=float(first.height_m), h2_m=float(second.height_m),
+                               first=info(first, scan1, n1), second=info(second, scan2, n2),
+                               edge_points_m=edge.astype(np.float32), edge_range_m=float(d[i]),
+                               edge_bearing_rad=float(math.atan2(edge[i, 1], edge[i, 0] - laser_x)),
+                               duration_s=self.now() - t0, odom_start=odom_start)
+
+    def _locate_2d(self, req: Locate2DRequest) -> Locate2DReply:
+        """002 sec 4.2: the line in base (its own tilt and carriage height), the components, the
+        too small and too large removed, weighted by N(p_l, sigma); the heaviest one's centroid."""
+        line = req.line
+        problem = self._line_problem(line)
+        if problem is not None:
+            raise RequestError(f"not a line of this robot's laser: {problem}")
+        sc = self.algo.sweep2008
+        click = np.asarray(req.click_m, float)
+        t = self.rd.laser_in_base(line.carriage_height_m, line.tilt_rad)
+        r = np.asarray(line.ranges_m, float)
+        a = line.angle_min_rad + line.angle_increment_rad * np.arange(len(r))
+        ok = np.isfinite(r) & (r >= max(line.range_min_m, self.rd.laser.range_min_m)) & (r <= min(line.range_max_m, sc.urg_max_range_m))
+        local = np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(r), np.ones_like(r)], axis=0)
+        pts = (t @ local)[:3].T
+        xy = np.where(ok[:, None], pts[:, :2], np.nan)  # a dropout breaks a component (scan_components)
+        if not ok.any():
+            return Locate2DReply(header=self.header("base"), found=False, reason="no returns in the line")
+        n_comp = len(scan_components(xy, sc.component_gap_m))
+        found = sweep2008.locate_object_2d(xy, click[:2], sc)
+        if not found.found:
+            return Locate2DReply(header=self.header("base"), found=False, n_components=n_comp,
+                                 reason=f"no connected component of an object's size ({sc.object_min_size_m * 100:.0f}-"
+                                        f"{sc.object_max_size_m * 100:.0f} cm, sweep2008.object_min/max_size_m) in the line")
+        c = found.centroid_xy
+        lx, ly = float(t[0, 3]), float(t[1, 3])
+        return Locate2DReply(header=self.header("base"), found=True, centroid_xy_m=_v2(c), weight=float(found.weight),
+                             n_points=int(len(found.index)), n_components=n_comp,
+                             range_m=float(math.hypot(c[0] - lx, c[1] - ly)), bearing_rad=float(math.atan2(c[1] - ly, c[0] - lx)))
+
     async def teardown(self) -> None:
+        await self.sweep_server.cancel_all()
         await self.scan_server.cancel_all()
