@@ -83,3 +83,64 @@ async def test_stale_inputs_fail_closed(router, namespace):
         hb = await hbs.wait_for(lambda h: bus.keys.tilt_state in h.stale_inputs, 10)
         assert hb.state == "degraded"
         await client.close()
+
+
+def _level_line(objects, carriage_m: float = 0.02, n_beams: int | None = None):
+    """A level line of this robot's laser: returns at (range, bearing-from, bearing-to) arcs, each
+    drawn over the ones before."""
+    import math
+
+    from schemas.hw import LaserScan
+    from services.common.robot import RobotDescription
+
+    las = RobotDescription.default().laser
+    n = las.n_beams if n_beams is None else n_beams
+    inc = math.radians(las.resolution_deg)
+    a0 = -math.radians(las.fov_deg) / 2
+    ang = a0 + inc * np.arange(n)
+    r = np.full(n, np.nan, np.float32)
+    for rng, lo, hi in objects:
+        sel = (ang >= lo) & (ang <= hi)
+        r[sel] = rng
+    return LaserScan(angle_min_rad=a0, angle_increment_rad=inc, ranges_m=r, carriage_height_m=carriage_m)
+
+
+async def test_sweep2008_and_locate_2d_answer_bad_requests_with_reasons(router, namespace):
+    """002 sec 4.2, 4.2.1 served by perception alone: the two-pass sweep refuses an empty travel, a
+    click beyond the URG's range and (no carriage state: no sim) fails closed with the reason;
+    the 2D locator finds the heaviest component near the click on a line, and answers a line of
+    another laser or a line without an object-sized component with the reason."""
+    import math
+
+    from schemas.perception import Locate2DRequest, Sweep2008Goal
+    from schemas.specs import PERCEPTION_LOCATE_2D, PERCEPTION_SWEEP_2008
+    from services.common.robot import RobotDescription
+
+    laser_x = float(RobotDescription.default().laser_in_base(0.02, 0.0)[0, 3])
+    async with router.bus(namespace) as bus, ServiceUnderTest("perception", router, namespace):
+        sweep = ActionClient(bus, PERCEPTION_SWEEP_2008)
+        for goal, why in ((Sweep2008Goal(click_m=(1.0, 0.0, 0.7), start_m=0.6, end_m=0.5), "start below end"),
+                          (Sweep2008Goal(click_m=(7.0, 0.0, 0.7)), "beyond the 2008 laser"),
+                          (Sweep2008Goal(click_m=(1.0, 0.0, 0.7)), "no current carriage state")):
+            res = await sweep.run(goal, timeout_s=10)
+            assert res.state == "failed" and why in res.reason, (goal, res.reason)
+        await sweep.close()
+
+        # two objects 0.6 m from the laser, one near the click: its centroid; a wall far behind is too large
+        w = math.atan2(0.03, 0.6)
+        line = _level_line([(3.0, math.radians(-40), math.radians(40)), (0.6, -w, w),
+                            (0.6, math.radians(30) - w, math.radians(30) + w)])
+        rep = await bus.ask(PERCEPTION_LOCATE_2D, Locate2DRequest(click_m=(laser_x + 0.65, 0.05, 0.0), line=line), timeout=5)
+        assert rep.found and rep.n_components >= 3, rep
+        assert abs(rep.centroid_xy_m[0] - (laser_x + 0.6)) < 0.02 and abs(rep.centroid_xy_m[1]) < 0.01, rep
+        assert abs(rep.range_m - 0.6) < 0.02 and abs(rep.bearing_rad) < 0.02
+        rep = await bus.ask(PERCEPTION_LOCATE_2D, Locate2DRequest(click_m=(laser_x + 0.5, 0.32, 0.0), line=line), timeout=5)
+        assert rep.found and rep.centroid_xy_m[1] > 0.25, rep  # the other object, near that click
+        # only the wall: no object-sized component
+        rep = await bus.ask(PERCEPTION_LOCATE_2D, Locate2DRequest(
+            click_m=(1.0, 0.0, 0.0), line=_level_line([(3.0, math.radians(-40), math.radians(40))])), timeout=5)
+        assert not rep.found and "object's size" in rep.reason, rep
+        # another laser's line: refused with the reason
+        with pytest.raises(QueryError, match="beams"):
+            await bus.ask(PERCEPTION_LOCATE_2D, Locate2DRequest(click_m=(1.0, 0.0, 0.0), line=_level_line([], n_beams=500)),
+                          timeout=5)
