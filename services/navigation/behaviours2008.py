@@ -338,6 +338,8 @@ class Behaviours2008:
                     await svc.clock.sleep(0.05)
                 prev = {"v": 0.0}
                 amax = svc.config.motion.max_accel_mps2
+                vmax = svc.config.screen.contact_speed_mps
+                wmax = vmax / max(laser_x, 0.1)
 
                 def control(pose, dt):
                     if state["misses"] > cfg.locate_max_misses:
@@ -357,9 +359,16 @@ class Behaviours2008:
                         e = odom_to_base(edge_odom, p2)
                         cap = float(e[0]) - laser_x - cfg.edge_stop_m
                     c = field_step(g, pts, cfg.object_stop_m, cfg, ref_x_m=laser_x, max_forward_m=cap)
-                    v = min(c.linear_mps, prev["v"] + amax * dt, svc.config.screen.contact_speed_mps)
+                    v = min(c.linear_mps, prev["v"] + amax * dt, vmax)
                     prev["v"] = v
-                    return _Cmd(v, c.angular_radps, c.done, c.phase, c.distance_m)
+                    # the laser (the robot's part nearest the object) sweeps at most at the contact speed
+                    w = max(-wmax, min(wmax, c.angular_radps))
+                    prev["n"] = prev.get("n", 0) + 1
+                    if prev["n"] % 20 == 1:
+                        svc.log.info("second step: object (%.3f, %.3f) in base, %.3f m to go, force (%.2f, %.2f), "
+                                     "%d returns repel, cap %s, v %.3f w %.3f", g[0], g[1], c.distance_m, *c.force_xy,
+                                     len(pts), "-" if cap is None else f"{cap:.3f}", v, w)
+                    return _Cmd(v, w, c.done, c.phase, c.distance_m)
 
                 ctx.feedback(BehaviourFeedback(phase="drive", text=f"the second step: the laser level at {height:.2f} m, "
                                                                    f"to {cfg.object_stop_m * 100:.0f} cm from the object"))

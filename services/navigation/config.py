@@ -185,12 +185,15 @@ class Field2008Config(BaseModel):
     clear_above_surface_m: float = Field(0.02, gt=0, description="002 sec 3/4.3.1: after docking 'the laser scanner is "
                                                                   "moved up to clear the surface', to 2 cm above it (h2*)")
     attract_gain: float = Field(1.0, gt=0, description="not in 002: the attractive force's magnitude (a unit pull)")
-    repulse_gain: float = Field(0.02, ge=0, description="not in 002: k of k (1/rho - 1/rho_0) / rho^2 (at 0.1 m from the "
-                                                         "body a point pushes with 1.0, the pull's size)")
+    repulse_gain: float = Field(0.00125, ge=0, description="not in 002: k of k (1/rho - 1/rho_0) / rho^2: an obstacle "
+                                                            "10 cm from the body pushes as hard as the goal pulls "
+                                                            "(the safety screen, not the field, stops the base)")
     repulse_range_m: float = Field(0.5, gt=0, description="not in 002: rho_0, obstacles farther from the body than this "
                                                            "do not push")
-    body_radius_m: float = Field(0.30, gt=0, description="not in 002: the body as a circle for rho (the carriage's "
-                                                          "front is 0.33 m ahead of the centre)")
+    body_front_m: float = Field(0.33, description="the body's outline for rho: the carriage's front ahead of the base "
+                                                  "centre (robot description: carriage 0.26 + plate)")
+    body_back_m: float = Field(-0.20, description="... the footprint's back")
+    body_half_width_m: float = Field(0.20, gt=0, description="... the footprint's half width")
     min_rho_m: float = Field(0.03, gt=0, description="not in 002: rho is clamped here (a point on the body)")
     goal_clear_radius_m: float = Field(0.25, ge=0, description="not in 002: obstacle points this close to the goal do "
                                                                 "not push (the clicked object or its surface is the "

@@ -2,9 +2,9 @@
 
 - `field_step`: one step of the potential-field controller: an attractive field toward the goal
   (the click, or in the second step the located object's centroid) whose influence stops at
-  ``stop_m`` from the reference point, plus repulsive fields of the laser's obstacle points
-  (Khatib-style (1/rho - 1/rho_0) / rho^2 within ``repulse_range_m`` of the body, 002's ref. [5]
-  family); the resulting force is turned into a unicycle command (turn toward it, drive
+  ``stop_m`` from the reference point, plus the repulsive field of the laser's obstacle point
+  nearest the body (Khatib-style (1/rho - 1/rho_0) / rho^2 within ``repulse_range_m`` of the
+  body's outline, 002's ref. [5] family); the resulting force is turned into a unicycle command (turn toward it, drive
   forward by how well the heading agrees, slow down near the stop).
 - `edge_range_m`: how far the surface's edge is from the laser in a level line (docking, 002
   sec 4.3.1: "stopping when the surface is within ... 12 cm of the laser scanner"): the closest
@@ -42,24 +42,34 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def body_distance(points_base_xy: np.ndarray, cfg: Field2008Config) -> np.ndarray:
+    """Each point's distance from the robot's body seen from above: the rectangle from the
+    base's back (``body_back_m``) to the carriage's front (``body_front_m``), ``body_half_width_m``
+    to each side (0 inside)."""
+    p = np.asarray(points_base_xy, dtype=float).reshape(-1, 2)
+    dx = np.maximum.reduce([cfg.body_back_m - p[:, 0], np.zeros(len(p)), p[:, 0] - cfg.body_front_m])
+    dy = np.maximum(np.abs(p[:, 1]) - cfg.body_half_width_m, 0.0)
+    return np.hypot(dx, dy)
+
+
 def repulsion(obstacles_base_xy: np.ndarray, cfg: Field2008Config) -> np.ndarray:
-    """The summed repulsive force (base frame) of obstacle points: each point within
-    ``repulse_range_m`` of the body (a circle of ``body_radius_m``) pushes away from itself with
-    k (1/rho - 1/rho_0) / rho^2, rho its distance from the body (clamped at ``min_rho_m``)."""
+    """The repulsive force (base frame) of the obstacle point nearest the body: within
+    ``repulse_range_m`` (rho_0) of the body it pushes away from the body's centre with
+    k (1/rho - 1/rho_0) / rho^2, rho its distance from the body (clamped at ``min_rho_m``). The
+    nearest point only, so a dense and a sparse return of the same thing push alike."""
     p = np.asarray(obstacles_base_xy, dtype=float).reshape(-1, 2)
     p = p[np.isfinite(p).all(axis=1)]
     if not len(p):
         return np.zeros(2)
-    d = np.hypot(p[:, 0], p[:, 1])
-    rho = np.maximum(d - cfg.body_radius_m, cfg.min_rho_m)
-    near = rho < cfg.repulse_range_m
-    if not near.any():
+    rho_all = body_distance(p, cfg)
+    i = int(np.argmin(rho_all))
+    rho = max(float(rho_all[i]), cfg.min_rho_m)
+    if rho >= cfg.repulse_range_m:
         return np.zeros(2)
-    p, d, rho = p[near], d[near], rho[near]
     mag = cfg.repulse_gain * (1.0 / rho - 1.0 / cfg.repulse_range_m) / rho ** 2
-    away = -p / np.maximum(d, 1e-6)[:, None]
-    # normalised by the number of points: a dense wall and a sparse one push alike
-    return (mag[:, None] * away).sum(axis=0) / max(1.0, math.sqrt(len(p)))
+    centre = np.array([(cfg.body_back_m + cfg.body_front_m) / 2, 0.0])
+    away = centre - p[i]
+    return mag * away / max(float(np.hypot(*away)), 1e-6)
 
 
 def field_step(goal_base_xy, obstacles_base_xy, stop_m: float, cfg: Field2008Config = Field2008Config(),
@@ -75,8 +85,9 @@ def field_step(goal_base_xy, obstacles_base_xy, stop_m: float, cfg: Field2008Con
     left = dist - stop_m
     if left <= 0.0:
         return FieldCmd(0.0, 0.0, True, "done", max(left, 0.0))
-    # attractive: unit pull toward the goal (a conical field), zero once within stop_m
-    att = cfg.attract_gain * g / max(float(math.hypot(*g)), 1e-6)
+    # attractive: a unit pull of the reference point toward the goal (a conical field), zero once
+    # within stop_m (so the reference point, the laser in the second step, ends facing the goal)
+    att = cfg.attract_gain * rel / max(dist, 1e-6)
     rep = repulsion(obstacles_base_xy, cfg)
     f = att + rep
     err = math.atan2(f[1], f[0])

@@ -37,14 +37,18 @@ def test_a_goal_behind_turns_in_place_toward_it():
     assert c.linear_mps == 0.0 and c.phase == "turn" and c.angular_radps > 0  # goal at +166 deg: turn left
 
 
-def test_an_obstacle_on_the_line_bends_the_force_away_from_it():
-    obst = np.array([[0.6, 0.05 + 0.01 * k] for k in range(10)])  # a post slightly left of the line
+def test_an_obstacle_near_the_path_bends_the_force_away_from_it():
+    obst = np.array([[0.40, 0.06 + 0.01 * k] for k in range(10)])  # a post just ahead, slightly left
     c = field_step((3.0, 0.0), obst, 1.0)
     assert c.force_xy[1] < 0 and c.angular_radps < 0  # pushed to the right
     # farther than rho_0 from the body it does not push at all
-    assert np.allclose(repulsion(obst + [CFG.body_radius_m + CFG.repulse_range_m + 0.1, 0.0], CFG), 0.0)
-    # the closer, the harder
-    assert np.hypot(*repulsion(np.array([[0.45, 0.0]]), CFG)) > np.hypot(*repulsion(np.array([[0.6, 0.0]]), CFG))
+    assert np.allclose(repulsion(np.array([[CFG.body_front_m + CFG.repulse_range_m + 0.01, 0.0]]), CFG), 0.0)
+    # the closer, the harder; 10 cm from the body as hard as the unit pull
+    f = lambda x: float(np.hypot(*repulsion(np.array([[x, 0.0]]), CFG)))  # noqa: E731
+    assert f(CFG.body_front_m + 0.05) > f(CFG.body_front_m + 0.10) > f(CFG.body_front_m + 0.3)
+    assert f(CFG.body_front_m + 0.10) == pytest.approx(CFG.attract_gain, rel=1e-6)
+    # the nearest point only: ten returns of one post push as one
+    assert np.allclose(repulsion(obst, CFG), repulsion(obst[:1], CFG))
 
 
 def test_reference_point_and_forward_cap():
