@@ -359,6 +359,11 @@ class Behaviours2008:
                         e = odom_to_base(edge_odom, p2)
                         cap = float(e[0]) - laser_x - cfg.edge_stop_m
                     c = field_step(g, pts, cfg.object_stop_m, cfg, ref_x_m=laser_x, max_forward_m=cap)
+                    if cap is not None and cap <= cfg.edge_hold_m and not c.done and \
+                            abs(math.atan2(g[1], g[0] - laser_x)) <= math.radians(svc.config.motion.heading_tolerance_deg):
+                        # docked: no closer to the edge (002 sec 4.3.1), facing the object: as close as it gets
+                        state["at_edge"] = True
+                        return _Cmd(0.0, 0.0, True, "done", c.distance_m)
                     v = min(c.linear_mps, prev["v"] + amax * dt, vmax)
                     prev["v"] = v
                     # the laser (the robot's part nearest the object) sweeps at most at the contact speed
@@ -384,6 +389,9 @@ class Behaviours2008:
                     await task
             run.target = state["target"]
             run.check(d, "the second step")
+            if state.get("at_edge"):
+                return run.result("reached", f"at the docked edge's limit ({cfg.edge_stop_m * 100:.0f} cm from the laser, "
+                                             f"002 sec 4.3.1), facing the object")
             if state["why"]:
                 run.fail(state["why"], "stale_input" if state["why"].startswith("stale") else "perception_failed")
         return run.result("reached")

@@ -184,6 +184,9 @@ class Field2008Config(BaseModel):
                                                                    "(the second step on the floor)")
     clear_above_surface_m: float = Field(0.02, gt=0, description="002 sec 3/4.3.1: after docking 'the laser scanner is "
                                                                   "moved up to clear the surface', to 2 cm above it (h2*)")
+    edge_hold_m: float = Field(0.01, ge=0, description="not in 002: on a docked surface the second step ends facing the "
+                                                        "object once the forward travel left before the 12 cm edge limit "
+                                                        "is below this (it may not move farther forward, 002 sec 4.3.1)")
     attract_gain: float = Field(1.0, gt=0, description="not in 002: the attractive force's magnitude (a unit pull)")
     repulse_gain: float = Field(0.00125, ge=0, description="not in 002: k of k (1/rho - 1/rho_0) / rho^2: an obstacle "
                                                             "10 cm from the body pushes as hard as the goal pulls "
