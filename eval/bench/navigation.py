@@ -23,9 +23,25 @@
    tracked by odometry) and the phone's true centre, both in base (it includes p_close's offset
    from the centre, up to half the phone's width); the robot time and wall time per approach.
 
-    elle bench navigation --json                      # default: 2 approach trials, 4 pop-ups (a few minutes)
+4. **Docking trials** (002 sec 4.2.1, 4.3.1; sim + perception + navigation, one stack per trial):
+   a Table 1 rectangular surface (the tables, the drawers' top, the counter) in a walled room (the
+   sweep's Eq. 2 needs free space that ends on something above the top), the cordless phone
+   5-15 cm behind the edge, the robot 0.8-1.3 m from the edge (+-0.2 m along it) facing it
+   within +-30 deg; the click on the phone (truth); ``navigation/dock``. By truth: the laser's
+   distance from the front edge (``dock_gap_*``, 12 cm wanted), the heading's error to the
+   edge's normal, the phone not moved (``dock_successes``: docked, within 12 +- 3 cm, phone
+   moved < 5 mm).
+5. **The 2008 two-step approach** (002 sec 4.2): the cordless phone on the tiled or carpet floor
+   1.6-2.4 m ahead (+-25 deg), a random heading; ``approach_2008`` with the click on the phone
+   (truth): the first step to 1.0 m, the second click (truth again), the second step. By truth:
+   the base's centre to the phone after the first step, the laser to the phone's centre and its
+   bearing after the second, the phone not moved (``approach2008_successes``: both steps, laser
+   12-25 cm from the centre within +-45 deg, phone moved < 5 mm).
+
+    elle bench navigation --json                      # default: 2 approach trials, 4 pop-ups, 2 docks, 2 two-steps
     elle bench navigation --trials 12 --popups 20     # more
     elle bench navigation --skip approach             # only false stops and pop-ups
+    elle bench navigation --skip approach,popup --docks 7 --approaches2008 4   # only the 2008 behaviours
 """
 
 from __future__ import annotations
@@ -51,6 +67,9 @@ APPROACH_SCENARIOS = ("table1_rect_table_1", "table1_tiled_floor", "table1_kitch
                       "table1_round_table_1", "table1_rect_table_2", "table1_curved_edge_table", "table1_drawers_top",
                       "table1_rect_table_3", "table1_round_table_2", "table1_rect_table_4", "table1_rect_table_5")
 POPUP_SCENARIOS = ("table1_tiled_floor", "table1_carpet_floor")
+DOCK_SCENARIOS = ("table1_rect_table_1", "table1_kitchen_counter", "table1_rect_table_2", "table1_drawers_top",
+                  "table1_rect_table_3", "table1_rect_table_4", "table1_rect_table_5")
+FLOOR_SCENARIOS = ("table1_tiled_floor", "table1_carpet_floor")
 TARGET_APPROACH = 1.0  # issue 10: 100 % on the phone trials (001: 24 of 24)
 
 
@@ -301,6 +320,165 @@ async def approach_trial(path: Path, info: dict, verbose: bool) -> dict:
     return trial
 
 
+# -- 4. docking (002 sec 4.2.1, 4.3.1) --------------------------------------------------------------------
+def _local_to_world(sp, lx: float, ly: float) -> tuple[float, float]:
+    c, s = math.cos(math.radians(sp.yaw_deg)), math.sin(math.radians(sp.yaw_deg))
+    return sp.x_m + c * lx - s * ly, sp.y_m + s * lx + c * ly
+
+
+def dock_scenario(base: str, rng: np.random.Generator, out_dir: Path, i: int) -> tuple[Path, dict]:
+    """The Table 1 surface with only the cordless phone, in a room (three walls 1.2 m behind and
+    2.5 m beside it), the robot 0.8-1.3 m from the front edge facing it within +-30 deg."""
+    from services.sim.scenario import Wall, load
+
+    sc = load(base)
+    sp = sc.surfaces[0]
+    ss = sp.spec()
+    phone = next(o for o in sc.objects if o.kind == "cordless_phone")
+    behind = float(rng.uniform(0.05, 0.15))
+    phone = phone.model_copy(update={"behind_edge_m": behind, "lateral_m": float(rng.uniform(-0.10, 0.10)), "jitter_m": 0.0})
+    back = ss.front_offset_m + 1.2  # local x of the back wall (the top spans -front_offset .. +front_offset)
+    corners = [(back, -2.5), (back, 2.5), (-3.0, 2.5), (-3.0, -2.5)]
+    w = [_local_to_world(sp, *c) for c in corners]
+    walls = [Wall(start_m=w[0], end_m=w[1]), Wall(start_m=w[1], end_m=w[2]), Wall(start_m=w[3], end_m=w[0])]
+    d, lat = float(rng.uniform(0.8, 1.3)), float(rng.uniform(-0.2, 0.2))
+    rx, ry = _local_to_world(sp, -ss.front_offset_m - d, lat)
+    heading = sp.yaw_deg + float(rng.uniform(-30.0, 30.0))
+    robot = sc.robot.model_copy(update={"x_m": rx, "y_m": ry, "yaw_deg": heading})
+    sc = sc.model_copy(update={"objects": [phone], "walls": walls, "robot": robot, "seed": int(sc.seed * 100 + i),
+                               "name": f"{sc.name}_dock{i}"})
+    path = out_dir / f"{sc.name}.toml"
+    path.write_text(_toml(sc.model_dump(mode="json")))
+    return path, {"surface": base.removeprefix("table1_"), "top_m": ss.height_m, "start_edge_m": round(d, 3),
+                  "start_heading_deg": round(heading - sp.yaw_deg, 1), "_sp": sp, "_front": ss.front_offset_m}
+
+
+async def dock_trial(path: Path, info: dict, verbose: bool) -> dict:
+    from schemas.navigation import BaseGateStatus, DockGoal
+    from schemas.sim import Clock, Truth
+    from schemas.specs import NAV_DOCK
+    from services.common.actions import ActionClient
+    from services.common.bus import Latest
+    from services.common.local_stack import local_stack
+    from services.common.robot import RobotDescription
+
+    sp, front = info.pop("_sp"), info.pop("_front")
+    trial = dict(info, success=False)
+    async with local_stack({"sim": {"speed": 2.0, "scenario": str(path)}, "perception": {}, "navigation": {}}) as bus:
+        k = bus.keys
+        status = bus.subscribe(k.base_gate_status, BaseGateStatus, Latest())
+        truth = bus.subscribe(k.sim_truth("state"), Truth, Latest())
+        clock = bus.subscribe(k.sim_clock, Clock, Latest())
+        await status.wait_for(lambda s: s.lease_held, 60)
+        t0 = await truth.get(timeout=10)
+        phone0 = next(o for o in t0.objects if o.category == "cordless_phone").pose.position_m
+        dock = ActionClient(bus, NAV_DOCK)
+        sim0, wall0 = (await clock.get(timeout=5)).sim_time_s, time.monotonic()
+        try:
+            res = await dock.run(DockGoal(click_m=tuple(float(v) for v in t0.world_to_base(phone0))), timeout_s=300)
+        finally:
+            await dock.close()
+        trial["robot_s"] = round((await clock.get(timeout=5)).sim_time_s - sim0, 1)
+        trial["wall_s"] = round(time.monotonic() - wall0, 1)
+        t1 = await truth.get(timeout=5)
+        r = res.result
+        trial["outcome"] = r.outcome if r is not None else res.state
+        if r is not None:
+            trial.update(h1_m=r.h1_m, h2_m=r.h2_m, edge_range_estimate_m=r.edge_range_m)
+        # the laser in the surface's frame: the front edge is local x = -front
+        lx_b = float(RobotDescription.default().laser_in_base(r.h2_m if r is not None and r.h2_m else sp.spec().height_m,
+                                                               0.0)[0, 3])
+        wx = t1.robot.x_m + lx_b * math.cos(t1.robot.theta_rad)
+        wy = t1.robot.y_m + lx_b * math.sin(t1.robot.theta_rad)
+        c, s = math.cos(math.radians(sp.yaw_deg)), math.sin(math.radians(sp.yaw_deg))
+        local_x = c * (wx - sp.x_m) + s * (wy - sp.y_m)
+        gap = -front - local_x
+        herr = math.degrees(math.atan2(math.sin(t1.robot.theta_rad - math.radians(sp.yaw_deg)),
+                                       math.cos(t1.robot.theta_rad - math.radians(sp.yaw_deg))))
+        phone1 = next(o for o in t1.objects if o.category == "cordless_phone").pose.position_m
+        moved = math.dist(phone0, phone1)
+        trial.update(gap_m=round(gap, 4), heading_error_deg=round(herr, 1), phone_moved_mm=round(moved * 1000, 1))
+        trial["success"] = bool(res.state == "succeeded" and abs(gap - 0.12) <= 0.03 and moved < 0.005)
+        if res.state != "succeeded":
+            trial["reason"] = res.reason
+        if verbose:
+            print(json.dumps(trial))
+    return trial
+
+
+# -- 5. the 2008 two-step approach (002 sec 4.2) ------------------------------------------------------------
+def floor_scenario(base: str, rng: np.random.Generator, out_dir: Path, i: int) -> tuple[Path, dict]:
+    """The cordless phone alone on the floor, 1.6-2.4 m ahead within +-25 deg, a random heading."""
+    from services.sim.scenario import load, resolve_objects
+
+    sc = load(base)
+    phone = next(o for o in sc.objects if o.kind == "cordless_phone")
+    phone = phone.model_copy(update={"jitter_m": 0.0})
+    sc = sc.model_copy(update={"objects": [phone], "seed": int(sc.seed * 100 + i), "name": f"{sc.name}_two_step{i}"})
+    pos = resolve_objects(sc)[0].pos_m
+    d, a = float(rng.uniform(1.6, 2.4)), float(rng.uniform(-math.radians(25), math.radians(25)))
+    heading = float(rng.uniform(-180.0, 180.0))
+    robot = sc.robot.model_copy(update={"x_m": float(pos[0] - d * math.cos(a)), "y_m": float(pos[1] - d * math.sin(a)),
+                                        "yaw_deg": heading})
+    sc = sc.model_copy(update={"robot": robot})
+    path = out_dir / f"{sc.name}.toml"
+    path.write_text(_toml(sc.model_dump(mode="json")))
+    return path, {"floor": base.removeprefix("table1_"), "start_distance_m": round(d, 3), "start_heading_deg": round(heading, 1)}
+
+
+async def two_step_trial(path: Path, info: dict, verbose: bool) -> dict:
+    from schemas.navigation import Approach2008Goal, BaseGateStatus
+    from schemas.sim import Clock, Truth
+    from schemas.specs import NAV_APPROACH_2008
+    from services.common.actions import ActionClient
+    from services.common.bus import Latest
+    from services.common.local_stack import local_stack
+    from services.common.robot import RobotDescription
+
+    trial = dict(info, success=False)
+    lx_b = float(RobotDescription.default().laser_in_base(0.02, 0.0)[0, 3])
+    async with local_stack({"sim": {"speed": 2.0, "scenario": str(path)}, "perception": {}, "navigation": {}}) as bus:
+        k = bus.keys
+        status = bus.subscribe(k.base_gate_status, BaseGateStatus, Latest())
+        truth = bus.subscribe(k.sim_truth("state"), Truth, Latest())
+        clock = bus.subscribe(k.sim_clock, Clock, Latest())
+        await status.wait_for(lambda s: s.lease_held, 60)
+        t0 = await truth.get(timeout=10)
+        phone0 = next(o for o in t0.objects if o.category == "cordless_phone").pose.position_m
+        client = ActionClient(bus, NAV_APPROACH_2008)
+        sim0, wall0 = (await clock.get(timeout=5)).sim_time_s, time.monotonic()
+        try:
+            first = await client.run(Approach2008Goal(click_m=tuple(float(v) for v in t0.world_to_base(phone0))), timeout_s=120)
+            t1 = await truth.get(timeout=5)
+            trial["first"] = first.result.outcome if first.result is not None else first.state
+            trial["first_distance_m"] = round(math.hypot(phone0[0] - t1.robot.x_m, phone0[1] - t1.robot.y_m), 3)
+            if first.state != "succeeded":
+                trial["reason"] = f"first step: {first.reason}"
+                return trial
+            second = await client.run(Approach2008Goal(click_m=tuple(float(v) for v in t1.world_to_base(phone0)),
+                                                       second_click=True), timeout_s=120)
+        finally:
+            await client.close()
+        trial["second"] = second.result.outcome if second.result is not None else second.state
+        trial["robot_s"] = round((await clock.get(timeout=5)).sim_time_s - sim0, 1)
+        trial["wall_s"] = round(time.monotonic() - wall0, 1)
+        t2 = await truth.get(timeout=5)
+        phone1 = next(o for o in t2.objects if o.category == "cordless_phone").pose.position_m
+        wx = t2.robot.x_m + lx_b * math.cos(t2.robot.theta_rad)
+        wy = t2.robot.y_m + lx_b * math.sin(t2.robot.theta_rad)
+        gap = math.hypot(phone1[0] - wx, phone1[1] - wy)
+        b = math.degrees(math.atan2(phone1[1] - wy, phone1[0] - wx) - t2.robot.theta_rad)
+        b = (b + 180.0) % 360.0 - 180.0
+        moved = math.dist(phone0, phone1)
+        trial.update(laser_to_phone_m=round(gap, 3), bearing_deg=round(b, 1), phone_moved_mm=round(moved * 1000, 1))
+        trial["success"] = bool(second.state == "succeeded" and 0.12 <= gap <= 0.25 and abs(b) <= 45 and moved < 0.005)
+        if second.state != "succeeded":
+            trial["reason"] = f"second step: {second.reason}"
+        if verbose:
+            print(json.dumps(trial))
+    return trial
+
+
 # -- the whole -------------------------------------------------------------------------------------------
 async def _measure(a) -> dict:
     out: dict = {}
@@ -340,6 +518,39 @@ async def _measure(a) -> dict:
                    approach_robot_s_p50=_p50([t["robot_s"] for t in trials if "robot_s" in t]),
                    approach_wall_s_p50=_p50([t["wall_s"] for t in trials if "wall_s" in t]),
                    approaches=trials)
+    if "dock" not in a.skip and a.docks:
+        rng = np.random.default_rng(a.seed + 100)
+        docks: list[dict] = []
+        with tempfile.TemporaryDirectory(prefix="navbench-dock-") as tmp:
+            for i in range(a.docks):
+                path, info = dock_scenario(DOCK_SCENARIOS[i % len(DOCK_SCENARIOS)], rng, Path(tmp), i)
+                try:
+                    docks.append(await dock_trial(path, info, a.verbose))
+                except Exception as exc:  # noqa: BLE001 - a trial that breaks is a failed trial, with why
+                    info.pop("_sp", None), info.pop("_front", None)
+                    docks.append(dict(info, success=False, reason=f"{type(exc).__name__}: {exc}"))
+        gaps = [t["gap_m"] for t in docks if t.get("outcome") == "reached" and "gap_m" in t]
+        out.update(dock_trials=len(docks), dock_successes=sum(t["success"] for t in docks),
+                   dock_gap_p50_m=_p50(gaps), dock_gap_min_m=min(gaps, default=None), dock_gap_max_m=max(gaps, default=None),
+                   dock_heading_error_max_deg=max((abs(t["heading_error_deg"]) for t in docks
+                                                   if t.get("outcome") == "reached"), default=None),
+                   dock_phone_moved_max_mm=max((t["phone_moved_mm"] for t in docks if "phone_moved_mm" in t), default=None),
+                   dock_robot_s_p50=_p50([t["robot_s"] for t in docks if "robot_s" in t]),
+                   dock_wall_s_p50=_p50([t["wall_s"] for t in docks if "wall_s" in t]), docks=docks)
+    if "approach2008" not in a.skip and a.approaches2008:
+        rng = np.random.default_rng(a.seed + 200)
+        steps: list[dict] = []
+        with tempfile.TemporaryDirectory(prefix="navbench-2008-") as tmp:
+            for i in range(a.approaches2008):
+                path, info = floor_scenario(FLOOR_SCENARIOS[i % len(FLOOR_SCENARIOS)], rng, Path(tmp), i)
+                try:
+                    steps.append(await two_step_trial(path, info, a.verbose))
+                except Exception as exc:  # noqa: BLE001
+                    steps.append(dict(info, success=False, reason=f"{type(exc).__name__}: {exc}"))
+        out.update(approach2008_trials=len(steps), approach2008_successes=sum(t["success"] for t in steps),
+                   approach2008_first_distance_p50_m=_p50([t["first_distance_m"] for t in steps if "first_distance_m" in t]),
+                   approach2008_laser_to_object_p50_m=_p50([t["laser_to_phone_m"] for t in steps if "laser_to_phone_m" in t]),
+                   approach2008_robot_s_p50=_p50([t["robot_s"] for t in steps if "robot_s" in t]), approaches2008=steps)
     return out
 
 
@@ -349,8 +560,10 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--seconds", type=float, default=3.0, help="robot seconds of straight driving per false-stop floor")
     ap.add_argument("--trials", type=int, default=2, help="approach trials (cycling over the Table 1 surfaces)")
     ap.add_argument("--popups", type=int, default=4, help="pop-up obstacle trials (tile and carpet)")
+    ap.add_argument("--docks", type=int, default=2, help="docking trials (002 sec 4.3.1; cycling over Table 1's rectangular surfaces)")
+    ap.add_argument("--approaches2008", type=int, default=2, help="2008 two-step approach trials (002 sec 4.2; tile, carpet)")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--skip", default="", help="comma list of parts to skip: popup, approach")
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: popup, approach, dock, approach2008")
     ap.add_argument("--verbose", action="store_true", help="print every trial as it ends")
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     a = ap.parse_args(argv)
@@ -382,6 +595,21 @@ def report(r: dict) -> str:
         for t in r["approaches"]:
             if not t["success"]:
                 lines.append(f"  failed: {t['surface']}: {t.get('reason', '')}")
+    if "dock_trials" in r:
+        lines.append(f"docking: {r['dock_successes']} of {r['dock_trials']} docked 12 +- 3 cm from the edge (truth) with "
+                     f"the phone unmoved; gap p50 {r['dock_gap_p50_m']} m (min {r['dock_gap_min_m']}, max "
+                     f"{r['dock_gap_max_m']}); heading error max {r['dock_heading_error_max_deg']} deg; robot time p50 "
+                     f"{r['dock_robot_s_p50']} s")
+        for t in r["docks"]:
+            if not t["success"]:
+                lines.append(f"  failed: {t['surface']}: {t.get('reason', '')} gap {t.get('gap_m')}")
+    if "approach2008_trials" in r:
+        lines.append(f"2008 two-step: {r['approach2008_successes']} of {r['approach2008_trials']}; first step ends "
+                     f"{r['approach2008_first_distance_p50_m']} m from the object (p50); the laser "
+                     f"{r['approach2008_laser_to_object_p50_m']} m from it after the second (p50)")
+        for t in r["approaches2008"]:
+            if not t["success"]:
+                lines.append(f"  failed: {t['floor']}: {t.get('reason', '')}")
     return "\n".join(lines)
 
 
