@@ -349,11 +349,12 @@ def dock_scenario(base: str, rng: np.random.Generator, out_dir: Path, i: int) ->
                                "name": f"{sc.name}_dock{i}"})
     path = out_dir / f"{sc.name}.toml"
     path.write_text(_toml(sc.model_dump(mode="json")))
-    return path, {"surface": base.removeprefix("table1_"), "top_m": ss.height_m, "start_edge_m": round(d, 3),
+    return path, {"surface": base.removeprefix("table1_"), "top_m": ss.height_m, "phone_behind_edge_m": round(behind, 3),
+                  "start_edge_m": round(d, 3),
                   "start_heading_deg": round(heading - sp.yaw_deg, 1), "_sp": sp, "_front": ss.front_offset_m}
 
 
-async def dock_trial(path: Path, info: dict, verbose: bool) -> dict:
+async def dock_trial(path: Path, info: dict, verbose: bool, nav_config: dict | None = None) -> dict:
     from schemas.navigation import BaseGateStatus, DockGoal
     from schemas.sim import Clock, Truth
     from schemas.specs import NAV_DOCK
@@ -364,7 +365,8 @@ async def dock_trial(path: Path, info: dict, verbose: bool) -> dict:
 
     sp, front = info.pop("_sp"), info.pop("_front")
     trial = dict(info, success=False)
-    async with local_stack({"sim": {"speed": 2.0, "scenario": str(path)}, "perception": {}, "navigation": {}}) as bus:
+    async with local_stack({"sim": {"speed": 2.0, "scenario": str(path)}, "perception": {},
+                            "navigation": nav_config or {}}) as bus:
         k = bus.keys
         status = bus.subscribe(k.base_gate_status, BaseGateStatus, Latest())
         truth = bus.subscribe(k.sim_truth("state"), Truth, Latest())
@@ -397,7 +399,8 @@ async def dock_trial(path: Path, info: dict, verbose: bool) -> dict:
                                        math.cos(t1.robot.theta_rad - math.radians(sp.yaw_deg))))
         phone1 = next(o for o in t1.objects if o.category == "cordless_phone").pose.position_m
         moved = math.dist(phone0, phone1)
-        trial.update(gap_m=round(gap, 4), heading_error_deg=round(herr, 1), phone_moved_mm=round(moved * 1000, 1))
+        trial.update(gap_m=round(gap, 4), heading_error_deg=round(herr, 1), phone_moved_mm=round(moved * 1000, 1),
+                     laser_to_phone_m=round(math.hypot(phone1[0] - wx, phone1[1] - wy), 3))
         trial["success"] = bool(res.state == "succeeded" and abs(gap - 0.12) <= 0.03 and moved < 0.005)
         if res.state != "succeeded":
             trial["reason"] = res.reason
@@ -525,7 +528,8 @@ async def _measure(a) -> dict:
             for i in range(a.docks):
                 path, info = dock_scenario(DOCK_SCENARIOS[i % len(DOCK_SCENARIOS)], rng, Path(tmp), i)
                 try:
-                    docks.append(await dock_trial(path, info, a.verbose))
+                    docks.append(await dock_trial(path, info, a.verbose, {"field2008": {
+                        "dock_laser_below_h2_m": a.dock_below_h2}} if a.dock_below_h2 else None))
                 except Exception as exc:  # noqa: BLE001 - a trial that breaks is a failed trial, with why
                     info.pop("_sp", None), info.pop("_front", None)
                     docks.append(dict(info, success=False, reason=f"{type(exc).__name__}: {exc}"))
@@ -561,6 +565,8 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--trials", type=int, default=2, help="approach trials (cycling over the Table 1 surfaces)")
     ap.add_argument("--popups", type=int, default=4, help="pop-up obstacle trials (tile and carpet)")
     ap.add_argument("--docks", type=int, default=2, help="docking trials (002 sec 4.3.1; cycling over Table 1's rectangular surfaces)")
+    ap.add_argument("--dock-below-h2", type=float, default=0.0,
+                    help="m: navigation's field2008.dock_laser_below_h2_m for the docking trials (0 = the paper's exactly h2*)")
     ap.add_argument("--approaches2008", type=int, default=2, help="2008 two-step approach trials (002 sec 4.2; tile, carpet)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--skip", default="", help="comma list of parts to skip: popup, approach, dock, approach2008")

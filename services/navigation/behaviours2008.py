@@ -174,8 +174,9 @@ class Behaviours2008:
                                "square to the edge")
         run.check(d, "squaring to the edge")
         # 4. the laser level at h2*, forward until the edge is 12 cm from the laser
-        async with self._level_laser(run, h2, "docking") as (lease, lines):
-            laser_x = self._laser_x(h2)
+        h_dock = h2 - cfg.dock_laser_below_h2_m
+        async with self._level_laser(run, h_dock, "docking") as (lease, lines):
+            laser_x = self._laser_x(h_dock)
             o = self.p._pose()  # noqa: SLF001
             start = (o.x_m, o.y_m)
             r0 = edge_range_m(self._line_points(lines.fresh()), (laser_x, 0.0), cfg.dock_corridor_half_width_m)
@@ -208,7 +209,8 @@ class Behaviours2008:
                             max(0.0, r - cfg.edge_stop_m))
 
             g = base_to_odom((max(0.0, r0 - cfg.edge_stop_m), 0.0), o)
-            ctx.feedback(BehaviourFeedback(phase="drive", text=f"docking: the laser at h2* {h2:.3f} m, edge {r0:.2f} m"))
+            ctx.feedback(BehaviourFeedback(phase="drive", text=f"docking: the laser at {h_dock:.3f} m (h2* {h2:.3f} m), "
+                                                              f"edge {r0:.2f} m"))
             d = await self.b.drive(ctx, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), frame="odom", contact_permitted=True,
                                                   contact_reason="docking to the surface's edge (002 sec 4.3.1): the laser "
                                                                  "level at h2*, the screen cannot run"),

@@ -216,6 +216,11 @@ class Field2008Config(BaseModel):
                                                          "step perception_failed")
     dock_speed_mps: float = Field(0.10, gt=0, description="the docking drive's speed: screen.contact_speed_mps (contact "
                                                            "permitted: reduced speed, issue 10 item 5)")
+    dock_laser_below_h2_m: float = Field(0.0, ge=0, le=0.03, description=(
+        "002 sec 4.3.1: the laser 'set at exactly h2*' (0, the default). A selectable alternative: this much below "
+        "h2*. With a beam of finite footprint (the sourced UTM-30LX: 8 mm exit, 0.25 deg divergence: ~6 mm radius at "
+        "1 m) the slow sweep's last line that still hits the edge has its centre 1-3 mm above the top; at exactly h2* "
+        "the docking line then grazes the top as it closes in and its blended ranges read long (README: measured)"))
     dock_slow_down_m: float = Field(0.15, gt=0, description="not in 002: slower over the last 15 cm before the stop")
     dock_corridor_half_width_m: float = Field(0.20, gt=0, description="the edge is looked for in the robot-wide corridor "
                                                                        "ahead of the laser (the footprint's half width)")
