@@ -179,7 +179,10 @@ class Behaviours2008:
             laser_x = self._laser_x(h_dock)
             o = self.p._pose()  # noqa: SLF001
             start = (o.x_m, o.y_m)
-            r0 = edge_range_m(self._line_points(lines.fresh()), (laser_x, 0.0), cfg.dock_corridor_half_width_m)
+            try:
+                r0 = edge_range_m(self._line_points(lines.fresh()), (laser_x, 0.0), cfg.dock_corridor_half_width_m)
+            except StaleInput as exc:
+                run.fail(f"stale laser: {exc.reason}", "stale_input")
             if not math.isfinite(r0):
                 run.fail("the laser at h2* sees no edge in the corridor ahead", "perception_failed")
             limit = max(0.0, r0 - cfg.edge_stop_m) + cfg.dock_max_overshoot_m
