@@ -12,12 +12,12 @@ Sequences (001 Fig. 5 for grasp and place; 003 sec IV):
 
 | behaviour | steps |
 |---|---|
-| Grasp_On_Table | (context: Coarse, zenither sweep, classifier) Medium, Fine, grasp scan, grasp feature, grasp, fold the arm (holding), back away |
-| Grasp_On_Floor | (context: Coarse, Fine: the object within t) grasp scan, grasp feature, grasp, fold the arm (holding), back away |
+| Grasp_On_Table | (context: Coarse, zenither sweep, classifier) Medium, Fine, grasp scan, grasp feature, grasp, back away |
+| Grasp_On_Floor | (context: Coarse, Fine: the object within t) grasp scan, grasp feature, grasp, back away |
 | Follow_Laserpoint | follow (the front of the robot just reaches the point) |
 | Reachout_And_Touch | (context: Coarse, sweep, classifier) align to the wall, touch, stow |
 | Deliver_To_Person | (context: face near the click) approach the person, deliver, stow |
-| Deliver_To_Table | (context: Coarse, sweep, classifier) Medium, Fine (place), place scan, place feature, place |
+| Deliver_To_Table | (context: fold the arm if it is out, Coarse, sweep, classifier) Medium, Fine (place), place scan, place feature, place |
 
 With an empty gripper and the arm left out of its driving pose (an arm action stopped part-way:
 the estop, a restarted manipulation, a failed grasp), the run first folds the arm (stow), because
@@ -259,7 +259,15 @@ class ClickRun:
         return float(np.hypot(*(t - self.click_odom[:2])))
 
     async def classify(self) -> str:
-        """003 sec IV-A: go closer, then the table-vs-wall classifier on a zenither sweep."""
+        """003 sec IV-A: go closer, then the table-vs-wall classifier on a zenither sweep. Holding
+        an object, the arm is folded first: the sweep moves the laser with the carriage, and an arm
+        held out puts the object in the laser's plane at every height (the classifier then saw a
+        'wall' in front of a table)."""
+        if self.robot_state == "Object_In_Gripper" and self.svc.arm_out():
+            await self.step("fold the arm", 0.05, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
+                                                              "fold the arm with the object"))
+            if not await self.svc.confirm_robot_state("Object_In_Gripper"):
+                raise BehaviourFailed("I dropped the object while folding my arm")
         await self.coarse(0.1)
         sweep = await self.step("zenither sweep", 0.15, self.scan("zenither_sweep", 0.0, "scan the surface"))
         rep = await self.ask(PERCEPTION_FEATURES["classify"], FeatureRequest(click_m=self.click_base(), scan_id=sweep.scan_id),
@@ -309,13 +317,6 @@ class ClickRun:
                                           self.svc.config.timeouts.grasp_s, "grasp the object"))
         if not res.holding or not await self.svc.confirm_robot_state("Object_In_Gripper"):
             raise BehaviourFailed("I tried to grasp the object but I am not holding it", res.reason)
-        # carry it folded: the base moves next (the safety screen's front is the folded arm's), and
-        # the zenither sweep of the next click's classifier moves the laser with the carriage — an
-        # arm held out would put the object in the laser's plane at every height (a 'wall')
-        await self.step("fold the arm", 0.85, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
-                                                          "fold the arm with the object"))
-        if not await self.svc.confirm_robot_state("Object_In_Gripper"):
-            raise BehaviourFailed("I dropped the object while folding my arm")
         if self.svc.config.back_away_after_grasp:
             await self.step("back away and turn", 0.9,
                             self.action(NAV_BACK_AWAY, BackAwayGoal(), self.svc.config.timeouts.navigation_s,

@@ -61,7 +61,7 @@ async def test_grasp_on_table_sequence_then_deliver_to_table(router, namespace):
         assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
         assert robot.calls == ["navigation/coarse", "perception/scan", "perception/classify", "navigation/medium",
                                "navigation/fine", "perception/scan", "perception/grasp", "manipulation/grasp",
-                               "manipulation/stow", "navigation/back_away"], robot.calls  # carried folded
+                               "navigation/back_away"], robot.calls
         assert [s.name for s in out.steps][:3] == ["table or wall?", "Coarse Navigation", "zenither sweep"]
         assert out.robot_state_after == "Object_In_Gripper"
         st = await w.state.wait_for(lambda s: s.robot_state == "Object_In_Gripper" and s.mode == "waiting", 5)
