@@ -395,6 +395,7 @@ class Behaviours:
                     hold = TouchHold(depth, t.contact_force_n, t.hold_max_force_n, t.hold_creep_mps,
                                      depth + t.max_travel_past_m, t.hold_gain_mps_per_n, min_depth_m=depth)
                     tips_seen = []
+                    felt: list[float] = []
                     t_settle = self.svc.now() + t.hold_s   # the bounce settles within a hold's time, or it failed
                     t_hold = None
                     t_last = self.svc.now()
@@ -402,6 +403,7 @@ class Behaviours:
                         if t_hold is None and self.svc.now() > t_settle:
                             break
                         f = float(np.max(np.abs(np.array(_norms(s)) - contact.ref)))
+                        felt.append(f)
                         now = self.svc.now()
                         sess.stream_to(plan.pose_at(hold.update(f, now - t_last), rd).q_rad, ahead_s=t.lookahead_s)
                         self.svc.log.debug("hold: dt %.3f f %.2f depth %.4f tips %.4f", now - t_last, f, hold.depth_m,
@@ -418,7 +420,8 @@ class Behaviours:
                         await self._along(sess, plan, plan.depth_of(s.tips_m(rd)), -plan.offset_m, "retract", None)
                         why = (f"in contact {100 * hold.touching_fraction:.0f} % of the hold" if hold.settled else
                                f"their force never settled between {hold.touching_n:.2f} and {t.hold_max_force_n:.1f} N "
-                               f"within {t.hold_s:.1f} s")
+                               f"within {t.hold_s:.1f} s: {len(felt)} readings, "
+                               f"{' '.join(f'{v:.1f}' for v in felt[:25])} N")
                         self._fail(TouchResult, "failed", f"the fingertips did not stay on the wall while holding ({why})",
                                    "hold")
                     tips = np.mean(np.array(tips_seen), axis=0)
