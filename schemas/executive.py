@@ -71,7 +71,7 @@ class BehaviourOutcome(Message):
     """A behaviour ended: how, why (for a person), and its timeline."""
 
     header: Header = Header()
-    click_id: str
+    click_id: str   # the click that started the behaviour (its status said accepted), also after a second click
     behaviour: BehaviourName
     outcome: Literal["succeeded", "failed", "refused", "cancelled"]
     reason: str = ""

@@ -91,6 +91,7 @@ class ClickRun:
     def __init__(self, svc: "ExecutiveService", click: Click, robot_state: str):
         self.svc = svc
         self.click = click
+        self.click_id = click.id   # the click that started the run (a second click replaces `click`, not this)
         self.robot_state = robot_state
         self.behaviour = ""
         self.steps: list[StepRecord] = []

@@ -270,7 +270,7 @@ class ExecutiveService(Service):
         for rec in run.steps:
             if rec.ended_s is None:
                 rec.ended_s, rec.outcome = now, outcome
-        out = BehaviourOutcome(header=self.header(), click_id=run.click.id, behaviour=run.behaviour or "",
+        out = BehaviourOutcome(header=self.header(), click_id=run.click_id, behaviour=run.behaviour or "",
                                outcome=outcome, reason=reason, click_m=tuple(float(v) for v in run.click.point_m),
                                steps=run.steps, robot_state_after=self.robot_state(), duration_s=now - run.t0)
         self.pub_outcome.put(out)

@@ -198,14 +198,16 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         w = Watch(bus)
         requests = bus.subscribe(bus.keys.click_request, ClickRequest, Fifo(4))
         await w.ready()
-        w.click((2.5, 0.0, 0.72))
+        first = w.click((2.5, 0.0, 0.72))
         req = await requests.get(timeout=10)
         assert robot.calls == ["navigation/drive_to"] and "again" in req.reason
         st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
         assert st.step == "wait for a second click"
-        w.click((0.9, 0.0, 0.72), request_id=req.id)
+        second = w.click((0.9, 0.0, 0.72), request_id=req.id)
         out = await w.outcome()
         assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
+        # the outcome answers the click that started it (whose status said accepted), not the second one
+        assert out.click_id == first.id != second.id, out
         assert robot.calls[1] == "navigation/coarse"
 
 
