@@ -285,7 +285,12 @@ def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None
         raise ValueError(f"{base} has no [services.sim.config] table") from None
     b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("[")), len(lines))
     body = ["[services.sim.config]", f"scenario = {_toml_value(scenario)}", f"speed = {_toml_value(speed)}",
-            f"rates = {{ truth_hz = {TRUTH_HZ} }}", ""]
+            f"rates = {{ truth_hz = {TRUTH_HZ} }}"]
+    if scenario.endswith(".toml"):
+        # the trials' generated scenario files sit beside this one: the sim loads (resets to) files
+        # only from its allowed folders (sim config scenario_dirs)
+        body.append(f"scenario_dirs = {_toml_value([str(Path(scenario).resolve().parent)])}")
+    body.append("")
     lines = lines[:a] + body + lines[b:]
     for svc in without:  # e.g. the stages driver sequences the stages itself: no executive
         a = lines.index(f"[services.{svc}]")

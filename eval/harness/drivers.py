@@ -104,7 +104,9 @@ async def _click(ctx: TrialContext, aim_i: int, ask: bool) -> Click | None:
     if name == "click":
         ctx.stage("click", ok, detail, "perception: click", error_m=err, uncertainty_m=click.uncertainty_m)
     else:
-        ctx.stages.setdefault(name, Stage(name)).values.update(error_m=err)
+        st = ctx.stages.setdefault(name, Stage(name))
+        st.ok, st.detail, st.failure = ok, detail, ("" if ok else "perception: click")
+        st.values.update(error_m=err)
     return click
 
 
@@ -187,8 +189,10 @@ async def _second_click(ctx: TrialContext, aim_i: int) -> None:
     aim = ctx.spec.aims[aim_i]
     click, aimed, why = await ctx.user.click(aim, ctx.scenario, ask=False)
     if click is not None:
-        _ok, err, _d = referee_click(ctx, click, aimed)
-        ctx.stages.setdefault("second_click", Stage("second_click")).values.update(error_m=err)
+        ok, err, detail = referee_click(ctx, click, aimed)
+        st = ctx.stages.setdefault("second_click", Stage("second_click"))
+        st.ok, st.detail, st.failure = ok, detail, ("" if ok else "perception: click")   # judged like the first
+        st.values.update(error_m=err)
 
 
 def judge_executive(ctx: TrialContext, protocol) -> None:
