@@ -239,6 +239,16 @@ class PointBehaviours:
             d = await self.b.drive(ctx, _back_out_goal(b, o.theta_rad), text)
             run.check(d, "backing out from the wall")
         f = await self.b._face(ctx, click, "facing the click")  # noqa: SLF001
+        if f.outcome == "blocked" and "safety_screen" in f.reason:
+            # an oblique wall nearer than the click: the screen stops the turn; back straight out once
+            # (the reverse's cap) and face the click from there
+            o = self._pose()
+            back = svc.config.motion.max_reverse_m / 2
+            text = f"backing {back:.2f} m straight out: the wall is too near to turn ({f.reason})"
+            ctx.feedback(BehaviourFeedback(phase="drive", text=text))
+            d = await self.b.drive(ctx, _back_out_goal(base_to_odom((-back, 0.0), o), o.theta_rad), text)
+            run.check(d, "backing out from the wall")
+            f = await self.b._face(ctx, click, "facing the click")  # noqa: SLF001
         run.check(f, "facing the click")
         # scan, fit, stand on the normal; then again from there (behaviours.wall_refine_scans):
         # the odometry's heading drifts by degrees over the approach's turns
