@@ -288,8 +288,13 @@ def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None
     b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("[")), len(lines))
     body = ["[services.sim.config]", f"scenario = {_toml_value(scenario)}", f"speed = {_toml_value(speed)}",
             f"rates = {{ truth_hz = {TRUTH_HZ} }}"]
-    if scenario_dirs:
-        body.append(f"scenario_dirs = {_toml_value(list(scenario_dirs))}")
+    dirs = list(scenario_dirs)
+    if scenario.endswith(".toml") and str(Path(scenario).resolve().parent) not in dirs:
+        # the trials' generated scenario files sit beside this one: the sim loads (resets to) files
+        # only from its allowed folders (sim config scenario_dirs)
+        dirs.append(str(Path(scenario).resolve().parent))
+    if dirs:
+        body.append(f"scenario_dirs = {_toml_value(dirs)}")
     body.append("")
     lines = lines[:a] + body + lines[b:]
     for svc in without:  # e.g. the stages driver sequences the stages itself: no executive

@@ -128,7 +128,7 @@ def test_the_eval_stack_runs_the_sim_at_max_speed_on_the_trials_scenario():
     assert set(cfg["services"]) >= {"sim", "interface", "perception", "navigation", "manipulation", "executive"}
     # the sim refuses sim/reset to a file outside its scenario folders: the trials' folder is one
     # (without it every trial after the first failed its reset)
-    assert "scenario_dirs" not in sim
+    assert sim["scenario_dirs"] == ["/tmp"]
     cfg = tomllib.loads(compose_for_eval(REPO / "compose" / "sim.toml", "/tmp/run/scenarios/a.toml", None,
                                          scenario_dirs=("/tmp/run/scenarios",)))
     assert cfg["services"]["sim"]["config"]["scenario_dirs"] == ["/tmp/run/scenarios"]
