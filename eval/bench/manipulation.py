@@ -134,7 +134,7 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     s_h = TABLE_H if surface == "table" else 0.0
     click = (float(p0[0]), float(p0[1]), s_h + 0.01)
     # aimed as the executive aims it (the tilt sweep centred on the click)
-    tilt = math.degrees(RD.tilt_to_see_rad(s_h + 0.20, click))
+    tilt = RD.scan_tilt_centre_deg(s_h + 0.20, click)
     sc = await scan.run(ScanGoal(preset="grasp", carriage_height_m=s_h + 0.20, tilt_center_deg=tilt), timeout_s=120)
     if sc.state != "succeeded":
         return {**out, "attempted": False, "reason": f"scan: {sc.reason}"}

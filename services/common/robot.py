@@ -262,6 +262,13 @@ class RobotDescription(_Frozen):
         o = self.laser_in_base(carriage_height_m, 0.0)[:3, 3]
         return math.atan2(float(o[2]) - float(point_base_m[2]), float(point_base_m[0]) - float(o[0]))
 
+    def scan_tilt_centre_deg(self, carriage_height_m: float, point_base_m) -> float:
+        """The tilt-sweep centre (deg) that aims a scan at a point: `tilt_to_see_rad`, within the
+        servo's range (the scan plan shifts a sweep inside that range in any case). The executive,
+        Fine Navigation and the manipulation bench aim their grasp scans with it."""
+        t = self.tilt_to_see_rad(carriage_height_m, point_base_m)
+        return math.degrees(min(max(t, self.laser.tilt_min_rad), self.laser.tilt_max_rad))
+
     def zenither_carriage_xyz(self, carriage_height_m: float) -> np.ndarray:
         return np.array([self.zenither.carriage_x_m, 0.0, carriage_height_m])
 

@@ -157,14 +157,17 @@ class ClickRun:
         except QueryError as exc:
             raise BehaviourFailed(f"I could not {what} ({exc.reason})", str(exc)) from None
 
+    async def stow(self, step: str, progress: float, what: str) -> Any:
+        """Manipulation's stow (the arm into its driving pose) as a step of this run."""
+        return await self.step(step, progress, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s, what))
+
     async def scan(self, preset: str, carriage_m: float, what: str) -> Any:
         rd = self.svc.robot
         carriage = min(max(carriage_m, rd.zenither.min_height_m), rd.zenither.max_height_m)
         cb = self.click_base()
         # the grasp scan's tilt sweep centred on the click: from where Fine Navigation stops, the
         # object lies 57-61 deg below the laser, past the preset's 0-60 deg (its near half unseen)
-        tilt = (float(np.clip(math.degrees(rd.tilt_to_see_rad(carriage, cb)), -60.0, 90.0))
-                if preset == "grasp" else None)
+        tilt = rd.scan_tilt_centre_deg(carriage, cb) if preset == "grasp" else None
         goal = ScanGoal(preset=preset, carriage_height_m=carriage if preset != "zenither_sweep" else None,
                         azimuth_rad=float(np.clip(math.atan2(cb[1], cb[0]), -2.3, 2.3)), tilt_center_deg=tilt)
         return await self.action(PERCEPTION_SCAN, goal, self.svc.config.timeouts.scan_s, what)
@@ -176,8 +179,7 @@ class ClickRun:
         if self.robot_state == "Free_To_Grasp" and self.svc.arm_out():
             # every Free_To_Grasp branch moves the base next (Coarse, the two-step drive, follow):
             # never with the arm left out where a stopped action left it (the estop, a restart)
-            await self.step("fold the arm first", 0.02,
-                            self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s, "fold the arm before I move"))
+            await self.stow("fold the arm first", 0.02, "fold the arm before I move")
         ctx = Context(robot_state=self.robot_state, click_base_m=self.click_base(), second_click=self.second_click)
         for _ in range(8):  # each need is asked at most once per click (two clicks at most)
             ctx = ctx.with_(click_base_m=self.click_base(), second_click=self.second_click)
@@ -264,8 +266,7 @@ class ClickRun:
         held out puts the object in the laser's plane at every height (the classifier then saw a
         'wall' in front of a table)."""
         if self.robot_state == "Object_In_Gripper" and self.svc.arm_out():
-            await self.step("fold the arm", 0.05, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
-                                                              "fold the arm with the object"))
+            await self.stow("fold the arm", 0.05, "fold the arm with the object")
             if not await self.svc.confirm_robot_state("Object_In_Gripper"):
                 raise BehaviourFailed("I dropped the object while folding my arm")
         await self.coarse(0.1)
@@ -344,8 +345,7 @@ class ClickRun:
         await self.step("touch", 0.7,
                         self.action(MANIP_TOUCH, TouchGoal(point_m=self.click_base(), normal_xy=normal),
                                     self.svc.config.timeouts.touch_s, "touch the point"))
-        await self.step("stow the arm", 0.95, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
-                                                          "fold the arm"))
+        await self.stow("stow the arm", 0.95, "fold the arm")
 
     async def deliver_to_person(self) -> None:
         if self.face_m is None:
@@ -362,8 +362,7 @@ class ClickRun:
                                     self.svc.config.timeouts.deliver_s, "hand the object over"))
         if not await self.svc.confirm_robot_state("Free_To_Grasp"):
             raise BehaviourFailed("I held the object out but it was not taken: I am still holding it")
-        await self.step("stow the arm", 0.95, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s,
-                                                          "fold the arm"))
+        await self.stow("stow the arm", 0.95, "fold the arm")
 
     async def deliver_to_table(self) -> None:
         await self._medium_fine(place=True)

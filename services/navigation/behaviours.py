@@ -28,7 +28,7 @@ from schemas.specs import PERCEPTION_FEATURES, PERCEPTION_SCAN
 from services.common.actions import ActionClient, ActionFailed, GoalContext
 from services.common.bus import QueryError, StaleInput
 from services.common.frames import base_to_odom, heading_to_odom, odom_to_base
-from services.navigation.screen import front_profile
+from services.navigation.screen import far_front_m
 
 if TYPE_CHECKING:
     from services.navigation.service import NavigationService
@@ -147,7 +147,7 @@ class Behaviours:
             # lowers it to 2 cm, so the whole folded arm (its front, the screen's `front_profile`)
             # must stand clear of the surface's edge, not only the base (at 0.5 m arm_link3 met
             # the table top on the way down); a base already nearer backs straight out
-            reach = max(f for _z, f, _h in front_profile(svc.config.screen, rd)) + svc.config.screen.stop_margin_m
+            reach = far_front_m(svc.config.screen, rd) + svc.config.screen.stop_margin_m
             if cr.free_distance_m - reach < drive_m:
                 drive_m = cr.free_distance_m - reach
                 stop = f"the folded arm {svc.config.screen.stop_margin_m:.2f} m short of the surface (the zenither sweep lowers it)"
@@ -199,8 +199,7 @@ class Behaviours:
         ctx.feedback(BehaviourFeedback(phase="scan", text=f"{preset} scan, carriage {carriage:.2f} m"))
         # a grasp scan's tilt sweep centred on the target (the preset's 0-60 deg misses an object
         # steeply below the laser: 57-61 deg where Fine Navigation leaves it)
-        tilt = (max(-60.0, min(90.0, math.degrees(rd.tilt_to_see_rad(carriage, tb))))
-                if preset == "grasp" else None)
+        tilt = rd.scan_tilt_centre_deg(carriage, tb) if preset == "grasp" else None
         res = await ctx.run(self.scan_client, ScanGoal(preset=preset, carriage_height_m=carriage, azimuth_rad=az,
                                                        tilt_center_deg=tilt), timeout_s=180)
         if res.state != "succeeded" or res.result is None:

@@ -197,6 +197,16 @@ def screened_motion(cmd_linear_mps: float, cmd_angular_radps: float, odom_linear
     return v, w
 
 
+def far_front_m(cfg: ScreenConfig, robot: RobotDescription) -> float:
+    """The body's farthest forward extent (m ahead of the base origin): the folded fingertips."""
+    return max(f for _z, f, _h in front_profile(cfg, robot))
+
+
+def _turning_radius(front: np.ndarray, half_w: np.ndarray, cfg: ScreenConfig) -> np.ndarray:
+    """Turning in place sweeps the circle through the body's corners (at each point's height)."""
+    return np.hypot(front, half_w) + cfg.side_margin_m
+
+
 def _obstacle_fronts(pts: np.ndarray, profile, cfg: ScreenConfig, known_top_m: float | None) -> tuple[np.ndarray, np.ndarray]:
     """For each obstacle point (``base``), the body's front and half-width it counts against (see
     `assess`)."""
@@ -220,7 +230,7 @@ def reverse_to_turn_m(obstacles_base: np.ndarray, cfg: ScreenConfig, robot: Robo
     if len(obstacles_base) == 0:
         return 0.0
     front, half_w = _obstacle_fronts(obstacles_base, front_profile(cfg, robot), cfg, known_top_m)
-    radius = np.hypot(front, half_w) + cfg.side_margin_m
+    radius = _turning_radius(front, half_w, cfg)
     x, y = obstacles_base[:, 0], obstacles_base[:, 1]
     inside = np.hypot(x, y) <= radius
     if not np.any(inside):
@@ -263,7 +273,7 @@ def assess(obstacles_base: np.ndarray, drops_base: np.ndarray, linear_mps: float
         closest = float(gap.min()) if gap.size else math.inf
         if abs(angular_radps) > cfg.turning_yaw_rate_radps:
             # turning in place sweeps the circle through the body's corners at each height
-            radius = np.hypot(front, half_w) + cfg.side_margin_m
+            radius = _turning_radius(front, half_w, cfg)
             inside = np.hypot(x, y) <= radius
             if np.any(inside):
                 return Verdict("stop", f"{what} within the turning circle ({float(radius[inside].min()):.2f} m)", closest)

@@ -202,9 +202,9 @@ def test_how_far_to_back_up_before_a_turn_clears_the_table():
     """After a grasp the base backs 40 cm (002 sec 4.5) and turns in place; the fingertips sweep a
     circle of ~0.67 m. A table edge inside it, ahead: back up until it is outside (and no more);
     something inside it behind or beside the base: backing up cannot clear it."""
-    from services.navigation.screen import reverse_to_turn_m
+    from services.navigation.screen import far_front_m, reverse_to_turn_m
 
-    fingertips = front_profile_far()
+    fingertips = far_front_m(CFG, RD)
     radius = math.hypot(fingertips, RD.base.footprint_width_m / 2) + CFG.side_margin_m
     assert reverse_to_turn_m(np.zeros((0, 3)), CFG, RD) == 0.0
     edge = np.array([[x, y, 0.72] for x in (0.64,) for y in np.linspace(-0.6, 0.6, 25)])  # a table edge 0.64 m ahead
@@ -218,9 +218,3 @@ def test_how_far_to_back_up_before_a_turn_clears_the_table():
     assert reverse_to_turn_m(far, CFG, RD) == 0.0
     behind = np.vstack([edge, [[-0.3, 0.1, 0.5]]])
     assert reverse_to_turn_m(behind, CFG, RD) == math.inf
-
-
-def front_profile_far() -> float:
-    from services.navigation.screen import front_profile
-
-    return front_profile(CFG, RD)[-1][1]
