@@ -97,6 +97,19 @@ def pipeline(points_base: np.ndarray, cfg: PerceptionConfig, click: np.ndarray =
     return m, s, seg, g
 
 
+def best_segment_f1(labels: np.ndarray, truth_mask: np.ndarray) -> float:
+    """The point-level F1 of the segment (``labels`` >= 0) that overlaps the true object
+    (``truth_mask``) best; 0 if none does."""
+    best = 0.0
+    for lab in np.unique(labels[truth_mask]):
+        if lab < 0:
+            continue
+        p = labels == lab
+        tp = float(np.sum(p & truth_mask))
+        best = max(best, 2 * tp / (p.sum() + truth_mask.sum()))
+    return best
+
+
 def accuracy(cloud: BenchCloud, voi_m: np.ndarray, labels: np.ndarray) -> float:
     """Mean over true objects in the VOI of the point-level F1 of the best-overlapping segment."""
     truth = cloud.point_label[voi_m]
@@ -107,14 +120,7 @@ def accuracy(cloud: BenchCloud, voi_m: np.ndarray, labels: np.ndarray) -> float:
         t = truth == i
         if t.sum() == 0:
             continue
-        best = 0.0
-        for lab in np.unique(labels[t]):
-            if lab < 0:
-                continue
-            p = labels == lab
-            tp = float(np.sum(p & t))
-            best = max(best, 2 * tp / (p.sum() + t.sum()))
-        scores.append(best)
+        scores.append(best_segment_f1(labels, t))
     return float(np.mean(scores)) if scores else 0.0
 
 
