@@ -102,7 +102,12 @@ class GraspGoal(Message):
 
 
 class GraspResult(_ManipResult):
+    """``grasped_m`` / ``finger_yaw_used_rad``: where the gripper went down (base) and its closing
+    axis; for the eye-in-hand grasp (002 sec 4.4) the visual segmentation's refinement of the goal."""
+
     lifted_m: Finite = 0.0
+    grasped_m: Vec3 | None = None
+    finger_yaw_used_rad: Finite | None = None
 
 
 class PlaceGoal(Message):

@@ -290,3 +290,35 @@ class Locate2DReply(Message):
     n_components: int = 0
     range_m: float | None = Field(None, description="the centroid's horizontal distance from the laser")
     bearing_rad: float | None = Field(None, description="... and its bearing from the laser's x axis")
+
+
+class HandSegmentRequest(Message):
+    """The eye-in-hand visual segmentation (002 sec 4.4.2) on the next ``camera`` frame stamped at
+    or after ``after_s`` (robot time: the arm at rest over the object), its ellipse projected onto
+    the horizontal plane ``plane_height_m`` (``base`` z) through the image's own camera pose."""
+
+    plane_height_m: Finite
+    after_s: Finite = 0.0
+    camera: Literal["hand"] = "hand"
+    aperture_m: Finite | None = Field(None, ge=0.0, le=1.0, description="the gripper's opening while the frame is "
+                                      "taken: its fingers are masked out of the view (None: no mask)")
+
+
+class HandSegmentReply(Message):
+    """The segmented object's 2D Gaussian (002 sec 4.4.2, Fig. 8) in pixels and on the plane in
+    ``base``: ``center_m`` on the plane, ``major_axis_yaw_rad`` the yaw (``base``, modulo pi) of the
+    ellipse's major axis; the gripper spans the minimum cross-section, i.e. closes across it.
+    ``found`` False with the reason when no component near the centre is large enough."""
+
+    header: Header = Header(frame="base")
+    found: bool
+    reason: str = ""
+    image_stamp_s: float = 0.0
+    camera_height_m: float = Field(0.0, description="the camera above the plane")
+    center_px: Vec2 | None = None
+    major_axis_angle_px_rad: float = 0.0
+    center_m: Vec3 | None = None
+    major_axis_yaw_rad: float = 0.0
+    sigma_major_m: float = 0.0
+    sigma_minor_m: float = 0.0
+    area_px: int = 0

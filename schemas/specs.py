@@ -38,6 +38,8 @@ from schemas.perception import (
     FeatureRequest,
     FineReply,
     GraspReply,
+    HandSegmentReply,
+    HandSegmentRequest,
     Locate2DReply,
     Locate2DRequest,
     ObjectsReply,
@@ -128,6 +130,9 @@ PERCEPTION_SWEEP_2008 = ActionSpec("perception", "sweep2008", Sweep2008Goal, Swe
 PERCEPTION_LOCATE_2D = QuerySpec("perception", "locate_2d", Locate2DRequest, Locate2DReply,
                                  "the 2D-scan object locator on one laser line: the highest-weight connected "
                                  "component, weights N(p_l, sigma) (002 sec 4.2)")
+PERCEPTION_HAND_SEGMENT = QuerySpec("perception", "hand_segment", HandSegmentRequest, HandSegmentReply,
+                                    "the eye-in-hand visual segmentation (EM, two Gaussians) of the next hand camera "
+                                    "frame, its ellipse on a plane in base (002 sec 4.4.2)")
 
 # -- interface -------------------------------------------------------------------------------------
 INTERFACE_FACE_NEAR = QuerySpec("interface", "face_near", FaceNearRequest, FaceNearReply,
@@ -195,6 +200,6 @@ ALL_ACTIONS: tuple[ActionSpec, ...] = (
     NAV_BACK_AWAY, NAV_DOCK, NAV_APPROACH_2008, MANIP_GRASP, MANIP_PLACE, MANIP_DELIVER, MANIP_TOUCH, MANIP_STOW,
 )
 ALL_QUERIES: tuple[QuerySpec, ...] = (
-    *PERCEPTION_FEATURES.values(), PERCEPTION_LOCATE_2D, INTERFACE_FACE_NEAR, HW_LEASE, BASE_GATE_STATUS,
+    *PERCEPTION_FEATURES.values(), PERCEPTION_LOCATE_2D, PERCEPTION_HAND_SEGMENT, INTERFACE_FACE_NEAR, HW_LEASE, BASE_GATE_STATUS,
     SIM_RESET, SIM_SPAWN, SIM_SNAPSHOT, SUPERVISOR_STATUS, SUPERVISOR_RESTART, SUPERVISOR_DOWN,
 )

@@ -91,11 +91,12 @@ def _place_xy(rng, surface: str, avoid) -> tuple[float, float]:
     return xy
 
 
-def _obj_xy(rng, surface: str) -> tuple[float, float]:
+def _obj_xy(rng, surface: str, near: bool = False) -> tuple[float, float]:
     ab = RD.arm_base_in_base(0.5)[:3, 3]
     if surface == "table":
         return EDGE_X + rng.uniform(0.05, 0.15), rng.uniform(-0.12, 0.12)
-    r, a = rng.uniform(0.20, 0.30), math.radians(rng.uniform(-30, 30))
+    # near: where Fine Navigation leaves a floor object (the manipulator 17 cm from p_close, 001 sec 4.3.3)
+    r, a = rng.uniform(0.17, 0.20) if near else rng.uniform(0.20, 0.30), math.radians(rng.uniform(-30, 30))
     return ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)
 
 
@@ -121,9 +122,10 @@ async def _reset(bus, path: str, seed: int) -> None:
     await asyncio.sleep(0.5)
 
 
-async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path) -> dict:
+async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path, method: str = "overhead_2009",
+                 near: bool = False) -> dict:
     grasp, place, stow, scan = clients
-    xy = _obj_xy(rng, surface)
+    xy = _obj_xy(rng, surface, near)
     yaw = float(rng.uniform(0, 180))
     path = tmp / f"{kind}_{surface}_{seed}.toml"
     path.write_text(_scenario(kind, surface, xy, yaw, seed))
@@ -148,12 +150,20 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     _, q0 = _obj(world, kind)
     obj_yaw = 2 * math.atan2(q0[3], q0[0])
     out["finger_yaw_vs_object_deg"] = float(math.degrees((g.finger_yaw_rad - obj_yaw) % math.pi))
+    out["method"] = method
+    # the eye-in-hand grasp is given the laser's object height (its top: where the view is projected)
+    obj_h = None
+    if method == "eye_in_hand_2008" and g.target is not None:
+        obj_h = max(0.0, min(0.2, float(g.target.top_m) - float(g.surface_height_m)))
     n_events = len(events)
     t0r, t0w = bus.clock.now(), time.monotonic()
     res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad, surface_height_m=g.surface_height_m,
-                                    rule=g.rule or "centroid"), timeout_s=180)
+                                    rule=g.rule or "centroid", method=method, object_height_m=obj_h), timeout_s=180)
     out.update(attempted=True, grasp_robot_s=bus.clock.now() - t0r, grasp_wall_s=time.monotonic() - t0w)
     r = res.result
+    if r is not None and r.grasped_m is not None:
+        out["grasped_error_m"] = float(math.hypot(r.grasped_m[0] - p0[0], r.grasped_m[1] - p0[1]))
+        out["grasped_yaw_vs_object_deg"] = float(math.degrees((r.finger_yaw_used_rad - obj_yaw) % math.pi))
     out["verdict"] = bool(r is not None and r.outcome == "succeeded")
     out["outcome"] = r.outcome if r is not None else res.state
     out["step"] = r.step if r is not None else ""
@@ -161,7 +171,8 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     world = await _truth_after(bus, truth, 2.0)
     p, _ = _obj(world, kind)
     touching = {c.finger for c in world.gripper_contacts if c.body.startswith(kind)}
-    out["truth"] = bool(p[2] > p0[2] + 0.08 and touching)
+    # lifted by the method's lift less 2 cm (001: 10 cm -> 8 cm; 002: 4 cm -> 2 cm) and still held 2 s later
+    out["truth"] = bool(p[2] > p0[2] + (0.02 if method == "eye_in_hand_2008" else 0.08) and touching)
     if out["truth"] and out["verdict"]:
         goal = _place_xy(rng, surface, p0[:2])
         pres = await place.run(PlaceGoal(place_m=(*goal, g.surface_height_m), surface_height_m=g.surface_height_m),
@@ -297,7 +308,8 @@ async def _main(args) -> dict:
                     for _ in range(args.trials):
                         seed += 1
                         try:
-                            trials.append(await _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp))
+                            trials.append(await _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp,
+                                                       args.method, args.near))
                         except Exception as exc:  # a trial that broke is reported, not hidden
                             trials.append({"object": kind, "surface": surface, "seed": seed, "attempted": False,
                                            "reason": f"bench error: {exc!r}"})
@@ -389,6 +401,8 @@ def _summary(trials, collisions, wall_s, args, touches=()) -> dict:
     walls = [t["grasp_wall_s"] for t in att]
     return {
         "seed": args.seed,
+        "method": args.method,
+        "near": bool(args.near),
         "trials": len(trials),
         "attempted": len(att),
         "grasp_success_rate": (sum(t["truth"] for t in att) / len(att)) if att else 0.0,
@@ -406,6 +420,7 @@ def _summary(trials, collisions, wall_s, args, touches=()) -> dict:
         "false_alarms": fa,
         "false_alarm_motions": len(att) * 3,
         "grasp_time_p50_s": float(np.median(times)) if times else None,
+        "steps_ended": {k: sum(1 for t in att if t.get("step") == k) for k in sorted({t.get("step", "") for t in att})},
         "grasp_wall_p50_s": float(np.median(walls)) if walls else None,
         "wall_s": round(wall_s, 1),
         "trial_log": trials,
@@ -445,6 +460,10 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--touches", type=int, default=10, help="touch trials (003 sec IV-A)")
     ap.add_argument("--touch-speed", type=float, default=2.0, help="the sim's speed for the touch trials")
     ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--method", default="overhead_2009", choices=("overhead_2009", "eye_in_hand_2008"),
+                    help="the grasp: 001 sec 4.4.1's overhead grasp or 002 sec 4.4's eye-in-hand grasp")
+    ap.add_argument("--near", action="store_true", help="floor objects 17-20 cm from the manipulator (where Fine "
+                    "Navigation leaves them, 001 sec 4.3.3) instead of 20-30 cm")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     args = ap.parse_args(argv)

@@ -15,13 +15,16 @@ from schemas.manipulation import (
     DeliverGoal, DeliverResult, GraspGoal, GraspResult, ManipFeedback, PlaceGoal, PlaceResult, StowGoal, StowResult,
     TouchGoal, TouchResult,
 )
+from schemas.perception import HandSegmentRequest
+from schemas.specs import PERCEPTION_HAND_SEGMENT
 from services.common.actions import ActionFailed, GoalContext
 from services.manipulation.arm import (
     Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid,
 )
 from services.manipulation.grasp import OverheadGrasp, Readings
 from services.manipulation.kinematics import (
-    OutsideWorkspace, fingertips_in_base, plan_overhead, solve_overhead, tips_z_in_base,
+    OutsideWorkspace, fingertips_in_base, plan_overhead, solve_camera_over, solve_overhead, tips_z_in_base,
+    workspace_check,
 )
 from services.manipulation.touch import TouchContact, TouchHold, joint_path_lead_m, plan_touch
 
@@ -84,8 +87,6 @@ class Behaviours:
     async def grasp(self, goal: GraspGoal, ctx: GoalContext[ManipFeedback]) -> GraspResult:
         cfg, rd = self.cfg, self.rd
         self._preflight(GraspResult, "grasp")
-        if goal.method == "eye_in_hand_2008":
-            self._refuse(GraspResult, "the eye-in-hand grasp (002 sec 4.4) is not built yet; use method overhead_2009")
         if self.svc.holding():
             self._refuse(GraspResult, "the gripper is holding something already (finger forces "
                                       f"{self.svc.gripper_verdict().reason}); place or deliver it first")
@@ -100,6 +101,15 @@ class Behaviours:
         if goal.object_height_m is not None and goal.object_height_m > ws.max_object_height_m:
             self._refuse(GraspResult, f"the object is {100 * goal.object_height_m:.0f} cm tall; the overhead grasp assumes "
                                       f"objects lower than {100 * ws.max_object_height_m:.0f} cm (001 sec 4.4.1)")
+        eye = goal.method == "eye_in_hand_2008"
+        look = None
+        if eye:
+            e = cfg.eye_in_hand
+            try:
+                look = solve_camera_over(plan.xy_m, plan.surface_m + e.camera_above_surface_m, plan.finger_yaw_rad,
+                                         plan.carriage_m, rd)
+            except OutsideWorkspace as exc:
+                self._refuse(GraspResult, f"the eye-in-hand view (002 sec 4.4.1): {exc.reason}")
         t0 = self.svc.now()
         with self.svc.running("grasp"):
             sess = await self._session("grasp", ["zenither", "arm", "gripper"])
@@ -107,48 +117,29 @@ class Behaviours:
             try:
                 async with sess:
                     self.svc.session = sess
-                    self._fb(ctx, "approach", f"carriage to {plan.carriage_m:.3f} m, gripper above "
-                                              f"({plan.xy_m[0]:.3f}, {plan.xy_m[1]:.3f}) at {100 * plan.radius_m:.0f} cm, "
-                                              f"{plan.bearing_deg:+.0f} deg")
                     sess.gripper_to(rd.gripper.max_aperture_m, g.close_effort_n)
                     await self._clear_above(sess, "approach")
-                    await sess.carriage_to(plan.carriage_m, "approach")
-                    start = solve_overhead(plan.xy_m, plan.surface_m + g.start_above_surface_m, plan.finger_yaw_rad,
-                                           self.svc.io.snapshot().carriage_m, rd)
-                    await sess.move_joints(start.q_rad, "approach")
-                    s = await sess.wait(0.3, "approach")  # at rest: the machine's tare
-                    machine = OverheadGrasp(g, plan.surface_m, rd.gripper.max_aperture_m, cfg.motion.rate_hz)
-                    sess.start_motion(True)
-                    seen = 0
+                    if eye:
+                        xy, yaw, gcfg = await self._eye_in_hand_view(goal, ctx, sess, plan, look)
+                    else:
+                        xy, yaw, gcfg = plan.xy_m, plan.finger_yaw_rad, g
+                        self._fb(ctx, "approach", f"carriage to {plan.carriage_m:.3f} m, gripper above "
+                                                  f"({plan.xy_m[0]:.3f}, {plan.xy_m[1]:.3f}) at {100 * plan.radius_m:.0f} "
+                                                  f"cm, {plan.bearing_deg:+.0f} deg")
+                        await sess.carriage_to(plan.carriage_m, "approach")
+                        start = solve_overhead(xy, plan.surface_m + g.start_above_surface_m, yaw,
+                                               self.svc.io.snapshot().carriage_m, rd)
+                        await sess.move_joints(start.q_rad, "approach")
                     step = "descend"
-                    while machine.outcome is None:
-                        r = Readings(s.t_s, float(s.tips_m(rd)[2]), s.aperture_m, s.aperture_vel_mps, s.left_f, s.right_f,
-                                     s.palm_ir, self._plate_fz(sess, s))
-                        sp = machine.step(r)
-                        if self.svc.trace is not None:
-                            self.svc.trace.append((r.t_s, machine.phase, r.tips_z_m, r.aperture_m, r.plate_fz_n,
-                                                   float(np.linalg.norm(r.left_f)), float(np.linalg.norm(r.right_f)),
-                                                   float(r.left_f[0]), float(r.right_f[0]), r.palm_ir))
-                        for e in machine.events[seen:]:
-                            self._fb(ctx, e.step, e.text, s)
-                        seen = len(machine.events)
-                        step = machine.phase
-                        sess.expect(sp.expect_contact)
-                        try:
-                            pose = solve_overhead(plan.xy_m, sp.tips_z_m, plan.finger_yaw_rad, s.carriage_m, rd)
-                        except OutsideWorkspace as exc:
-                            raise Abort("failed", exc.reason, step) from None
-                        sess.stream_to(pose.q_rad)
-                        sess.gripper_to(sp.aperture_m, sp.effort_n)
-                        if machine.outcome is not None:
-                            break
-                        s = await sess.tick(step)
+                    machine = await self._run_grasp_machine(sess, ctx, xy, yaw, plan.surface_m, gcfg)
                     o = machine.outcome
                     sess.watch = False
                     res = GraspResult(header=self.svc.header("base"), outcome=o.outcome, reason=o.reason, step=o.step,
                                       left_force_n=o.left_n, right_force_n=o.right_n, aperture_m=o.aperture_m,
-                                      holding=o.outcome == "succeeded", lifted_m=o.lifted_m)
-                    self.svc.log.info("grasp %s in %.1f s (robot): %s, descent ended by %s", o.outcome,
+                                      holding=o.outcome == "succeeded", lifted_m=o.lifted_m,
+                                      grasped_m=(float(xy[0]), float(xy[1]), float(plan.surface_m)),
+                                      finger_yaw_used_rad=float(yaw))
+                    self.svc.log.info("grasp (%s) %s in %.1f s (robot): %s, descent ended by %s", goal.method, o.outcome,
                                       self.svc.now() - t0, o.reason, machine.contact)
                     if o.outcome != "succeeded":
                         sess.gripper_to(rd.gripper.max_aperture_m, g.close_effort_n)  # nothing held: open
@@ -158,6 +149,85 @@ class Behaviours:
                 self._fail(GraspResult, exc.outcome, exc.reason, exc.step or step)
             finally:
                 self.svc.session = None
+
+    async def _run_grasp_machine(self, sess: ArmSession, ctx: GoalContext, xy, yaw: float, surface_m: float,
+                                 gcfg) -> OverheadGrasp:
+        """The grasp machine (`grasp.py`) from where the gripper is, at rest above ``xy``: descend,
+        close (and raise), lift, check; readings in at the control rate, set-points out."""
+        rd = self.rd
+        s = await sess.wait(0.3, "approach")  # at rest: the machine's tare
+        machine = OverheadGrasp(gcfg, surface_m, rd.gripper.max_aperture_m, self.cfg.motion.rate_hz)
+        sess.start_motion(True)
+        seen = 0
+        while machine.outcome is None:
+            r = Readings(s.t_s, float(s.tips_m(rd)[2]), s.aperture_m, s.aperture_vel_mps, s.left_f, s.right_f,
+                         s.palm_ir, self._plate_fz(sess, s))
+            sp = machine.step(r)
+            if self.svc.trace is not None:
+                self.svc.trace.append((r.t_s, machine.phase, r.tips_z_m, r.aperture_m, r.plate_fz_n,
+                                       float(np.linalg.norm(r.left_f)), float(np.linalg.norm(r.right_f)),
+                                       float(r.left_f[0]), float(r.right_f[0]), r.palm_ir))
+            for e in machine.events[seen:]:
+                self._fb(ctx, e.step, e.text, s)
+            seen = len(machine.events)
+            step = machine.phase
+            sess.expect(sp.expect_contact)
+            try:
+                pose = solve_overhead(xy, sp.tips_z_m, yaw, s.carriage_m, rd)
+            except OutsideWorkspace as exc:
+                raise Abort("failed", exc.reason, step) from None
+            sess.stream_to(pose.q_rad)
+            sess.gripper_to(sp.aperture_m, sp.effort_n)
+            if machine.outcome is not None:
+                break
+            s = await sess.tick(step)
+        return machine
+
+    # -- the 2008 eye-in-hand grasp (002 sec 4.4) ----------------------------------------------------
+    async def _eye_in_hand_view(self, goal: GraspGoal, ctx: GoalContext, sess: ArmSession, plan, look):
+        """002 sec 4.4.1-4.4.2: the eye-in-hand camera 30 cm above the surface over the laser's point,
+        the last link vertical; perception segments the frame (EM, two Gaussians) and gives the
+        ellipse on the plane; the gripper then goes above the ellipse's centre with the fingers
+        across its major axis (spanning the minimum cross-section). Returns (xy, finger yaw, the
+        grasp machine's config with 002's values)."""
+        cfg, rd, e = self.cfg, self.rd, self.cfg.eye_in_hand
+        self._fb(ctx, "approach", f"carriage to {plan.carriage_m:.3f} m, the hand camera "
+                                  f"{100 * e.camera_above_surface_m:.0f} cm above ({plan.xy_m[0]:.3f}, {plan.xy_m[1]:.3f}) "
+                                  "(002 sec 4.4.1)")
+        await sess.carriage_to(plan.carriage_m, "approach")
+        await sess.move_joints(look.q_rad, "approach")
+        await sess.wait(e.settle_s, "segment")
+        top = plan.surface_m + ((goal.object_height_m or 0.0) if e.project_on_top else 0.0)
+        req = HandSegmentRequest(plane_height_m=top, after_s=self.svc.now())
+        self._fb(ctx, "segment", "segmenting the eye-in-hand image (EM, two Gaussians, 002 sec 4.4.2)")
+        try:
+            rep = await self.svc.bus.ask(PERCEPTION_HAND_SEGMENT, req, timeout=e.segment_timeout_s)
+        except Exception as exc:  # no perception, a timeout, a refusal: the grasp cannot see
+            raise Abort("failed", f"perception's hand_segment did not answer: {exc}", "segment") from None
+        if not rep.found or rep.center_m is None:
+            raise Abort("failed", f"the visual segmentation found no object: {rep.reason} (002 sec 4.4.2)", "segment")
+        xy = (float(rep.center_m[0]), float(rep.center_m[1]))
+        shift = math.hypot(xy[0] - plan.xy_m[0], xy[1] - plan.xy_m[1])
+        if shift > e.max_shift_m:
+            raise Abort("failed", f"the segmented object is {100 * shift:.1f} cm from the laser's point (> "
+                                  f"{100 * e.max_shift_m:.0f} cm, eye_in_hand.max_shift_m)", "segment")
+        yaw = float((rep.major_axis_yaw_rad + math.pi / 2) % math.pi)  # the fingers close across the major axis
+        ws, g = cfg.workspace, cfg.grasp
+        s = self.svc.io.snapshot()
+        tips_z = float(s.tips_m(rd)[2])
+        try:
+            workspace_check(xy, plan.carriage_m, rd, ws.radius_min_m, ws.radius_max_m, ws.half_angle_deg)
+            above = solve_overhead(xy, tips_z, yaw, s.carriage_m, rd)
+            solve_overhead(xy, plan.surface_m - g.descend_below_surface_m, yaw, s.carriage_m, rd)
+        except OutsideWorkspace as exc:
+            raise Abort("failed", f"the segmented object cannot be grasped: {exc.reason}", "segment") from None
+        self._fb(ctx, "align", f"object at ({xy[0]:.3f}, {xy[1]:.3f}), {100 * shift:.1f} cm from the laser's point, "
+                               f"major axis {math.degrees(rep.major_axis_yaw_rad):+.0f} deg ({rep.area_px} px): fingers at "
+                               f"{math.degrees(yaw):.0f} deg (002 sec 4.4.2)")
+        await sess.move_joints(above.q_rad, "align")
+        gcfg = g.model_copy(update={"lift_m": e.lift_m, "max_raises": e.max_raises, "stop_force_n": e.stop_force_n,
+                                    "detect_force_n": e.detect_force_n, "finger_contact_n": e.finger_contact_n})
+        return xy, yaw, gcfg
 
     @staticmethod
     def _plate_fz(sess: ArmSession, s: Snapshot) -> float:

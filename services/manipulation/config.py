@@ -81,6 +81,35 @@ class GraspConfig(_Frozen):
                                                                 "4.4.2) descends like the centroid grasp; kept at 0")
 
 
+class EyeInHandConfig(_Frozen):
+    """The 2008 eye-in-hand grasp (002 sec 4.4), ``GraspGoal.method = "eye_in_hand_2008"``. The descent,
+    the close and the check run the overhead grasp's machine (`grasp.py`) with these values in place
+    of 001's; where 002 gives no number, 001's is kept and the field says so."""
+
+    camera_above_surface_m: float = Field(0.30, gt=0, description="002 sec 4.4.1: the eye-in-hand camera 30 cm above "
+                                                                   "the surface at the object, the last link vertical")
+    settle_s: float = Field(0.5, ge=0, description="not in the paper: the arm at rest before the frame is taken (the "
+                                                    "segmentation's frame is stamped after this)")
+    segment_timeout_s: float = Field(15.0, gt=0, description="not in the paper: wall seconds for perception's hand_segment "
+                                                              "reply (EM on a 320x240 frame takes ~0.5-2 s on a loaded core)")
+    project_on_top: bool = Field(True, description="not in the paper (it treats the view as 2D): the ellipse is projected "
+                                 "onto the object's top (surface + the goal's object_height_m, the laser's estimate) rather "
+                                 "than the surface itself; without a height, onto the surface")
+    max_shift_m: float = Field(0.10, gt=0, description="not in the paper: a segmented centre farther than this from the "
+                               "laser's point is another thing (the paper keeps the component nearest the image centre): "
+                               "failure, step segment")
+    lift_m: float = Field(0.04, gt=0, description="002 sec 4.4.1: lift the object by 4 cm to test the grasp")
+    max_raises: int = Field(0, ge=0, description="002 sec 4.4.1: close until the pressure sensors read high enough or the "
+                                                  "fingers are close to each other: one close, no raise-and-close (001's)")
+    stop_force_n: float = Field(_GRIP.grasp_stop_force_n, gt=0, description="002 sec 4.4.1 says 'high enough' with no "
+                                                                            "number: 001 sec 4.4.1's 8 N")
+    detect_force_n: float = Field(_GRIP.grasp_detect_force_n, gt=0, description="002 sec 4.4.1 'no object present' has no "
+                                                                                "number: 001 sec 4.4.1's 1.5 N")
+    finger_contact_n: float = Field(1.0, gt=0, description="002 sec 4.4.1: the fingertip IR sensors 'detect a possible "
+                                    "collision with the surface or the object'; the sim has no fingertip IR, so a "
+                                    "fingertip contact is 001 sec 4.4.1's finger force > 1.0 N (a stand-in)")
+
+
 class PlaceConfig(_Frozen):
     """Object placement (001 sec 4.5)."""
 
@@ -200,6 +229,7 @@ class ManipulationConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     workspace: WorkspaceConfig = WorkspaceConfig()
     grasp: GraspConfig = GraspConfig()
+    eye_in_hand: EyeInHandConfig = EyeInHandConfig()
     place: PlaceConfig = PlaceConfig()
     deliver: DeliverConfig = DeliverConfig()
     touch: TouchConfig = TouchConfig()

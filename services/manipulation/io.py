@@ -5,7 +5,7 @@ from schemas.hw import (
     ZenitherState,
 )
 from schemas.manipulation import ArmMonitorEvent, GripperStatus
-from schemas.specs import HW_LEASE, MANIP_DELIVER, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
+from schemas.specs import HW_LEASE, MANIP_DELIVER, PERCEPTION_HAND_SEGMENT, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
 
 from services.common.io import Port, ServiceIO
 
@@ -31,6 +31,6 @@ IO = ServiceIO(
              "(5 Hz) and on change"),
         Port("manipulation/monitor", ArmMonitorEvent, doc="a collision stop of the monitor (001 sec 4.6.3)"),
     ),
-    calls=(HW_LEASE,),
+    calls=(HW_LEASE, PERCEPTION_HAND_SEGMENT),
     actions=(MANIP_GRASP, MANIP_PLACE, MANIP_DELIVER, MANIP_TOUCH, MANIP_STOW),
 )

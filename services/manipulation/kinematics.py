@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.common.kinematics import IKError, fk_tcp_in_arm_base, ik_horizontal, ik_overhead
-from services.common.robot import RobotDescription
+from services.common.robot import R_BODY_TO_OPTICAL, RobotDescription
 
 
 class OutsideWorkspace(ValueError):
@@ -124,6 +124,69 @@ def fingertips_in_base(q_rad, carriage_m: float, rd: RobotDescription) -> np.nda
     t = fk_tcp_in_arm_base(q_rad, rd.arm)
     ab = rd.arm_base_in_base(carriage_m)[:3, 3]
     return ab + t[:3, 3] + t[:3, 0] * tip_offset_m(rd)
+
+
+def hand_camera_in_base(q_rad, carriage_m: float, rd: RobotDescription) -> np.ndarray:
+    """4x4 pose of the eye-in-hand camera in ``base`` (OpenCV optical frame: x right, y down, z along
+    the view) from the joints: the wrist-roll frame (x along the last link, y the closing axis) moved
+    by ``hand_camera.offset_from_wrist_m``, looking along the last link (002 sec 3: at the wrist just
+    behind the gripper). The same chain the sim builds its ``hand`` camera on."""
+    t = fk_tcp_in_arm_base(q_rad, rd.arm)
+    wrist = t.copy()
+    wrist[:3, 3] = t[:3, 3] - t[:3, 0] * rd.arm.wrist_to_tcp_m
+    off = np.asarray(rd.hand_camera.offset_from_wrist_m, dtype=float)
+    out = np.eye(4)
+    out[:3, :3] = wrist[:3, :3] @ R_BODY_TO_OPTICAL
+    out[:3, 3] = rd.arm_base_in_base(carriage_m)[:3, 3] + wrist[:3, 3] + wrist[:3, :3] @ off
+    return out
+
+
+def solve_camera_over(xy_base_m, camera_z_m: float, finger_yaw_base_rad: float, carriage_m: float,
+                      rd: RobotDescription, iterations: int = 8, tolerance_m: float = 5e-4) -> ArmPose:
+    """The overhead pose (last link vertical, closing axis at ``finger_yaw_base_rad``) putting the
+    eye-in-hand camera at (x, y, ``camera_z_m``) in ``base``, looking straight down (002 sec 4.4.1).
+
+    The camera sits beside the last link, so the fingertips' target is moved by the camera's offset
+    from them. That offset's side flips with the wrist roll (the fingers are symmetric, so the IK
+    may roll either way), so each side is held fixed (the roll turned by pi when the IK picks the
+    other) and iterated until the camera is within ``tolerance_m``; of the sides that converge
+    within the joint limits the one with the smaller roll is returned. Raises `OutsideWorkspace`."""
+    vals = [*(float(v) for v in xy_base_m), float(camera_z_m), float(finger_yaw_base_rad), float(carriage_m)]
+    if not all(math.isfinite(v) for v in vals):
+        raise OutsideWorkspace("a coordinate of the goal is not a number")
+    target = np.array(vals[:3])
+    yaw, carriage = vals[3], vals[4]
+    side_n = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    lo4, hi4 = rd.arm.q_min_rad[4], rd.arm.q_max_rad[4]
+    found: list[ArmPose] = []
+    last = ""
+    for side in (1.0, -1.0):
+        tips = target.copy()
+        for _ in range(iterations):
+            try:
+                pose = solve_overhead(tips[:2], tips[2], yaw, carriage, rd)
+            except OutsideWorkspace as exc:
+                last = exc.reason
+                break
+            q = pose.q_rad.copy()
+            cam_t = hand_camera_in_base(q, carriage, rd)
+            if float(np.dot(cam_t[:3, 1], side_n)) * side > 0:  # optical y = -hand z: the camera's side
+                q[4] = q[4] - math.pi if q[4] > 0 else q[4] + math.pi
+                if not lo4 <= q[4] <= hi4:
+                    last = "the wrist roll for that side of the camera is out of its range"
+                    break
+                cam_t = hand_camera_in_base(q, carriage, rd)
+            miss = target - cam_t[:3, 3]
+            if float(np.linalg.norm(miss)) < tolerance_m:
+                found.append(ArmPose(carriage, q))
+                break
+            tips = tips + miss
+        else:
+            last = f"no convergence within {iterations} tries"
+    if not found:
+        raise OutsideWorkspace(f"the hand camera cannot be put at ({vals[0]:.3f}, {vals[1]:.3f}, {vals[2]:.3f}) m looking "
+                               f"down with the carriage at {carriage:.3f} m: {last}")
+    return min(found, key=lambda p: abs(float(p.q_rad[4])))
 
 
 @dataclass(frozen=True)

@@ -362,6 +362,12 @@ class VisualSegConfig(_Frozen):
     em_tolerance: float = Field(1e-4, gt=0)
     morph_kernel_px: int = Field(5, ge=1, description="open/close kernel, full-resolution pixels")
     min_area_fraction: float = Field(0.002, ge=0, description="component size threshold")
+    roi_half_m: float = Field(0.15, gt=0, description="not in the paper: the hand_segment query segments the central "
+                              "+-15 cm (on the plane) of the view; the 150 deg lens (002 sec 3) at 30 cm sees +-0.7 m of "
+                              "the floor, the robot's own base and carriage included, and objects are < 20 cm (001 sec "
+                              "4.4.1)")
+    gripper_margin_px: int = Field(3, ge=0, description="not in the paper: the robot's own gripper, masked out of the "
+                                   "hand camera's view, grown by this many pixels")
 
 
 class PerceptionConfig(_Frozen):
@@ -398,6 +404,8 @@ class PerceptionServiceConfig(BaseModel):
     positioning_timeout_s: float = Field(30.0, gt=0, description="robot seconds for carriage and tilt to reach the start")
     height_tolerance_m: float = Field(0.003, gt=0, description="carriage error at which it has arrived")
     line_timeout_s: float = Field(5.0, gt=0, description="robot seconds without a laser line before a scan fails")
+    hand_image_timeout_s: float = Field(2.0, gt=0, description="robot seconds to wait for a hand camera frame (10 Hz) "
+                                        "for a hand_segment query before answering 'no frame'")
     state_max_age_s: float = Field(0.5, gt=0, description="fail closed: carriage/tilt/odometry states older than this "
                                                           "(robot time) stop a scan (the sim publishes them at 50 Hz)")
     lease_ttl_s: float = Field(2.0, gt=0, description="lease on the carriage and the tilt servo during a scan, renewed every ttl/4")

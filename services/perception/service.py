@@ -24,7 +24,7 @@ import uuid
 import numpy as np
 
 from schemas.common import Pose2D
-from schemas.hw import LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
+from schemas.hw import Image, LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
 from schemas.perception import (
     ApproachReply,
     ClassifyReply,
@@ -45,12 +45,14 @@ from schemas.perception import (
     Sweep2008Feedback,
     Sweep2008Goal,
     Sweep2008Result,
+    HandSegmentReply,
+    HandSegmentRequest,
     Locate2DReply,
     Locate2DRequest,
     WallLineReply,
 )
 
-from schemas.specs import PERCEPTION_FEATURES, PERCEPTION_LOCATE_2D, PERCEPTION_SCAN, PERCEPTION_SWEEP_2008
+from schemas.specs import PERCEPTION_FEATURES, PERCEPTION_HAND_SEGMENT, PERCEPTION_LOCATE_2D, PERCEPTION_SCAN, PERCEPTION_SWEEP_2008
 
 from services.common.actions import ActionFailed, ActionServer, GoalContext
 from services.common.bus import Fifo, Latest, RequestError, StaleInput
@@ -68,6 +70,7 @@ from services.perception.safety import safety_screen
 from services.perception.scan import LineAccumulator, Scan, TiltSweep, plan_tilt_scan
 from services.perception.surface import PerceptionError, crop_voi, detect_surface
 from services.perception import sweep2008
+from services.perception.hand_view import Intrinsics, segment_view
 from services.perception.io import IO
 
 PRESETS: dict[str, ScanPreset] = {"grasp": GRASP_SCAN, "edge": EDGE_SCAN, "safety": SAFETY_SCAN, "zenither_sweep": ZENITHER_SWEEP_2008}
@@ -114,6 +117,7 @@ class PerceptionService(Service):
         self.scan_server = ActionServer(bus, PERCEPTION_SCAN, self._scan)
         self.sweep_server = ActionServer(bus, PERCEPTION_SWEEP_2008, self._sweep2008)
         bus.answer(PERCEPTION_LOCATE_2D, self._locate_2d, max_in_flight=cfg.max_queries_in_flight)
+        bus.answer(PERCEPTION_HAND_SEGMENT, self._hand_segment, max_in_flight=1)
         features = {
             "surface": (SurfaceReply, self._surface), "objects": (ObjectsReply, self._objects), "grasp": (GraspReply, self._grasp),
             "place": (PlaceReply, self._place), "approach": (ApproachReply, self._approach), "fine": (FineReply, self._fine),
@@ -588,6 +592,40 @@ class PerceptionService(Service):
         return Locate2DReply(header=self.header("base"), found=True, centroid_xy_m=_v2(c), weight=float(found.weight),
                              n_points=int(len(found.index)), n_components=n_comp,
                              range_m=float(math.hypot(c[0] - lx, c[1] - ly)), bearing_rad=float(math.atan2(c[1] - ly, c[0] - lx)))
+
+    async def _hand_segment(self, req: HandSegmentRequest) -> HandSegmentReply:
+        """002 sec 4.4.2 on the next hand camera frame stamped at or after ``req.after_s``: EM with two
+        Gaussians, the component near the centre, its 2D Gaussian; projected onto the plane through the
+        frame's own camera pose (`hand_view`). The camera is subscribed only for the query (the sim
+        renders it only while someone listens)."""
+        cfg: PerceptionServiceConfig = self.config
+        sub = self.bus.subscribe(self.keys.camera_image(req.camera), Image, Latest())
+        try:
+            img = await sub.wait_for(lambda m: m.header.stamp_s >= req.after_s, cfg.hand_image_timeout_s)
+        except asyncio.TimeoutError:
+            return HandSegmentReply(header=self.header("base"), found=False,
+                                    reason=f"no {req.camera} camera frame after t = {req.after_s:.2f} s within "
+                                           f"{cfg.hand_image_timeout_s:.0f} s (hand_image_timeout_s)")
+        finally:
+            sub.close()
+        try:
+            rgb = img.to_array()
+        except ValueError as exc:
+            raise RequestError(f"the {req.camera} image does not decode: {exc}") from None
+        if rgb.ndim != 3:
+            raise RequestError(f"the {req.camera} image is not a colour image ({img.encoding})")
+        stamp = float(img.header.stamp_s)
+        k = Intrinsics(img.intrinsics.fx, img.intrinsics.fy, img.intrinsics.cx, img.intrinsics.cy)
+        v = await asyncio.to_thread(segment_view, rgb, k, np.asarray(img.T_camera_in_base, float), req.plane_height_m,
+                                    self.rd, req.aperture_m, self.algo.visual)
+        if not v.found:
+            return HandSegmentReply(header=self.header("base"), found=False, reason=v.reason, image_stamp_s=stamp,
+                                    camera_height_m=v.camera_height_m)
+        e = v.ellipse
+        return HandSegmentReply(header=self.header("base"), found=True, image_stamp_s=stamp, camera_height_m=v.camera_height_m,
+                                center_px=_v2(v.center_px), major_axis_angle_px_rad=v.major_axis_angle_px_rad,
+                                center_m=_v3(e.center_m), major_axis_yaw_rad=e.major_axis_yaw_rad,
+                                sigma_major_m=e.sigma_major_m, sigma_minor_m=e.sigma_minor_m, area_px=v.area_px)
 
     async def teardown(self) -> None:
         await self.sweep_server.cancel_all()

@@ -132,16 +132,23 @@ class VisualSegResult:
     mixture: Mixture
 
 
-def segment_object(image_bgr: np.ndarray, config: VisualSegConfig = VisualSegConfig()) -> VisualSegResult:
-    """Segment the object below the eye-in-hand camera (002 sec 4.4.2)."""
+def segment_object(image_bgr: np.ndarray, config: VisualSegConfig = VisualSegConfig(),
+                   exclude: np.ndarray | None = None) -> VisualSegResult:
+    """Segment the object below the eye-in-hand camera (002 sec 4.4.2).
+
+    ``exclude`` (bool[H, W], optional): pixels that are not the scene (the robot's own gripper in
+    its wrist camera); they take no part in EM and are never object."""
     feats = pixel_features(image_bgr, config)
     h, w, d = feats.shape
+    keep = np.ones((h, w), bool) if exclude is None else ~np.asarray(exclude, bool).reshape(h, w)
+    if keep.sum() < 16:
+        raise PerceptionError("the exclusion mask leaves almost no pixels to segment")
     flat = feats.reshape(-1, d).astype(np.float64)
-    mu = flat.mean(axis=0)
-    sd = flat.std(axis=0) + 1e-6
+    mu = flat[keep.ravel()].mean(axis=0)
+    sd = flat[keep.ravel()].std(axis=0) + 1e-6
     z = (flat - mu) / sd
     stride = max(1, w // config.work_width_px)
-    sub = feats[::stride, ::stride].reshape(-1, d).astype(np.float64)
+    sub = feats[::stride, ::stride].reshape(-1, d).astype(np.float64)[keep[::stride, ::stride].ravel()]
     zs = (sub - mu) / sd
     # The common initial mean: spatially the image centre; in colour and texture the mean of a
     # small central window, where the laser segmentation put the object (002 sec 4.4.2).
@@ -157,7 +164,7 @@ def segment_object(image_bgr: np.ndarray, config: VisualSegConfig = VisualSegCon
         mix = Mixture(mix.weights[::-1].copy(), mix.means[::-1].copy(), mix.covs[::-1].copy(), mix.iterations)
     lp_obj = np.log(mix.weights[0]) + _log_gauss(z, mix.means[0], mix.covs[0])
     lp_bg = np.log(mix.weights[1]) + _log_gauss(z, mix.means[1], mix.covs[1])
-    raw = (lp_obj > lp_bg).reshape(h, w)
+    raw = (lp_obj > lp_bg).reshape(h, w) & keep
 
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (config.morph_kernel_px, config.morph_kernel_px))
     clean = cv2.morphologyEx(raw.astype(np.uint8), cv2.MORPH_OPEN, k)

@@ -51,6 +51,11 @@ class CameraConfig(BaseModel):
     # stereo calibration with ~0.2 px RMS reprojection error at f ~ 900 px (40 deg x 30 deg,
     # 640 x 480) is ~0.2 mrad.
     stereo_relative_rot_sigma_rad: float = 0.0002
+    # The near clipping plane per camera (m). MuJoCo's <map znear> is a fraction of the model's
+    # extent (0.01 x ~56 m in these scenes = 0.56 m), which clipped everything the wrist camera
+    # looks at from 30 cm (002 sec 4.4.1); the hand camera renders from 1 cm. The others keep the
+    # model's near plane, as their renders have always been.
+    near_clip_m: dict[str, float] = {"hand": 0.01}
 
 
 @dataclass
@@ -161,8 +166,15 @@ class CameraRig:
     def render(self, data: mujoco.MjData, name: str, noise: bool = True) -> CameraFrame:
         w, h = self.sizes[name]
         r = self._renderer(w, h)
-        r.update_scene(data, camera=name, scene_option=self._opt)
-        rgb = r.render()
+        near = self.cfg.near_clip_m.get(name)
+        znear = float(self.m.vis.map.znear)
+        if near is not None:
+            self.m.vis.map.znear = near / max(float(self.m.stat.extent), 1e-9)
+        try:
+            r.update_scene(data, camera=name, scene_option=self._opt)
+            rgb = r.render()
+        finally:
+            self.m.vis.map.znear = znear
         if noise and self.cfg.pixel_noise_sigma > 0:
             rgb = np.clip(rgb.astype(np.int16) + self._noise_frame(w, h), 0, 255).astype(np.uint8)
         fovy = float(self.m.cam_fovy[self.m.camera(name).id])
