@@ -86,3 +86,35 @@ def test_a_point_out_of_the_arms_reach_is_refused():
 def test_high_surfaces_clamp_the_carriage():
     assert carriage_for_surface(0.86, 0.10, RD) == pytest.approx(RD.zenither.max_height_m)
     assert carriage_for_surface(-0.5, 0.10, RD) == pytest.approx(RD.zenither.min_height_m)
+
+
+# -- the eye-in-hand look (002 sec 4.4.1) ---------------------------------------------------------
+@pytest.mark.parametrize("xy", [(0.45, 0.05), (0.40, -0.15), (0.60, 0.10), (0.43, 0.0)])
+@pytest.mark.parametrize("yaw", [0.0, 0.4, 1.55, 2.0, 3.0])
+@pytest.mark.parametrize("surface", [0.0, 0.715])
+def test_the_hand_camera_goes_30_cm_above_the_point_looking_down(xy, yaw, surface):
+    from services.manipulation.kinematics import hand_camera_in_base, solve_camera_over
+
+    rd = RobotDescription.default()
+    carriage = carriage_for_surface(surface, 0.10, rd)
+    pose = solve_camera_over(xy, surface + 0.30, yaw, carriage, rd)
+    t = hand_camera_in_base(pose.q_rad, carriage, rd)
+    assert np.allclose(t[:3, 3], (*xy, surface + 0.30), atol=1e-3)
+    assert t[2, 2] < -0.999                          # the optical axis straight down
+    assert np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-9)
+    lo, hi = np.asarray(rd.arm.q_min_rad), np.asarray(rd.arm.q_max_rad)
+    assert np.all(pose.q_rad >= lo - 1e-9) and np.all(pose.q_rad <= hi + 1e-9)
+    # the camera rides on the wrist, behind the fingertips: 13 cm above them
+    tips = pose.tips_in_base(rd)
+    behind = rd.arm.wrist_to_palm_m + rd.gripper.finger_length_m - rd.hand_camera.offset_from_wrist_m[0]
+    assert t[2, 3] - tips[2] == pytest.approx(behind, abs=1e-6)
+
+
+def test_the_hand_camera_refuses_a_point_out_of_reach():
+    from services.manipulation.kinematics import solve_camera_over
+
+    rd = RobotDescription.default()
+    with pytest.raises(OutsideWorkspace, match="hand camera"):
+        solve_camera_over((1.5, 0.0), 0.30, 0.0, 0.10, rd)
+    with pytest.raises(OutsideWorkspace, match="not a number"):
+        solve_camera_over((float("nan"), 0.0), 0.30, 0.0, 0.10, rd)
