@@ -4,9 +4,10 @@ A private stack (sim at speed max, perception, manipulation) on a loopback route
 trials on a second one, sim and manipulation, the sim at ``--touch-speed``, 2 by default). Each trial
 loads a generated scenario: one object of 001 Table 3 on the floor or on rect_table_1 (0.715 m),
 the robot where Fine Navigation leaves it (the manipulator 17 cm from the table's front edge, the
-object 5-15 cm behind it; on the floor, 20-30 cm from the manipulator), at a seeded position and
+object 5-15 cm behind it; on the floor, 17-20 cm from the manipulator, ``--far`` 20-30 cm), at a seeded position and
 yaw. Perception's grasp scan (the laser 20 cm above the surface) and grasp feature give the grasp
-(001 sec 4.4.2); the overhead grasp runs (001 sec 4.4.1). The bench referees from the sim's truth,
+(001 sec 4.4.2); the overhead grasp runs (001 sec 4.4.1), or with ``--method eye_in_hand_2008`` the
+eye-in-hand grasp (002 sec 4.4: lifted 4 cm, so held = 2 cm up). The bench referees from the sim's truth,
 never the service: a grasp succeeded if the object is 8 cm above where it lay (the 10 cm lift) and
 still between the fingers 2 s later; the robot's own verdict is compared (false successes, false
 failures). A held object is then placed 10 cm to the side on the same surface (001 sec 4.5):
@@ -309,7 +310,7 @@ async def _main(args) -> dict:
                         seed += 1
                         try:
                             trials.append(await _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp,
-                                                       args.method, args.near))
+                                                       args.method, not args.far))
                         except Exception as exc:  # a trial that broke is reported, not hidden
                             trials.append({"object": kind, "surface": surface, "seed": seed, "attempted": False,
                                            "reason": f"bench error: {exc!r}"})
@@ -402,7 +403,7 @@ def _summary(trials, collisions, wall_s, args, touches=()) -> dict:
     return {
         "seed": args.seed,
         "method": args.method,
-        "near": bool(args.near),
+        "near": not args.far,
         "trials": len(trials),
         "attempted": len(att),
         "grasp_success_rate": (sum(t["truth"] for t in att) / len(att)) if att else 0.0,
@@ -462,8 +463,8 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--method", default="overhead_2009", choices=("overhead_2009", "eye_in_hand_2008"),
                     help="the grasp: 001 sec 4.4.1's overhead grasp or 002 sec 4.4's eye-in-hand grasp")
-    ap.add_argument("--near", action="store_true", help="floor objects 17-20 cm from the manipulator (where Fine "
-                    "Navigation leaves them, 001 sec 4.3.3) instead of 20-30 cm")
+    ap.add_argument("--far", action="store_true", help="floor objects 20-30 cm from the manipulator (the bench before "
+                    "2026-12-15) instead of 17-20 cm, where Fine Navigation leaves them (001 sec 4.3.3)")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     args = ap.parse_args(argv)
