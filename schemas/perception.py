@@ -300,8 +300,8 @@ class HandSegmentRequest(Message):
     plane_height_m: Finite
     after_s: Finite = 0.0
     camera: Literal["hand"] = "hand"
-    aperture_m: Finite | None = Field(None, ge=0.0, le=1.0, description="the gripper's opening while the frame is "
-                                      "taken: its fingers are masked out of the view (None: no mask)")
+    aperture_m: Finite | None = Field(..., ge=0.0, le=1.0, description="the gripper's opening while the frame is "
+                                      "taken: its fingers are masked out of the view (None, said explicitly: no mask)")
 
 
 class HandSegmentReply(Message):

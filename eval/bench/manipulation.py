@@ -4,7 +4,7 @@ A private stack (sim at speed max, perception, manipulation) on a loopback route
 trials on a second one, sim and manipulation, the sim at ``--touch-speed``, 2 by default). Each trial
 loads a generated scenario: one object of 001 Table 3 on the floor or on rect_table_1 (0.715 m),
 the robot where Fine Navigation leaves it (the manipulator 17 cm from the table's front edge, the
-object 5-15 cm behind it; on the floor, 17-20 cm from the manipulator, ``--far`` 20-30 cm), at a seeded position and
+object 5-15 cm behind it; on the floor, its nearest point 17-20 cm from the manipulator as Fine Navigation leaves it, ``--far``: its centre 20-30 cm), at a seeded position and
 yaw. Perception's grasp scan (the laser 20 cm above the surface) and grasp feature give the grasp
 (001 sec 4.4.2); the overhead grasp runs (001 sec 4.4.1), or with ``--method eye_in_hand_2008`` the
 eye-in-hand grasp (002 sec 4.4: lifted 4 cm, so held = 2 cm up). The bench referees from the sim's truth,
@@ -49,6 +49,7 @@ from services.common.bus import Fifo, Latest  # noqa: E402
 from services.common.clock import Clock  # noqa: E402
 from services.common.local_stack import local_stack  # noqa: E402
 from services.common.robot import RobotDescription  # noqa: E402
+from services.sim.objects import OBJECTS  # noqa: E402
 
 RD = RobotDescription.default()
 WALL_STANDOFF_M = 0.45   # navigation behaviours.wall_standoff_m: the manipulator's mount from the wall after align_wall
@@ -92,12 +93,39 @@ def _place_xy(rng, surface: str, avoid) -> tuple[float, float]:
     return xy
 
 
-def _obj_xy(rng, surface: str, near: bool = False) -> tuple[float, float]:
+def _footprint_xy(kind: str) -> np.ndarray:
+    """Points of the object's footprint in its own frame (x, y), from the sim's catalog."""
+    pts = []
+    for p in OBJECTS[kind].parts:
+        cx, cy = p.pos[0], p.pos[1]
+        if p.type == "box":
+            pts += [(cx + sx * p.size[0], cy + sy * p.size[1]) for sx in (-1, 1) for sy in (-1, 1)]
+        elif p.type == "capsule" and any(p.euler):   # lying along x (_lying_capsule)
+            pts += [(cx + sx * (p.size[1] + p.size[0]), cy + sy * p.size[0]) for sx in (-1, 1) for sy in (-1, 1)]
+        else:  # cylinders, spheres, ellipsoids, upright capsules: a circle
+            rx = p.size[0]
+            ry = p.size[1] if p.type == "ellipsoid" else rx
+            pts += [(cx + rx * math.cos(a), cy + ry * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 16, endpoint=False)]
+    return np.asarray(pts, float)
+
+
+def _obj_xy(rng, surface: str, near: bool = False, kind: str = "", yaw_deg: float = 0.0) -> tuple[float, float]:
     ab = RD.arm_base_in_base(0.5)[:3, 3]
     if surface == "table":
         return EDGE_X + rng.uniform(0.05, 0.15), rng.uniform(-0.12, 0.12)
-    # near: where Fine Navigation leaves a floor object (the manipulator 17 cm from p_close, 001 sec 4.3.3)
-    r, a = rng.uniform(0.17, 0.20) if near else rng.uniform(0.20, 0.30), math.radians(rng.uniform(-30, 30))
+    a = math.radians(rng.uniform(-30, 30))
+    if not near:
+        r = rng.uniform(0.20, 0.30)
+        return ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)
+    # where Fine Navigation leaves a floor object: the manipulator 17 cm from p_close, the object's
+    # nearest point (001 sec 4.3.3), and a few cm of its error; the centre lies behind p_close by the
+    # footprint's extent toward the arm at the object's yaw
+    d_close = rng.uniform(0.17, 0.20)
+    fp = _footprint_xy(kind) if kind in OBJECTS else np.zeros((1, 2))
+    y = math.radians(yaw_deg)
+    rot = np.array([[math.cos(y), -math.sin(y)], [math.sin(y), math.cos(y)]])
+    behind = float(-np.min((fp @ rot.T) @ np.array([math.cos(a), math.sin(a)])))
+    r = d_close + max(behind, 0.0)
     return ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)
 
 
@@ -126,8 +154,15 @@ async def _reset(bus, path: str, seed: int) -> None:
 async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path, method: str = "overhead_2009",
                  near: bool = False) -> dict:
     grasp, place, stow, scan = clients
-    xy = _obj_xy(rng, surface, near)
-    yaw = float(rng.uniform(0, 180))
+    # the object's pose from the trial's own seed: the same scenes whatever the grasp method and
+    # whatever earlier trials drew (the place goals use ``rng``)
+    srng = np.random.default_rng([seed, 5])
+    if near:  # the yaw first: the centre's distance follows from the footprint at that yaw
+        yaw = float(srng.uniform(0, 180))
+        xy = _obj_xy(srng, surface, near, kind, yaw)
+    else:
+        xy = _obj_xy(srng, surface)
+        yaw = float(srng.uniform(0, 180))
     path = tmp / f"{kind}_{surface}_{seed}.toml"
     path.write_text(_scenario(kind, surface, xy, yaw, seed))
     await _reset(bus, str(path), seed)

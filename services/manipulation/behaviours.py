@@ -196,9 +196,10 @@ class Behaviours:
                                   "(002 sec 4.4.1)")
         await sess.carriage_to(plan.carriage_m, "approach")
         await sess.move_joints(look.q_rad, "approach")
-        await sess.wait(e.settle_s, "segment")
+        s = await sess.wait(e.settle_s, "segment")
         top = plan.surface_m + ((goal.object_height_m or 0.0) if e.project_on_top else 0.0)
-        req = HandSegmentRequest(plane_height_m=top, after_s=self.svc.now())
+        # the gripper's opening goes with the request: perception masks the fingers out of the view
+        req = HandSegmentRequest(plane_height_m=top, after_s=self.svc.now(), aperture_m=float(s.aperture_m))
         self._fb(ctx, "segment", "segmenting the eye-in-hand image (EM, two Gaussians, 002 sec 4.4.2)")
         try:
             rep = await self.svc.bus.ask(PERCEPTION_HAND_SEGMENT, req, timeout=e.segment_timeout_s)

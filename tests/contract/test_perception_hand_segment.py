@@ -53,7 +53,7 @@ async def test_hand_segment_finds_the_bar_on_the_plane(router, namespace):
     async with router.bus(namespace) as bus, ServiceUnderTest("perception", router, namespace):
         pub = bus.publisher(bus.keys.camera_image("hand"), Image)
         # nobody publishing: a reply that says so (not a hang, not an error)
-        none = await bus.ask(PERCEPTION_HAND_SEGMENT, HandSegmentRequest(plane_height_m=0.0), timeout=15)
+        none = await bus.ask(PERCEPTION_HAND_SEGMENT, HandSegmentRequest(plane_height_m=0.0, aperture_m=None), timeout=15)
         assert not none.found and "no hand camera frame" in none.reason
 
         stamp = 10.0
@@ -68,7 +68,7 @@ async def test_hand_segment_finds_the_bar_on_the_plane(router, namespace):
 
         task = asyncio.create_task(camera())
         try:
-            rep = await bus.ask(PERCEPTION_HAND_SEGMENT, HandSegmentRequest(plane_height_m=0.0, after_s=10.25), timeout=15)
+            rep = await bus.ask(PERCEPTION_HAND_SEGMENT, HandSegmentRequest(plane_height_m=0.0, after_s=10.25, aperture_m=None), timeout=15)
         finally:
             stop.set()
             await task
@@ -85,7 +85,7 @@ async def test_hand_segment_finds_the_bar_on_the_plane(router, namespace):
         task = asyncio.create_task(camera("mono8"))
         try:
             with pytest.raises(QueryError, match="not a colour image"):
-                await bus.ask(PERCEPTION_HAND_SEGMENT, HandSegmentRequest(plane_height_m=0.0, after_s=stamp), timeout=15)
+                await bus.ask(PERCEPTION_HAND_SEGMENT, HandSegmentRequest(plane_height_m=0.0, after_s=stamp, aperture_m=None), timeout=15)
         finally:
             stop.set()
             await task
