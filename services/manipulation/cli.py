@@ -25,6 +25,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--yaw", type=float, default=0.0, help="the fingers' closing axis yaw (rad, base)")
     g.add_argument("--surface", type=float, required=True, help="the surface's height (m)")
     g.add_argument("--rule", choices=("centroid", "raised_point"), default="centroid")
+    g.add_argument("--method", choices=("overhead_2009", "eye_in_hand_2008"), default="overhead_2009",
+                   help="001 sec 4.4.1's overhead grasp or 002 sec 4.4's eye-in-hand grasp")
+    g.add_argument("--object-height", type=float, default=None, help="the object's height above the surface (m; the "
+                   "eye-in-hand view is projected onto its top)")
     g.add_argument("--timeout", type=float, default=90.0, help="robot seconds")
     g.set_defaults(fn=_action, action="grasp")
     pl = ss.add_parser("place", help="place what the gripper holds at a point in base (001 sec 4.5)")
@@ -65,7 +69,8 @@ def _goal(args):
     a = args.action
     if a == "grasp":
         return MANIP_GRASP, GraspGoal(grasp_m=(args.x, args.y, args.z), finger_yaw_rad=args.yaw,
-                                      surface_height_m=args.surface, rule=args.rule)
+                                      surface_height_m=args.surface, rule=args.rule, method=args.method,
+                                      object_height_m=args.object_height)
     if a == "place":
         return MANIP_PLACE, PlaceGoal(place_m=(args.x, args.y, args.surface), surface_height_m=args.surface)
     if a == "stow":
