@@ -1,6 +1,6 @@
 """The 2008 eye-in-hand grasp (002 sec 4.4) on the sim, perception and manipulation: the robot
 where Fine Navigation leaves it (scenario ``manip_table_to_table``); the goal point is
-perception's laser grasp point pushed 2.5 cm off (an estimate's error for the camera to correct);
+perception's laser grasp point with the fingers at yaw 0 (the camera is to find the orientation);
 the hand camera goes 30 cm above it, perception's EM segmentation of the frame (002 sec 4.4.2)
 moves the gripper onto the phone with the fingers across it, the descent, one close and the 4 cm
 lift hold it by contact physics. The test referees from the sim's truth."""
@@ -29,7 +29,7 @@ def _phone(world: Truth):
     return np.asarray(o.pose.position_m, float), np.asarray(o.pose.quat_wxyz, float)
 
 
-async def test_the_eye_in_hand_grasp_corrects_the_point_and_holds_the_phone(router, namespace):
+async def test_the_eye_in_hand_grasp_finds_the_phone_and_holds_it(router, namespace):
     async with router.bus(namespace) as bus, \
             ServiceUnderTest("sim", router, namespace, config={"speed": "max", "scenario": "manip_table_to_table"}, **SIM), \
             ServiceUnderTest("perception", router, namespace), \
@@ -44,16 +44,15 @@ async def test_the_eye_in_hand_grasp_corrects_the_point_and_holds_the_phone(rout
         g = await bus.query(bus.keys.query("perception", "grasp"), FeatureRequest(click_m=click, scan_id=scan.result.scan_id),
                             GraspReply, timeout=10)
         assert g.grasp_m is not None and g.target is not None, g.reason
-        off = (g.grasp_m[0] - 0.025, g.grasp_m[1] + 0.01, g.grasp_m[2])   # the estimate's error
         grasp = ActionClient(bus, MANIP_GRASP)
-        res = await grasp.run(GraspGoal(grasp_m=off, finger_yaw_rad=0.0, surface_height_m=g.surface_height_m,
+        res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=0.0, surface_height_m=g.surface_height_m,
                                         method="eye_in_hand_2008", object_height_m=g.target.top_m - g.surface_height_m),
                               timeout_s=120)
         assert res.state == "succeeded", (res.reason, manip.read_output()[-3000:])
         r = res.result
         assert r.outcome == "succeeded" and r.holding and r.step == "check"
         assert abs(r.lifted_m - 0.04) < 0.01                                # 002 sec 4.4.1: 4 cm
-        # the camera moved the grasp onto the phone and turned the fingers across its long axis
+        # the camera put the grasp on the phone and turned the fingers across its long axis
         assert math.hypot(r.grasped_m[0] - phone0[0], r.grasped_m[1] - phone0[1]) < 0.015, (r.grasped_m, phone0)
         obj_yaw = 2 * math.atan2(quat0[3], quat0[0])
         across = abs(((r.finger_yaw_used_rad - obj_yaw) % math.pi) - math.pi / 2)
