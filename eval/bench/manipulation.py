@@ -4,9 +4,10 @@ A private stack (sim at speed max, perception, manipulation) on a loopback route
 trials on a second one, sim and manipulation, the sim at ``--touch-speed``, 2 by default). Each trial
 loads a generated scenario: one object of 001 Table 3 on the floor or on rect_table_1 (0.715 m),
 the robot where Fine Navigation leaves it (the manipulator 17 cm from the table's front edge, the
-object 5-15 cm behind it; on the floor, 20-30 cm from the manipulator), at a seeded position and
+object 5-15 cm behind it; on the floor, its nearest point 17-20 cm from the manipulator as Fine Navigation leaves it, ``--far``: its centre 20-30 cm), at a seeded position and
 yaw. Perception's grasp scan (the laser 20 cm above the surface) and grasp feature give the grasp
-(001 sec 4.4.2); the overhead grasp runs (001 sec 4.4.1). The bench referees from the sim's truth,
+(001 sec 4.4.2); the overhead grasp runs (001 sec 4.4.1), or with ``--method eye_in_hand_2008`` the
+eye-in-hand grasp (002 sec 4.4: lifted 4 cm, so held = 2 cm up). The bench referees from the sim's truth,
 never the service: a grasp succeeded if the object is 8 cm above where it lay (the 10 cm lift) and
 still between the fingers 2 s later; the robot's own verdict is compared (false successes, false
 failures). A held object is then placed 10 cm to the side on the same surface (001 sec 4.5):
@@ -48,6 +49,7 @@ from services.common.bus import Fifo, Latest  # noqa: E402
 from services.common.clock import Clock  # noqa: E402
 from services.common.local_stack import local_stack  # noqa: E402
 from services.common.robot import RobotDescription  # noqa: E402
+from services.sim.objects import OBJECTS  # noqa: E402
 
 RD = RobotDescription.default()
 WALL_STANDOFF_M = 0.45   # navigation behaviours.wall_standoff_m: the manipulator's mount from the wall after align_wall
@@ -91,11 +93,39 @@ def _place_xy(rng, surface: str, avoid) -> tuple[float, float]:
     return xy
 
 
-def _obj_xy(rng, surface: str) -> tuple[float, float]:
+def _footprint_xy(kind: str) -> np.ndarray:
+    """Points of the object's footprint in its own frame (x, y), from the sim's catalog."""
+    pts = []
+    for p in OBJECTS[kind].parts:
+        cx, cy = p.pos[0], p.pos[1]
+        if p.type == "box":
+            pts += [(cx + sx * p.size[0], cy + sy * p.size[1]) for sx in (-1, 1) for sy in (-1, 1)]
+        elif p.type == "capsule" and any(p.euler):   # lying along x (_lying_capsule)
+            pts += [(cx + sx * (p.size[1] + p.size[0]), cy + sy * p.size[0]) for sx in (-1, 1) for sy in (-1, 1)]
+        else:  # cylinders, spheres, ellipsoids, upright capsules: a circle
+            rx = p.size[0]
+            ry = p.size[1] if p.type == "ellipsoid" else rx
+            pts += [(cx + rx * math.cos(a), cy + ry * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 16, endpoint=False)]
+    return np.asarray(pts, float)
+
+
+def _obj_xy(rng, surface: str, near: bool = False, kind: str = "", yaw_deg: float = 0.0) -> tuple[float, float]:
     ab = RD.arm_base_in_base(0.5)[:3, 3]
     if surface == "table":
         return EDGE_X + rng.uniform(0.05, 0.15), rng.uniform(-0.12, 0.12)
-    r, a = rng.uniform(0.20, 0.30), math.radians(rng.uniform(-30, 30))
+    a = math.radians(rng.uniform(-30, 30))
+    if not near:
+        r = rng.uniform(0.20, 0.30)
+        return ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)
+    # where Fine Navigation leaves a floor object: the manipulator 17 cm from p_close, the object's
+    # nearest point (001 sec 4.3.3), and a few cm of its error; the centre lies behind p_close by the
+    # footprint's extent toward the arm at the object's yaw
+    d_close = rng.uniform(0.17, 0.20)
+    fp = _footprint_xy(kind) if kind in OBJECTS else np.zeros((1, 2))
+    y = math.radians(yaw_deg)
+    rot = np.array([[math.cos(y), -math.sin(y)], [math.sin(y), math.cos(y)]])
+    behind = float(-np.min((fp @ rot.T) @ np.array([math.cos(a), math.sin(a)])))
+    r = d_close + max(behind, 0.0)
     return ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)
 
 
@@ -121,10 +151,18 @@ async def _reset(bus, path: str, seed: int) -> None:
     await asyncio.sleep(0.5)
 
 
-async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path) -> dict:
+async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path, method: str = "overhead_2009",
+                 near: bool = False) -> dict:
     grasp, place, stow, scan = clients
-    xy = _obj_xy(rng, surface)
-    yaw = float(rng.uniform(0, 180))
+    # the object's pose from the trial's own seed: the same scenes whatever the grasp method and
+    # whatever earlier trials drew (the place goals use ``rng``)
+    srng = np.random.default_rng([seed, 5])
+    if near:  # the yaw first: the centre's distance follows from the footprint at that yaw
+        yaw = float(srng.uniform(0, 180))
+        xy = _obj_xy(srng, surface, near, kind, yaw)
+    else:
+        xy = _obj_xy(srng, surface)
+        yaw = float(srng.uniform(0, 180))
     path = tmp / f"{kind}_{surface}_{seed}.toml"
     path.write_text(_scenario(kind, surface, xy, yaw, seed))
     await _reset(bus, str(path), seed)
@@ -148,12 +186,20 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     _, q0 = _obj(world, kind)
     obj_yaw = 2 * math.atan2(q0[3], q0[0])
     out["finger_yaw_vs_object_deg"] = float(math.degrees((g.finger_yaw_rad - obj_yaw) % math.pi))
+    out["method"] = method
+    # the eye-in-hand grasp is given the laser's object height (its top: where the view is projected)
+    obj_h = None
+    if method == "eye_in_hand_2008" and g.target is not None:
+        obj_h = max(0.0, min(0.2, float(g.target.top_m) - float(g.surface_height_m)))
     n_events = len(events)
     t0r, t0w = bus.clock.now(), time.monotonic()
     res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad, surface_height_m=g.surface_height_m,
-                                    rule=g.rule or "centroid"), timeout_s=180)
+                                    rule=g.rule or "centroid", method=method, object_height_m=obj_h), timeout_s=180)
     out.update(attempted=True, grasp_robot_s=bus.clock.now() - t0r, grasp_wall_s=time.monotonic() - t0w)
     r = res.result
+    if r is not None and r.grasped_m is not None:
+        out["grasped_error_m"] = float(math.hypot(r.grasped_m[0] - p0[0], r.grasped_m[1] - p0[1]))
+        out["grasped_yaw_vs_object_deg"] = float(math.degrees((r.finger_yaw_used_rad - obj_yaw) % math.pi))
     out["verdict"] = bool(r is not None and r.outcome == "succeeded")
     out["outcome"] = r.outcome if r is not None else res.state
     out["step"] = r.step if r is not None else ""
@@ -161,7 +207,8 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     world = await _truth_after(bus, truth, 2.0)
     p, _ = _obj(world, kind)
     touching = {c.finger for c in world.gripper_contacts if c.body.startswith(kind)}
-    out["truth"] = bool(p[2] > p0[2] + 0.08 and touching)
+    # lifted by the method's lift less 2 cm (001: 10 cm -> 8 cm; 002: 4 cm -> 2 cm) and still held 2 s later
+    out["truth"] = bool(p[2] > p0[2] + (0.02 if method == "eye_in_hand_2008" else 0.08) and touching)
     if out["truth"] and out["verdict"]:
         goal = _place_xy(rng, surface, p0[:2])
         pres = await place.run(PlaceGoal(place_m=(*goal, g.surface_height_m), surface_height_m=g.surface_height_m),
@@ -297,7 +344,8 @@ async def _main(args) -> dict:
                     for _ in range(args.trials):
                         seed += 1
                         try:
-                            trials.append(await _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp))
+                            trials.append(await _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp,
+                                                       args.method, not args.far))
                         except Exception as exc:  # a trial that broke is reported, not hidden
                             trials.append({"object": kind, "surface": surface, "seed": seed, "attempted": False,
                                            "reason": f"bench error: {exc!r}"})
@@ -389,6 +437,8 @@ def _summary(trials, collisions, wall_s, args, touches=()) -> dict:
     walls = [t["grasp_wall_s"] for t in att]
     return {
         "seed": args.seed,
+        "method": args.method,
+        "near": not args.far,
         "trials": len(trials),
         "attempted": len(att),
         "grasp_success_rate": (sum(t["truth"] for t in att) / len(att)) if att else 0.0,
@@ -406,6 +456,7 @@ def _summary(trials, collisions, wall_s, args, touches=()) -> dict:
         "false_alarms": fa,
         "false_alarm_motions": len(att) * 3,
         "grasp_time_p50_s": float(np.median(times)) if times else None,
+        "steps_ended": {k: sum(1 for t in att if t.get("step") == k) for k in sorted({t.get("step", "") for t in att})},
         "grasp_wall_p50_s": float(np.median(walls)) if walls else None,
         "wall_s": round(wall_s, 1),
         "trial_log": trials,
@@ -445,6 +496,10 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--touches", type=int, default=10, help="touch trials (003 sec IV-A)")
     ap.add_argument("--touch-speed", type=float, default=2.0, help="the sim's speed for the touch trials")
     ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--method", default="overhead_2009", choices=("overhead_2009", "eye_in_hand_2008"),
+                    help="the grasp: 001 sec 4.4.1's overhead grasp or 002 sec 4.4's eye-in-hand grasp")
+    ap.add_argument("--far", action="store_true", help="floor objects 20-30 cm from the manipulator (the bench before "
+                    "2026-12-15) instead of 17-20 cm, where Fine Navigation leaves them (001 sec 4.3.3)")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     args = ap.parse_args(argv)
