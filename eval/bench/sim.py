@@ -5,7 +5,11 @@ Measures, on the ``phone_on_table`` scenario (issue 3, Performance):
 - ``step_us``: wall time per 2 ms physics step (controller included, no sensors);
 - ``rtf_laser``: sim seconds per wall second with a laser line every 1/40 s (UTM-30LX rate);
 - ``rtf_camera``: the same plus one camera (``--camera``, default omni) at its rate;
-- ``render_ms``: wall time per rendered camera frame; ``laser_line_us`` per laser line.
+- ``render_ms``: wall time per rendered camera frame; ``laser_line_us`` per laser line;
+- ``render_load``: the sim *service* at speed 1 while it renders (issue 14 item 5): the longest
+  wall gap between two of its clock messages (``clock_gap_max_s``: a physics-loop stall; the
+  clock is due every 10 ms) while 10 ``sim/snapshot`` queries arrive at once (cold: the first
+  renderers are created then), and while four cameras stream (frames per second received each).
 
     MUJOCO_GL=egl python -m eval.bench.sim [--seconds 10] [--camera omni] [--json]
 """
@@ -56,7 +60,10 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--laser-hz", type=float, default=40.0)
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     ap.add_argument("--no-service", action="store_true", help="skip the measurement of the sim service over the bus")
+    ap.add_argument("--render-only", action="store_true", help="only the sim service's render-load figures")
     a = ap.parse_args(argv)
+    if a.render_only:
+        return {"scenario": a.scenario, "render_load": _service_render_load(a.scenario)}
     w = SimWorld(a.scenario)
     w.step_for(0.5)                                       # settle, build renderers lazily below
     wall, *_ = _run(w, a.seconds, 0.0, None, 0.0)
@@ -84,6 +91,7 @@ def run(argv: list[str]) -> dict:
         "camera_frames": n_frames,
         "target_rtf_laser": 20.0,
         **({} if a.no_service else _service_rtf(a.scenario, a.seconds)),
+        **({} if a.no_service else {"render_load": _service_render_load(a.scenario)}),
     }
 
 
@@ -110,6 +118,71 @@ def _service_rtf(scenario: str, seconds: float) -> dict:
             return {"rtf_service_laser": round((c1.sim_time_s - c0.sim_time_s) / (t1 - t0), 2), "laser_lines_received": laser.received}
 
     return asyncio.run(measure())
+
+
+def _service_render_load(scenario: str, stream_s: float = 5.0) -> dict:
+    """The sim service at speed 1 under render load: physics-loop stalls (wall gaps between
+    clock messages) and the sim time's pace during a burst of 10 snapshot queries, then during
+    ``stream_s`` of four cameras streaming, with each camera's received frame rate."""
+    import asyncio
+    import shutil
+    import tempfile
+
+    from schemas.hw import Image
+    from schemas.sim import Clock, SnapshotReply, SnapshotRequest
+    from services.common.bus import Fifo, QueryError
+    from services.common.local_stack import local_stack
+
+    out = tempfile.mkdtemp(prefix="bench-sim-snap-")
+    cams = ("omni", "stereo_left", "stereo_right", "hand")
+
+    async def measure() -> dict:
+        cfg = {"speed": 1.0, "scenario": scenario, "snapshot_dirs": [out]}
+        async with local_stack({"sim": cfg}) as bus:
+            ticks: list[tuple[float, float]] = []  # (wall, sim) of each clock message
+            bus.subscribe(bus.keys.sim_clock, Clock, Fifo(100_000), lambda c: ticks.append((time.monotonic(), c.sim_time_s)))
+            while len(ticks) < 50:
+                await asyncio.sleep(0.05)
+
+            def window(t0: float, t1: float) -> dict:
+                tk = [x for x in ticks if t0 <= x[0] <= t1]
+                gaps = [b[0] - a[0] for a, b in zip(tk, tk[1:])]
+                pace = (tk[-1][1] - tk[0][1]) / max(tk[-1][0] - tk[0][0], 1e-9) if len(tk) > 1 else 0.0
+                return {"clock_gap_max_s": round(max(gaps), 3) if gaps else None,
+                        "clock_gap_p99_s": round(sorted(gaps)[int(0.99 * (len(gaps) - 1))], 3) if gaps else None,
+                        "sim_pace": round(pace, 2)}
+
+            async def snap():
+                try:
+                    return await bus.query(bus.keys.sim_snapshot, SnapshotRequest(out_dir=out), SnapshotReply, timeout=120)
+                except QueryError as exc:
+                    return exc.reason
+
+            t0 = time.monotonic()
+            results = await asyncio.gather(*(snap() for _ in range(10)))
+            t1 = time.monotonic()
+            await asyncio.sleep(0.3)
+            burst = {"wall_s": round(t1 - t0, 2), "served": sum(isinstance(r, SnapshotReply) for r in results),
+                     "refused": sum(isinstance(r, str) for r in results), **window(t0, t1)}
+            t_idle = time.monotonic()
+            await asyncio.sleep(2.0)
+            idle = window(t_idle, time.monotonic())
+            subs = {c: bus.subscribe(bus.keys.camera_image(c), Image, Fifo(4)) for c in cams}
+            first = {c: await s.get(timeout=60) for c, s in subs.items()}  # every renderer exists
+            n0 = {c: s.received for c, s in subs.items()}
+            t2 = time.monotonic()
+            await asyncio.sleep(stream_s)
+            t3 = time.monotonic()
+            n1 = {c: s.received for c, s in subs.items()}
+            stream = {"camera_fps": {c: round((n1[c] - n0[c]) / (t3 - t2), 2) for c in cams},
+                      "camera_hz_asked": 10.0, **window(t2, t3)}
+            del first
+            return {"idle": idle, "snapshot_burst": burst, "cameras_streaming": stream}
+
+    try:
+        return asyncio.run(measure())
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
 
 
 if __name__ == "__main__":
