@@ -4,7 +4,9 @@ It steps MuJoCo in short chunks, publishes every sensor at its rate in *sim* tim
 to the wall clock at ``speed`` (or runs as fast as it can with ``speed = "max"``), publishes the
 clock, and applies commands as they arrive (the base watchdog stops a stale ``cmd_vel``;
 ``estop`` latches). Cameras are rendered only while someone subscribes to them (Zenoh matching
-status). Sim-only keys: ``sim/clock``, ``sim/reset`` (query), ``sim/laser_pointer``,
+status), and never on the physics loop: it copies the state a frame needs at the step it is due
+and a render thread with its own GL contexts renders it (services/sim/render.py); a camera whose
+last frame is still being rendered skips its turn (counted), so the physics keeps its rate. Sim-only keys: ``sim/clock``, ``sim/reset`` (query), ``sim/laser_pointer``,
 ``sim/snapshot`` (query) and ``sim/truth/state`` (for the evaluation harness and tests only).
 
     MUJOCO_GL=egl python -m services.sim --set scenario=phone_on_table --set speed=max
@@ -57,6 +59,7 @@ from services.common.bus import Fifo, Latest, RequestError
 from services.common.lease import LeaseTable
 from services.common.service import Service
 from services.sim.config import SimServiceConfig
+from services.sim.render import RenderThread
 from services.sim.scenario import load as load_scenario
 from services.sim.world import SimWorld
 from services.sim.io import IO
@@ -147,6 +150,11 @@ class SimService(Service):
         self.pub_estop = bus.publisher(k.estop_state, EStopState)
         self.pub_truth = bus.publisher(k.sim_truth("state"), Truth)
         self.pub_cams = {name: bus.publisher(k.camera_image(name), Image) for name in cfg.cameras}
+        # renders run in their own thread (its GL contexts); the loop only copies the state
+        self.renders = RenderThread(self.world.rd, cfg.engine.cameras)
+        self._cams_rendering: set[str] = set()
+        self.frames_skipped = 0  # camera turns skipped: that camera's last frame was still rendering
+        await self._prepare_renders()
 
         # one owner per actuator: a command counts only with the actuator's current lease
         self.leases = LeaseTable()
@@ -344,11 +352,23 @@ class SimService(Service):
             self.world.estop()
         self.leases.held.clear()  # a new world: every owner must ask again
         self._schedules()
+        await self._prepare_renders()  # the new world's renderers, before its first frame
         self._wall0 = time.monotonic()
         self._sim0 = self.world.time_s
         seed = self.world.scenario.seed
         self.log.info("reset to scenario %s seed %d", scenario.name, seed)
         return Ack(ok=True, reason=f"loaded {scenario.name} (seed {seed})")
+
+    async def _prepare_renders(self) -> None:
+        """Every renderer of this world made before the physics needs a frame (MuJoCo holds the
+        GIL while it makes one; a sim without a GL display still runs, without cameras)."""
+        t0 = time.monotonic()
+        try:
+            n = await asyncio.wrap_future(self.renders.prepare(self.world.m, int(self.world.scenario.seed)))
+        except Exception as exc:
+            self.count_error("renderers", exc)
+            return
+        self.log.info("%d renderers ready in %.2f s (render thread)", n, time.monotonic() - t0)
 
     async def _on_spawn(self, req: SpawnBoxRequest) -> SpawnBoxReply:
         """A pop-up box (sim only): in ``world``, or relative to the robot's true pose now."""
@@ -376,8 +396,8 @@ class SimService(Service):
             out = confined_snapshot_dir(req.out_dir, self.config.snapshot_dirs)
         except ValueError as exc:
             raise RequestError(f"snapshot refused: {exc}") from None
-        # admission: one snapshot renders at a time and one more may wait; beyond, refused (each
-        # render blocks the physics loop for a frame, so ten at once froze the clock for seconds)
+        # admission: one snapshot renders at a time and one more may wait; beyond, refused (the
+        # render thread is shared with the cameras: ten at once would starve their frames)
         if self._snapshots_waiting >= SNAPSHOTS_QUEUED:
             raise RequestError(f"snapshot refused: {self._snapshots_waiting} already queued (at most {SNAPSHOTS_QUEUED}); ask again later")
         self._snapshots_waiting += 1
@@ -389,23 +409,26 @@ class SimService(Service):
         return SnapshotReply(paths=[str(p) for p in paths], sim_time_s=self.world.time_s)
 
     async def _write_snapshots(self, out: Path, cameras: tuple[str, ...]) -> list[Path]:
-        """Render one camera at a time on the loop (MuJoCo's GL context is this thread's),
-        letting the physics run between renders; encode and write the PNGs in a thread."""
+        """Copy the state at this step and render it in the render thread (the physics runs on
+        meanwhile); encode and write the PNGs in a worker thread."""
         from services.sim.snapshot import write_png
 
+        try:
+            state = self.world.render_state(cameras)
+        except (KeyError, ValueError) as exc:
+            raise RequestError(f"snapshot failed: {exc}") from None
+        try:
+            frames = await asyncio.wrap_future(self.renders.submit(state, cameras, noise=False))
+        except (KeyError, ValueError, RuntimeError) as exc:
+            raise RequestError(f"snapshot failed: {exc}") from None
         paths = []
-        for name in cameras:
-            try:
-                frame = self.world.render(name, noise=False)
-            except (KeyError, ValueError) as exc:
-                raise RequestError(f"snapshot failed: {exc}") from None
+        for name, frame in zip(cameras, frames):
             path = out / f"{self.world.scenario.name}_{name}.png"
             try:
                 await asyncio.to_thread(write_png, path, frame.rgb)
             except OSError as exc:
                 raise RequestError(f"snapshot failed: {exc}") from None
             paths.append(path)
-            await asyncio.sleep(0)  # the physics loop's turn
         return paths
 
     # -- the physics loop -------------------------------------------------------------------------
@@ -469,9 +492,11 @@ class SimService(Service):
                 ranges_m=line.ranges_m, intensities=line.intensities, tilt_rad=line.tilt_rad,
                 carriage_height_m=line.carriage_height_m, scan_time_s=1.0 / w.rd.laser.line_rate_hz))
         if e["camera"].due(t):
-            for name, pub in self.pub_cams.items():
-                if pub.matching:
-                    self._publish_camera(name, pub)
+            wanted = [name for name, pub in self.pub_cams.items() if pub.matching]
+            due = [name for name in wanted if name not in self._cams_rendering]
+            self.frames_skipped += len(wanted) - len(due)
+            if due:
+                self._render_cameras(due)
         if e["truth"].due(t) and self.pub_truth.matching:
             self.pub_truth.put(self._truth())
         if e["estop"].due(t):
@@ -501,8 +526,34 @@ class SimService(Service):
             self.pub_pt.put(PanTiltState(header=self._h(), pan_rad=float(p.position[0]), tilt_rad=float(p.position[1]),
                                          moving=bool(np.max(np.abs(p.velocity)) > 1e-3)))
 
-    def _publish_camera(self, name: str, pub) -> None:
-        frame = self.world.render(name)
+    def _render_cameras(self, names: list[str]) -> None:
+        """Copy this step's state for ``names`` and hand it to the render thread; the frames
+        are encoded there and published from the loop when they are done."""
+        state = self.world.render_state(names)
+        self._cams_rendering.update(names)
+        loop = asyncio.get_running_loop()
+        fut = self.renders.submit(state, names, then=lambda frames: [self._image(f) for f in frames])
+
+        def done(f) -> None:
+            try:
+                loop.call_soon_threadsafe(self._publish_frames, names, f)
+            except RuntimeError:  # the loop has closed (shutting down)
+                pass
+
+        fut.add_done_callback(done)
+
+    def _publish_frames(self, names: list[str], fut) -> None:
+        self._cams_rendering.difference_update(names)
+        try:
+            images = fut.result()
+        except Exception as exc:
+            self.count_error("camera render", exc)
+            return
+        for img in images:
+            self.pub_cams[img.camera].put(img)
+
+    def _image(self, frame) -> Image:
+        """A rendered frame as the wire message (in the render thread: encoding is its cost)."""
         h, wd = frame.rgb.shape[:2]
         enc = self.config.camera_encoding
         if enc == "rgb8":
@@ -510,11 +561,11 @@ class SimService(Service):
         else:
             ok, buf = cv2.imencode(".jpg" if enc == "jpeg" else ".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
             if not ok:
-                raise RuntimeError(f"cannot encode {name} as {enc}")
+                raise RuntimeError(f"cannot encode {frame.name} as {enc}")
             data = buf.tobytes()
-        pub.put(Image(header=Header(stamp_s=frame.stamp_s, frame=f"{name}_optical"), camera=name, width=wd, height=h,
-                      encoding=enc, data=data, intrinsics=CameraIntrinsics(fx=frame.fx, fy=frame.fy, cx=frame.cx, cy=frame.cy),
-                      T_camera_in_base=frame.T_camera_in_base))
+        return Image(header=Header(stamp_s=frame.stamp_s, frame=f"{frame.name}_optical"), camera=frame.name, width=wd, height=h,
+                     encoding=enc, data=data, intrinsics=CameraIntrinsics(fx=frame.fx, fy=frame.fy, cx=frame.cx, cy=frame.cy),
+                     T_camera_in_base=frame.T_camera_in_base)
 
     def _publish_estop(self) -> None:
         engaged = self.world.estopped
@@ -535,6 +586,7 @@ class SimService(Service):
     async def teardown(self) -> None:
         try:
             self.world.set_base_cmd(0.0, 0.0)
+            await asyncio.to_thread(self.renders.close, 1.5)
             self.world.close()
         except Exception:
             pass

@@ -42,6 +42,7 @@ from pydantic import BaseModel, ConfigDict
 from services.common.robot import RobotDescription
 from services.sim.cameras import CameraConfig, CameraFrame, CameraRig, extrinsic_errors
 from services.sim.laser import LaserConfig, LaserLine, LaserModel
+from services.sim.render import RenderState
 from services.sim.model import TIMESTEP_S, BuiltWorld, build_world
 from services.sim.scenario import Scenario, load
 
@@ -409,6 +410,19 @@ class SimWorld:
         frame = self.cameras.render(self.d, camera, noise)
         frame.T_camera_in_base = self.camera_pose_reported(camera, frame.T_camera_in_base)
         return frame
+
+    def render_state(self, cameras) -> RenderState:
+        """A copy of what rendering ``cameras`` at this step needs, for `RenderThread` (which
+        renders it later, in its own thread): joint positions, mocap poses (the laser spot, the
+        pop-up boxes), the time and each camera's reported pose. KeyError for an unknown camera."""
+        unknown = [c for c in cameras if c not in self.cameras.sizes]
+        if unknown:
+            raise KeyError(f"no camera {unknown[0]!r} (cameras: {', '.join(self.cameras.names)})")
+        mujoco.mj_kinematics(self.m, self.d)
+        mujoco.mj_camlight(self.m, self.d)
+        poses = {c: self.camera_pose_reported(c, self.cameras.pose_in_base(self.d, c)) for c in cameras}
+        return RenderState(model=self.m, seed=int(self.scenario.seed), time_s=self.time_s, qpos=self.d.qpos.copy(),
+                           mocap_pos=self.d.mocap_pos.copy(), mocap_quat=self.d.mocap_quat.copy(), poses=poses)
 
     def camera_pose_reported(self, camera: str, t_exact: np.ndarray | None = None) -> np.ndarray:
         """Pose (OpenCV optical, in base) an image of ``camera`` carries: the robot description at

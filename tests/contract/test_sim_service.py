@@ -258,10 +258,13 @@ async def test_restarted_sim_keeps_the_latch_and_the_clock(router, namespace, tm
         assert not (tmp_path / "estop_latched.json").exists()
 
 
-async def test_snapshots_do_not_freeze_the_physics(router, namespace):
-    """issue 14: 10 `sim/snapshot` queries froze the physics loop for 3.4 s (all rendered on it
-    at once). Now two are admitted (one renders, one waits), the rest refused with a reason, and
-    the clock keeps ticking: no wall gap between clock messages near a second."""
+async def test_snapshots_and_cameras_do_not_slow_the_physics(router, namespace):
+    """issue 14 item 5: 10 `sim/snapshot` queries froze the physics loop 1.6-3.4 s, and four
+    streaming cameras held the sim at speed 1 to 0.26 of real time (`elle bench sim
+    --render-only`): every render ran on the physics loop. Renders now run in a thread of their
+    own, so sim time keeps its pace (speed 1: one sim second per wall second) through a cold
+    burst of snapshots (the first renderers are made then on the old code) and while four cameras
+    stream; two snapshots are admitted (one renders, one waits), the rest refused with a reason."""
     import shutil
     from pathlib import Path
 
@@ -269,17 +272,17 @@ async def test_snapshots_do_not_freeze_the_physics(router, namespace):
 
     out = Path("runs/snapshots") / namespace
     async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": 1.0}, **SIM):
-        gaps: list[float] = []
-        last = [None]
+        ticks: list[tuple[float, float]] = []
+        bus.subscribe(bus.keys.sim_clock, Clock, Fifo(100_000), lambda c: ticks.append((time.monotonic(), c.sim_time_s)))
+        while len(ticks) < 20:
+            await asyncio.sleep(0.05)
 
-        def on_clock(_c) -> None:
-            now = time.monotonic()
-            if last[0] is not None:
-                gaps.append(now - last[0])
-            last[0] = now
-
-        bus.subscribe(bus.keys.sim_clock, Clock, Fifo(1024), on_clock)
-        await asyncio.sleep(0.5)
+        def pace(t0: float, t1: float) -> tuple[float, float]:
+            """(sim seconds per wall second, the longest wall gap between clock messages) in [t0, t1]."""
+            tk = [x for x in ticks if t0 <= x[0] <= t1]
+            assert len(tk) > 10, f"{len(tk)} clock messages in {t1 - t0:.2f} s"
+            gaps = [b[0] - a[0] for a, b in zip(tk, tk[1:])]
+            return (tk[-1][1] - tk[0][1]) / (tk[-1][0] - tk[0][0]), max(gaps)
 
         async def snap():
             try:
@@ -288,21 +291,24 @@ async def test_snapshots_do_not_freeze_the_physics(router, namespace):
                 return exc.reason
 
         try:
-            # one snapshot first: it creates the renderers (a GL context per image size, seconds
-            # on a loaded machine, once per sim); the burst then measures the renders themselves
-            assert isinstance(await snap(), SnapshotReply)
             t0 = time.monotonic()
-            n_before = len(gaps)
             results = await asyncio.gather(*(snap() for _ in range(10)))
-            burst_s = time.monotonic() - t0
-            burst_gaps = gaps[n_before:]
-            await asyncio.sleep(0.3)
+            burst = pace(t0, time.monotonic())
         finally:
             shutil.rmtree(Path(__file__).resolve().parents[2] / out, ignore_errors=True)
         done = [r for r in results if isinstance(r, SnapshotReply)]
         refused = [r for r in results if isinstance(r, str)]
         assert 1 <= len(done) <= 2 and all(len(r.paths) == 5 for r in done), results
         assert refused and all("snapshot refused" in r for r in refused), refused
-        # load-proof: rendering all at once made one freeze as long as the whole burst; now the
-        # physics runs between single camera renders
-        assert burst_gaps and max(burst_gaps) < 0.5 * burst_s, f"the physics loop froze {max(burst_gaps):.2f} s of a {burst_s:.2f} s burst"
+        cams = {c: bus.subscribe(bus.keys.camera_image(c), Image, Latest()) for c in ("omni", "stereo_left", "stereo_right", "hand")}
+        for sub in cams.values():
+            await sub.get(timeout=30)
+        n0 = {c: s.received for c, s in cams.items()}
+        t1 = time.monotonic()
+        await asyncio.sleep(3.0)
+        streaming = pace(t1, time.monotonic())
+        assert all(s.received > n0[c] for c, s in cams.items()), "a camera stopped streaming"
+    # the pace over seconds, not a gap: a stall under 0.5 s is caught up by the pacing, one on
+    # the physics loop for every render is not (old code: 0.37 in the burst, 0.26 streaming)
+    assert burst[0] > 0.8, f"sim time ran at {burst[0]:.2f} of real time during the snapshot burst (longest gap {burst[1]:.2f} s)"
+    assert streaming[0] > 0.8, f"sim time ran at {streaming[0]:.2f} of real time with four cameras streaming"
