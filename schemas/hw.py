@@ -308,6 +308,18 @@ class LeaseRequest(Message):
     ttl_s: Finite = Field(2.0, gt=0.0, le=30.0)
 
 
+class LeaseAlive(Message):
+    """"I am alive" from a lease holder's process (``<ns>/<holder>/lease_alive``, 50 Hz of wall
+    time from a thread of its own, not its event loop, while it holds a lease). A holder not heard
+    from for the driver's ``lease_alive_timeout_s`` (a frozen or stopped process) has the motion of
+    its position actuators paused where they are; heard again, they go on to their targets. The
+    lease's TTL is unchanged (issue 14 item 3: a frozen owner's carriage ran on until its TTL)."""
+
+    header: Header = Header()
+    holder: str = Field(max_length=64)
+    seq: int = Field(0, ge=0)
+
+
 class LeaseReply(Message):
     """``granted`` with the ``lease_id`` to put on commands and its expiry (robot time), or the
     reason (``holder`` then names who has it)."""

@@ -110,6 +110,10 @@ class Keys:
     def heartbeat(self, service: str = "*") -> str:
         return self._k(service if service == "*" else _seg(service, "service"), "heartbeat")
 
+    def lease_alive(self, service: str = "*") -> str:
+        """A lease holder's "alive" beat (`schemas.hw.LeaseAlive`), like its heartbeat its own key."""
+        return self._k(service if service == "*" else _seg(service, "service"), "lease_alive")
+
     def query(self, service: str, name: str) -> str:
         return self.service(service, "query", _seg(name, "query"))
 

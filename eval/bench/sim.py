@@ -9,7 +9,8 @@ Measures, on the ``phone_on_table`` scenario (issue 3, Performance):
 - ``render_load``: the sim *service* at speed 1 while it renders (issue 14 item 5): the longest
   wall gap between two of its clock messages (``clock_gap_max_s``: a physics-loop stall; the
   clock is due every 10 ms) while 10 ``sim/snapshot`` queries arrive at once (cold: the first
-  renderers are created then), and while four cameras stream (frames per second received each).
+  renderers are made then, unless ``--renderers-at-start``), and while four cameras stream
+  (frames per second received each).
 
     MUJOCO_GL=egl python -m eval.bench.sim [--seconds 10] [--camera omni] [--json]
 """
@@ -61,9 +62,10 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     ap.add_argument("--no-service", action="store_true", help="skip the measurement of the sim service over the bus")
     ap.add_argument("--render-only", action="store_true", help="only the sim service's render-load figures")
+    ap.add_argument("--renderers-at-start", action="store_true", help="render load with the sim's renderers_at_start")
     a = ap.parse_args(argv)
     if a.render_only:
-        return {"scenario": a.scenario, "render_load": _service_render_load(a.scenario)}
+        return {"scenario": a.scenario, "render_load": _service_render_load(a.scenario, at_start=a.renderers_at_start)}
     w = SimWorld(a.scenario)
     w.step_for(0.5)                                       # settle, build renderers lazily below
     wall, *_ = _run(w, a.seconds, 0.0, None, 0.0)
@@ -91,7 +93,7 @@ def run(argv: list[str]) -> dict:
         "camera_frames": n_frames,
         "target_rtf_laser": 20.0,
         **({} if a.no_service else _service_rtf(a.scenario, a.seconds)),
-        **({} if a.no_service else {"render_load": _service_render_load(a.scenario)}),
+        **({} if a.no_service else {"render_load": _service_render_load(a.scenario, at_start=a.renderers_at_start)}),
     }
 
 
@@ -120,7 +122,7 @@ def _service_rtf(scenario: str, seconds: float) -> dict:
     return asyncio.run(measure())
 
 
-def _service_render_load(scenario: str, stream_s: float = 5.0) -> dict:
+def _service_render_load(scenario: str, stream_s: float = 5.0, at_start: bool = False) -> dict:
     """The sim service at speed 1 under render load: physics-loop stalls (wall gaps between
     clock messages) and the sim time's pace during a burst of 10 snapshot queries, then during
     ``stream_s`` of four cameras streaming, with each camera's received frame rate."""
@@ -137,7 +139,7 @@ def _service_render_load(scenario: str, stream_s: float = 5.0) -> dict:
     cams = ("omni", "stereo_left", "stereo_right", "hand")
 
     async def measure() -> dict:
-        cfg = {"speed": 1.0, "scenario": scenario, "snapshot_dirs": [out]}
+        cfg = {"speed": 1.0, "scenario": scenario, "snapshot_dirs": [out], "renderers_at_start": at_start}
         async with local_stack({"sim": cfg}) as bus:
             ticks: list[tuple[float, float]] = []  # (wall, sim) of each clock message
             bus.subscribe(bus.keys.sim_clock, Clock, Fifo(100_000), lambda c: ticks.append((time.monotonic(), c.sim_time_s)))
@@ -177,7 +179,7 @@ def _service_render_load(scenario: str, stream_s: float = 5.0) -> dict:
             stream = {"camera_fps": {c: round((n1[c] - n0[c]) / (t3 - t2), 2) for c in cams},
                       "camera_hz_asked": 10.0, **window(t2, t3)}
             del first
-            return {"idle": idle, "snapshot_burst": burst, "cameras_streaming": stream}
+            return {"renderers_at_start": at_start, "idle": idle, "snapshot_burst": burst, "cameras_streaming": stream}
 
     try:
         return asyncio.run(measure())

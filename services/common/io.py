@@ -14,7 +14,7 @@ actions it serves and uses. Three things read that one declaration:
 
 Keys are written relative to the namespace (``hw/zenither/state``); ``*`` stands for one key
 segment (``hw/cam/*/image``, ``navigation/cmd_vel/*``). The runtime's own keys (liveliness
-tokens, the service's heartbeat, the sim clock every service follows) are implied.
+tokens, the service's heartbeat and lease-alive beat, the sim clock every service follows) are implied.
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ class ServiceIO:
             out += [p.key for p in self.outputs]
             out += [rel(a.key(k, part, "*")) for a in self.actions for part in ("feedback", "result")]
             out += [rel(a.key(k, "status")) for a in self.actions]
-            out += [f"{self.service}/heartbeat"]
+            out += [f"{self.service}/heartbeat", f"{self.service}/lease_alive"]
         elif kind == "serves":
             out += [rel(q.key(k)) for q in self.serves]
             out += [rel(a.key(k, part)) for a in self.actions for part in ("goal", "cancel", "get_result")]

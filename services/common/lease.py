@@ -15,6 +15,15 @@ supervisor's heartbeat bound); at ``speed = "max"`` the sim runs 20x faster than
 robot-time TTL alone made renewals from a busy process (the 2-core machine under load) arrive
 "late" and lapse a lease its holder was still using. On hardware both clocks agree.
 
+A *frozen* holder (SIGSTOPped, or its machine stalled) is caught sooner than its TTL: while a
+process holds a lease, a thread of its own (not its event loop: a busy loop does not silence it,
+a stopped process does) puts `LeaseAlive` on ``<ns>/<holder>/lease_alive`` every
+``LEASE_ALIVE_PERIOD_S`` of wall time. The driver pauses the motion of the position actuators
+(zenither, tilt, arm, pan/tilt) of a holder it has heard from but not for its
+``lease_alive_timeout_s``, where they are, and lets them go on to their targets when it hears the
+holder again; the TTL still ends the lease of a holder whose loop hangs (issue 14 item 3: a
+SIGSTOPped perception's carriage ran on until its 2 s TTL).
+
 `LeaseTable` is the driver's side (pure, robot time passed in); `Lease` is the service's side
 (``async with Lease(bus, clock, "perception", ["zenither", "tilt"]) as lease: ... lease.id``).
 """
@@ -24,11 +33,12 @@ from __future__ import annotations
 import asyncio
 import logging
 import os
+import threading
 import uuid
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
-from schemas.hw import ACTUATORS, LeaseReply, LeaseRequest
+from schemas.hw import ACTUATORS, LeaseAlive, LeaseReply, LeaseRequest
 from schemas.specs import HW_LEASE
 
 log = logging.getLogger("elle.lease")
@@ -37,6 +47,57 @@ HW_DRIVER = os.environ.get("ELLE_HW_DRIVER", "sim")
 """The service that grants leases (the hardware driver; the sim in simulation). A lease ends at
 once, with a reason, when the driver's liveliness token vanishes (it died or restarts: its lease
 table, and so every lease, is gone), so in-flight actions fail promptly instead of timing out."""
+
+
+LEASE_ALIVE_PERIOD_S = 0.02
+"""Wall seconds between two `LeaseAlive` beats of a holder (50 Hz)."""
+
+
+class _AliveBeat:
+    """The thread that puts a holder's `LeaseAlive` beats while any of its leases on one bus is
+    held (one per bus and holder, for the bus's lifetime; idle while no lease is held)."""
+
+    def __init__(self, bus, holder: str):
+        self.holder = holder
+        self.pub = bus.publisher(bus.keys.lease_alive(holder), LeaseAlive)
+        self.users = 0
+        self.beats = 0
+        self._wake = threading.Event()
+        self._thread = threading.Thread(target=self._main, name=f"lease-alive-{holder}", daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def of(cls, bus, holder: str) -> "_AliveBeat | None":
+        """The holder's beat on ``bus`` (None for a bus that cannot publish: a test double)."""
+        if not hasattr(bus, "publisher"):
+            return None
+        beats = bus.__dict__.setdefault("_lease_alive_beats", {})
+        beat = beats.get(holder)
+        if beat is None or not beat._thread.is_alive():
+            beat = beats[holder] = cls(bus, holder)
+        return beat
+
+    def hold(self) -> None:
+        self.users += 1
+        self._wake.set()
+
+    def let_go(self) -> None:
+        self.users = max(0, self.users - 1)
+
+    def _main(self) -> None:
+        while True:
+            if self.users <= 0:
+                self._wake.wait()
+                self._wake.clear()
+                continue
+            try:
+                self.pub.put(LeaseAlive(holder=self.holder, seq=self.beats))
+            except Exception as exc:  # the bus closed under us: nothing more to say
+                log.debug("lease-alive beat of %s stopped: %s", self.holder, exc)
+                return
+            self.beats += 1
+            self._wake.wait(LEASE_ALIVE_PERIOD_S)
+            self._wake.clear()
 
 
 class LeaseRefused(RuntimeError):
@@ -165,6 +226,7 @@ class Lease:
         self.driver = HW_DRIVER if driver is None else driver
         self._task: asyncio.Task | None = None
         self._driver_watch = None
+        self._beat: _AliveBeat | None = None
 
     @property
     def held(self) -> bool:
@@ -192,6 +254,9 @@ class Lease:
                 raise LeaseRefused(a, rep.reason)
             self.ids[a] = rep.lease_id
         self._task = asyncio.ensure_future(self._renew())
+        self._beat = _AliveBeat.of(self.bus, self.holder)
+        if self._beat is not None:
+            self._beat.hold()
         if self.driver:
             self._driver_watch = self.bus.watch_liveliness(self.bus.keys.live(self.driver), self._on_driver)
         return self
@@ -241,6 +306,9 @@ class Lease:
                     self._lose(a, rep.reason)
 
     async def release(self) -> None:
+        if self._beat is not None:
+            self._beat.let_go()
+            self._beat = None
         if self._driver_watch is not None:
             self.bus.undeclare(self._driver_watch)
             self._driver_watch = None

@@ -15,7 +15,7 @@ CA does not get a session at all.
 subject per certificate common name. What a service may *write* (put, declare a queryable, reply,
 query, declare a liveliness token) is exactly what its ``services/<name>/io.py`` declares
 (`ServiceIO`: outputs, served queries and actions, called queries and actions) plus the runtime's
-own keys (its heartbeat, its liveliness token), so each hardware command, heartbeat and liveliness
+own keys (its heartbeat and lease-alive beat, its liveliness token), so each hardware command, heartbeat and liveliness
 token has one writer: ``hw/base/cmd_vel`` only navigation. Reading (subscribing, receiving
 samples, liveliness) is open to every authenticated identity except the outputs a service
 declares ``eval_only`` (the sim's ground truth), which only ``eval`` may subscribe to, receive or
@@ -208,7 +208,7 @@ def writes_of(io: Any, service: str) -> dict[str, list[str]]:
     """What a service may write, relative to the namespace, from its `ServiceIO` (None: the
     runtime's keys only): ``put`` keys, ``serve`` keys (declare queryable, receive queries,
     reply), ``call`` keys (queries), ``token`` keys (liveliness)."""
-    out = {"put": [f"{service}/heartbeat"], "serve": [], "call": [], "token": [f"live/{service}"]}
+    out = {"put": [f"{service}/heartbeat", f"{service}/lease_alive"], "serve": [], "call": [], "token": [f"live/{service}"]}
     if io is not None:
         out["put"] += io.templates("out")
         out["serve"] += io.templates("serves")

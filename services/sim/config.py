@@ -30,6 +30,14 @@ class SimServiceConfig(BaseModel):
     cameras: list[str] = Field(["omni", "stereo_left", "stereo_right", "hand"], description="cameras offered on hw/cam/<name>/image")
     camera_encoding: Literal["rgb8", "jpeg", "png"] = "rgb8"
     max_chunk_s: float = Field(0.01, gt=0, description="longest physics chunk between two looks at the bus")
+    renderers_at_start: bool = Field(False, description=(
+        "make the cameras' renderers (one per image size) before the physics starts and at each reset, instead of at "
+        "each size's first frame: MuJoCo holds the GIL while it makes one (~0.25 s idle, seconds under load), which "
+        "stalls the physics once per size per world; costs that time at every start even if no camera is used"))
+    lease_alive_timeout_s: float = Field(0.1, gt=0, description=(
+        "wall seconds without a lease holder's `LeaseAlive` beat (50 Hz from a thread of its own) after which the "
+        "motion of its zenither, tilt, arm and pan/tilt is paused where they are, until it is heard again; its lease "
+        "TTL is unchanged (not from the papers: 5 missed beats; a frozen owner's carriage ran on for its 2 s TTL)"))
     engine: SimConfig = SimConfig()
     state_dir: str = Field("", description="where the clock promise and the estop latch survive a restart "
                            "(default: the supervisor's run folder, $ELLE_RUN_DIR; neither: not persisted)")

@@ -3,7 +3,7 @@ plus the sim-only keys. `python -m services.cli io sim` prints the README's tabl
 
 from schemas.hw import (
     ArmCmd, ArmState, BaseCmdVel, EStop, EStopRelease, EStopState, FingerWrenches, ForcePlateWrench, GripperCmd, GripperState, Image,
-    LaserScan, Odometry, PalmIR, PanTiltCmd, PanTiltState, TiltCmd, TiltState, ZenitherCmd, ZenitherState,
+    LaserScan, LeaseAlive, Odometry, PalmIR, PanTiltCmd, PanTiltState, TiltCmd, TiltState, ZenitherCmd, ZenitherState,
 )
 from schemas.sim import Clock, LaserPointerCmd, Truth
 from schemas.specs import HW_LEASE, SIM_RESET, SIM_SNAPSHOT, SIM_SPAWN
@@ -25,6 +25,8 @@ IO = ServiceIO(
              "discarded (never replayed on release); a reset or a restart keeps it latched; engaged=False is refused here"),
         Port("hw/estop/release", EStopRelease, "fifo(16)", doc="the only release of the estop latch (the operator's key)"),
         Port("sim/laser_pointer", LaserPointerCmd, "fifo(16)", doc="the simulated user's laser pointer"),
+        Port("*/lease_alive", LeaseAlive, "fifo(256)", doc="lease holders' alive beats (50 Hz wall): a holder silent for "
+             "`lease_alive_timeout_s` (0.1 s wall) has its zenither / tilt / arm / pan-tilt motion paused until heard again"),
     ),
     outputs=(
         Port("sim/clock", Clock, doc="sim time and the measured real-time factor, 100 Hz; never goes back (a reset keeps "

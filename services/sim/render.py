@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import logging
+import os
 import queue
 import threading
 from dataclasses import dataclass, field
@@ -35,6 +36,9 @@ from services.common.robot import RobotDescription
 from services.sim.cameras import CameraConfig, CameraFrame, CameraRig
 
 log = logging.getLogger("elle.sim.render")
+
+RENDER_NICE = 10
+"""How much nicer than the physics thread the render thread runs (Linux: per thread)."""
 
 
 @dataclass
@@ -60,6 +64,8 @@ class RenderThread:
         self._model: mujoco.MjModel | None = None
         self._data: mujoco.MjData | None = None
         self.rendered = 0
+        self._closing = False
+        self._tid: int | None = None
         self._thread = threading.Thread(target=self._main, name=name, daemon=True)
         self._thread.start()
 
@@ -75,9 +81,11 @@ class RenderThread:
         return fut
 
     def prepare(self, model: mujoco.MjModel, seed: int) -> concurrent.futures.Future:
-        """Create the renderers of every camera size for ``model`` now (a GL context and an
-        ``MjrContext`` each: ~0.3 s apiece, seconds under load, and MuJoCo holds the GIL while
-        it makes them, which stalls the physics thread too), so that no frame waits for one."""
+        """Create the renderers of every camera size for ``model`` now rather than at each
+        size's first frame (a GL context and an ``MjrContext`` each, ~0.3 s apiece). MuJoCo holds
+        the GIL for most of that (~0.23 s idle, more under load), which stalls the physics thread
+        too: the sim service calls this before its physics starts and at a reset when its config
+        says ``renderers_at_start``; otherwise each size's renderer is made at its first frame."""
         fut: concurrent.futures.Future = concurrent.futures.Future()
         if not self._thread.is_alive():
             fut.set_exception(RuntimeError("the render thread has stopped"))
@@ -86,23 +94,44 @@ class RenderThread:
         return fut
 
     @property
+    def closing(self) -> bool:
+        return self._closing
+
+    @property
     def alive(self) -> bool:
         return self._thread.is_alive()
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Finish the queued jobs, free the GL contexts (in their thread) and stop."""
+        """Stop: the jobs not yet rendered are cancelled (a job being rendered stops after its
+        current camera), the GL contexts freed in their thread."""
+        self._closing = True
         if self._thread.is_alive():
             self._jobs.put(None)
+            if self._tid is not None:  # finish at the process's priority, not below it
+                try:
+                    os.setpriority(os.PRIO_PROCESS, self._tid, os.getpriority(os.PRIO_PROCESS, 0))
+                except OSError:  # raising a priority back may need privileges
+                    pass
             self._thread.join(timeout_s)
 
     # -- the thread -------------------------------------------------------------------------------
     def _main(self) -> None:
+        try:
+            # below the physics thread in the CPU's eyes (Linux nice is per thread; the GL
+            # driver's worker threads made from here inherit it): on a loaded machine the
+            # physics keeps its pace and the frames come slower
+            self._tid = threading.get_native_id()
+            os.setpriority(os.PRIO_PROCESS, self._tid, min(19, os.getpriority(os.PRIO_PROCESS, 0) + RENDER_NICE))
+        except (AttributeError, OSError) as exc:
+            log.debug("render thread priority unchanged: %s", exc)
         try:
             while True:
                 job = self._jobs.get()
                 if job is None:
                     return
                 fut = job[0]
+                if self._closing:
+                    fut.cancel()
                 if not fut.set_running_or_notify_cancel():
                     continue
                 try:
@@ -131,6 +160,8 @@ class RenderThread:
         mujoco.mj_camlight(m, d)
         frames = []
         for name in cameras:
+            if self._closing:
+                raise RuntimeError("the render thread is stopping")
             frame = self._rig.render(d, name, noise)
             frame.T_camera_in_base = state.poses.get(name, frame.T_camera_in_base)
             frames.append(frame)

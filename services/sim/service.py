@@ -39,6 +39,7 @@ from schemas.hw import (
     GripperState,
     Image,
     LaserScan,
+    LeaseAlive,
     Odometry,
     PalmIR,
     PanTiltCmd,
@@ -55,6 +56,7 @@ from schemas.sim import (
 
 from schemas.specs import HW_LEASE, SIM_RESET, SIM_SNAPSHOT, SIM_SPAWN
 
+from services.common.aio import within
 from services.common.bus import Fifo, Latest, RequestError
 from services.common.lease import LeaseTable
 from services.common.service import Service
@@ -154,7 +156,7 @@ class SimService(Service):
         self.renders = RenderThread(self.world.rd, cfg.engine.cameras)
         self._cams_rendering: set[str] = set()
         self.frames_skipped = 0  # camera turns skipped: that camera's last frame was still rendering
-        await self._prepare_renders()
+        await self._prepare_renders()  # (renderers_at_start) before the physics starts: making one holds the GIL
 
         # one owner per actuator: a command counts only with the actuator's current lease
         self.leases = LeaseTable()
@@ -173,6 +175,10 @@ class SimService(Service):
         self._snapshot_lock = asyncio.Lock()
         self._snapshots_waiting = 0
         bus.subscribe(k.sim_laser_pointer, LaserPointerCmd, Fifo(16), self._guard(self._on_pointer))
+        self._alive_at: dict[str, float] = {}  # holder -> time.monotonic() of its last LeaseAlive
+        self._pause_log: set[str] = set()
+        self.pauses = 0  # times a holder went silent with motion paused
+        bus.subscribe(k.lease_alive("*"), LeaseAlive, Fifo(256), self._on_lease_alive)
         bus.answer(HW_LEASE, self._on_lease)
         bus.watch_liveliness(k.live("*"), self._on_live)
         bus.answer(SIM_RESET, self._on_reset)
@@ -180,7 +186,7 @@ class SimService(Service):
         bus.answer(SIM_SPAWN, self._on_spawn)
         self._schedules()
         self.rtf = 0.0
-        self.spawn(self._run(), name="physics")
+        self._physics = self.spawn(self._run(), name="physics")
 
     def _schedules(self) -> None:
         r, t = self.config.rates, self.world.time_s
@@ -230,6 +236,36 @@ class SimService(Service):
         if rep.granted and req.op == "acquire":
             self.log.info("lease on %s granted to %s", req.actuator, req.holder)
         return rep
+
+    def _on_lease_alive(self, msg: LeaseAlive) -> None:
+        self._alive_at[msg.holder] = time.monotonic()
+
+    PAUSABLE = ("zenither", "tilt", "arm", "pantilt")
+    """Position actuators paused while their holder is silent (the base has its cmd_vel watchdog;
+    the gripper keeps its grip: letting go of a held object is never the safe default)."""
+
+    def _pause_silent_holders(self) -> None:
+        """Pause the motion of the position actuators whose holder announced `LeaseAlive` beats
+        and has not been heard from for ``lease_alive_timeout_s`` (a frozen process); go on when
+        it is heard again."""
+        now, limit = time.monotonic(), self.config.lease_alive_timeout_s
+        paused, silent = set(), set()
+        for actuator in self.PAUSABLE:
+            h = self.leases.held.get(actuator)
+            if h is None:
+                continue
+            seen = self._alive_at.get(h.holder)
+            if seen is not None and now - seen > limit:
+                paused.add(actuator)
+                silent.add(h.holder)
+        for holder in silent - self._pause_log:
+            self.pauses += 1
+            self.log.warning("lease holder %s not heard from for %.2f s: its %s paused where they are", holder,
+                             now - self._alive_at[holder], "+".join(sorted(a for a in paused if self.leases.held[a].holder == holder)))
+        for holder in self._pause_log - silent:
+            self.log.info("lease holder %s heard again: its actuators go on", holder)
+        self._pause_log = silent
+        self.world.paused = frozenset(paused)
 
     def _hold(self, actuator: str) -> None:
         """Hold an actuator where it is (its owner released it or vanished)."""
@@ -352,7 +388,7 @@ class SimService(Service):
             self.world.estop()
         self.leases.held.clear()  # a new world: every owner must ask again
         self._schedules()
-        await self._prepare_renders()  # the new world's renderers, before its first frame
+        await self._prepare_renders()  # (renderers_at_start) the new world's, with the reset's own stall
         self._wall0 = time.monotonic()
         self._sim0 = self.world.time_s
         seed = self.world.scenario.seed
@@ -360,11 +396,17 @@ class SimService(Service):
         return Ack(ok=True, reason=f"loaded {scenario.name} (seed {seed})")
 
     async def _prepare_renders(self) -> None:
-        """Every renderer of this world made before the physics needs a frame (MuJoCo holds the
-        GIL while it makes one; a sim without a GL display still runs, without cameras)."""
+        """With ``renderers_at_start``: the renderers of this world's cameras (one per image size:
+        two), made in the render thread before a frame is due. MuJoCo holds the GIL while it makes
+        one (~0.25 s each idle, seconds under load), which stalls the physics thread when it is done
+        at the first frame instead (``elle bench sim --render-only``: a 0.29 s clock gap idle, 1.6 s
+        at load 15), once per size per world. A sim without a GL display still runs, without cameras."""
+        if not (self.config.cameras and self.config.renderers_at_start):
+            return
         t0 = time.monotonic()
         try:
-            n = await asyncio.wrap_future(self.renders.prepare(self.world.m, int(self.world.scenario.seed)))
+            # a wall bound on purpose: GL setup, not robot behaviour
+            n = await within(asyncio.wrap_future(self.renders.prepare(self.world.m, int(self.world.scenario.seed))), 120.0)
         except Exception as exc:
             self.count_error("renderers", exc)
             return
@@ -445,6 +487,8 @@ class SimService(Service):
             w.step(max(1, int(round(chunk / dt))))
             if self.leases.held:
                 self._expire_leases()
+            if self.leases.held or self.world.paused:
+                self._pause_silent_holders()
             self._promise_clock()
             self._publish_due()
             now = time.monotonic()
@@ -547,7 +591,8 @@ class SimService(Service):
         try:
             images = fut.result()
         except Exception as exc:
-            self.count_error("camera render", exc)
+            if not self.renders.closing:  # a frame cut short by the stop is no error
+                self.count_error("camera render", exc)
             return
         for img in images:
             self.pub_cams[img.camera].put(img)
@@ -586,7 +631,11 @@ class SimService(Service):
     async def teardown(self) -> None:
         try:
             self.world.set_base_cmd(0.0, 0.0)
+            self._physics.cancel()  # no new frames; the render thread gets the CPU to finish its last
+            await asyncio.gather(self._physics, return_exceptions=True)
+            t0 = time.monotonic()
             await asyncio.to_thread(self.renders.close, 1.5)
+            self.log.info("render thread %s in %.2f s", "still busy" if self.renders.alive else "stopped", time.monotonic() - t0)
             self.world.close()
         except Exception:
             pass

@@ -160,6 +160,7 @@ class SimWorld:
         self._pan_tgt = self._pan_set = 0.0
         self._ptilt_tgt = self._ptilt_set = 0.0
         self._estop = False
+        self.paused: frozenset[str] = frozenset()  # actuators whose motion is paused (their owner is not heard from)
         # odometry: per-run wheel scale errors + per-tick noise
         n = sc.noise
         self._wheel_scale = 1.0 + self.rng.normal(0.0, n.odom_wheel_scale_sigma, 2)
@@ -275,14 +276,20 @@ class SimWorld:
         ctrl[self._act["base_y"]] = self._v_set * math.sin(th)
         ctrl[self._act["base_yaw"]] = self._w_set
         if not self._estop:
-            z = rd.zenither
-            self._zen_set = float(_toward(self._zen_set, self._zen_tgt, z.up_speed_mps * dt, z.down_speed_mps * dt))
-            self._tilt_set = float(_toward(self._tilt_set, self._tilt_tgt, self._tilt_speed * dt))
-            self._arm_set = _toward(self._arm_set, self._arm_tgt, self._arm_speed * dt)
+            # a paused actuator's set-point stays where it is (its target is kept: it goes on
+            # when the pause ends); the servos hold the set-point
+            z, paused = rd.zenither, self.paused
+            if "zenither" not in paused:
+                self._zen_set = float(_toward(self._zen_set, self._zen_tgt, z.up_speed_mps * dt, z.down_speed_mps * dt))
+            if "tilt" not in paused:
+                self._tilt_set = float(_toward(self._tilt_set, self._tilt_tgt, self._tilt_speed * dt))
+            if "arm" not in paused:
+                self._arm_set = _toward(self._arm_set, self._arm_tgt, self._arm_speed * dt)
             self._grip_set = float(_toward(self._grip_set, self._grip_tgt, rd.gripper.max_speed_mps * dt))
-            sp = rd.head.pantilt_max_speed_radps * dt
-            self._pan_set = float(_toward(self._pan_set, self._pan_tgt, sp))
-            self._ptilt_set = float(_toward(self._ptilt_set, self._ptilt_tgt, sp))
+            if "pantilt" not in paused:
+                sp = rd.head.pantilt_max_speed_radps * dt
+                self._pan_set = float(_toward(self._pan_set, self._pan_tgt, sp))
+                self._ptilt_set = float(_toward(self._ptilt_set, self._ptilt_tgt, sp))
         ctrl[self._act["zenither"]] = self._zen_set
         ctrl[self._act["laser_tilt"]] = self._tilt_set
         for i, n in enumerate(self._arm_names):
