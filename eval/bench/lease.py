@@ -12,7 +12,8 @@ private router, holds a 1 s lease on the base from this process with `services.c
   both this and the robot-time gap pass the TTL);
 - ``holder_loop_lag_ms``: p99 / max lateness of a 10 ms sleep in the holder's loop (starvation);
 - ``sim_clock_gap_s_max``: the longest wall gap between two of the sim's clock messages (its loop);
-- ``lost``: the lease lapsed or a renewal was refused.
+- ``lost``: the lease lapsed or a renewal was refused; with ``--retake`` (``retake_lapsed``, as
+  navigation holds the base) ``retaken`` counts the lapses taken back instead.
 
     elle bench lease --json [--busy 0 4 8] [--seconds 20] [--handler-ms 0]
 """
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import subprocess
 import sys
 import time
@@ -40,8 +42,13 @@ def _pct(xs: list[float], q: float) -> float | None:
     return round(float(np.percentile(xs, q)), 1) if xs else None
 
 
-async def _one(bus, clock: RobotClock, busy: int, seconds: float, handler_ms: float, ttl_s: float) -> dict:
-    hogs = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(busy)]
+async def _one(bus, clock: RobotClock, busy: int, seconds: float, handler_ms: float, ttl_s: float, retake: bool,
+               hog_nice: int | None = None) -> dict:
+    def at_nice() -> None:  # the hogs above (or below) the stack in priority, like other work on the machine
+        if hog_nice is not None:
+            os.setpriority(os.PRIO_PROCESS, 0, hog_nice)
+
+    hogs = [subprocess.Popen([sys.executable, "-c", BUSY], preexec_fn=at_nice) for _ in range(busy)]
     rtts: list[float] = []
     granted_at: list[float] = []
     lags: list[float] = []
@@ -77,13 +84,14 @@ async def _one(bus, clock: RobotClock, busy: int, seconds: float, handler_ms: fl
     tasks = [asyncio.ensure_future(lag_probe())] + ([asyncio.ensure_future(handler())] if handler_ms > 0 else [])
     try:
         await asyncio.sleep(1.0)  # the hogs get going
-        lease = await Lease(bus, clock, "bench", ["base"], ttl_s=ttl_s).acquire()
+        lease = await Lease(bus, clock, "bench", ["base"], ttl_s=ttl_s, retake_lapsed=retake).acquire()
         granted_at.append(time.monotonic())
         t_end = time.monotonic() + seconds
         while time.monotonic() < t_end and not lease.lost.is_set():
             await asyncio.sleep(0.1)
         lost = lease.lost.is_set()
         reason = lease.lost_reason
+        retaken = lease.retaken
         await lease.release()
     finally:
         stop.set()
@@ -99,12 +107,12 @@ async def _one(bus, clock: RobotClock, busy: int, seconds: float, handler_ms: fl
     gaps = np.diff(granted_at) if len(granted_at) > 1 else np.array([])
     tg = np.diff(ticks) if len(ticks) > 1 else np.array([])
     return {
-        "busy_processes": busy, "handler_ms": handler_ms, "renewals": len(rtts),
+        "busy_processes": busy, "hog_nice": hog_nice, "stack_nice": os.getpriority(os.PRIO_PROCESS, 0), "handler_ms": handler_ms, "renewals": len(rtts),
         "renew_rtt_ms": {"p50": _pct(rtts, 50), "p99": _pct(rtts, 99), "max": _pct(rtts, 100)},
         "renew_gap_s_max": round(float(gaps.max()), 3) if gaps.size else None,
         "holder_loop_lag_ms": {"p99": _pct(lags, 99), "max": _pct(lags, 100)},
         "sim_clock_gap_s_max": round(float(tg.max()), 3) if tg.size else None,
-        "lost": lost, "lost_reason": reason[:160],
+        "lost": lost, "lost_reason": reason[:160], "retake_lapsed": retake, "retaken": retaken,
     }
 
 
@@ -113,7 +121,7 @@ async def _measure(a: argparse.Namespace) -> dict:
         clock = RobotClock(bus)
         bus.clock = clock
         await asyncio.sleep(1.0)  # the clock has its first sim time
-        runs = [await _one(bus, clock, n, a.seconds, a.handler_ms, a.ttl_s) for n in a.busy]
+        runs = [await _one(bus, clock, n, a.seconds, a.handler_ms, a.ttl_s, a.retake, a.hog_nice) for n in a.busy]
     return {"ttl_s": a.ttl_s, "seconds": a.seconds, "runs": runs}
 
 
@@ -123,6 +131,8 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--seconds", type=float, default=20.0, help="wall seconds per measurement")
     p.add_argument("--handler-ms", type=float, default=0.0, help="block the holder's loop this long every 100 ms")
     p.add_argument("--ttl-s", type=float, default=1.0, help="the lease TTL (navigation's base lease: 1 s)")
+    p.add_argument("--hog-nice", type=int, default=None, help="the busy processes' niceness (default: this process's)")
+    p.add_argument("--retake", action="store_true", help="Lease(retake_lapsed=True), as navigation holds the base")
     p.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     return asyncio.run(_measure(p.parse_args(argv)))
 
@@ -130,10 +140,11 @@ def run(argv: list[str]) -> dict:
 def report(r: dict) -> str:
     lines = [f"lease TTL {r['ttl_s']} s, {r['seconds']} s per load"]
     for x in r["runs"]:
-        lines.append(f"  busy {x['busy_processes']:>2} handler {x['handler_ms']:>4.0f} ms: renew rtt p50/p99/max "
+        lines.append(f"  busy {x['busy_processes']:>2} (nice {x['hog_nice']}, stack {x['stack_nice']}) handler {x['handler_ms']:>4.0f} ms: renew rtt p50/p99/max "
                      f"{x['renew_rtt_ms']['p50']}/{x['renew_rtt_ms']['p99']}/{x['renew_rtt_ms']['max']} ms, longest gap "
                      f"{x['renew_gap_s_max']} s, holder loop lag p99/max {x['holder_loop_lag_ms']['p99']}/"
                      f"{x['holder_loop_lag_ms']['max']} ms, sim clock gap {x['sim_clock_gap_s_max']} s"
+                     + (f", taken back {x['retaken']}x" if x["retaken"] else "")
                      + (f", LOST: {x['lost_reason']}" if x["lost"] else ""))
     return "\n".join(lines)
 

@@ -214,7 +214,7 @@ class Lease:
 
     def __init__(self, bus, clock, holder: str, actuators: Iterable[str], *, ttl_s: float = 2.0,
                  on_lost: Callable[[str, str], None] | None = None, query_timeout_s: float = 3.0,
-                 driver: str | None = None):
+                 driver: str | None = None, retake_lapsed: bool = False):
         self.bus, self.clock, self.holder = bus, clock, holder
         self.actuators = sorted(set(actuators), key=ACTUATORS.index)  # fixed order: no deadlock
         self.ttl_s = ttl_s
@@ -227,6 +227,8 @@ class Lease:
         self._task: asyncio.Task | None = None
         self._driver_watch = None
         self._beat: _AliveBeat | None = None
+        self.retake_lapsed = retake_lapsed
+        self.retaken = 0
 
     @property
     def held(self) -> bool:
@@ -302,8 +304,26 @@ class Lease:
             held = list(self.ids)
             reps = await asyncio.gather(*(self._ask(a, "renew") for a in held))
             for a, rep in zip(held, reps):
-                if not rep.granted:
+                if not rep.granted and not await self._retake(a, rep):
                     self._lose(a, rep.reason)
+
+    async def _retake(self, actuator: str, refused: LeaseReply) -> bool:
+        """With ``retake_lapsed``: a renewal refused because the lease lapsed (this process was
+        not scheduled for its TTL: the driver has already held the actuator, the base stopped)
+        and nobody else holds the actuator is followed by an acquire under the same holder name;
+        True if granted (``id()`` gives the new lease id). For a velocity stream (the base),
+        whose next command says what to do now; not for a position target, which the driver's
+        hold has replaced."""
+        if not (self.retake_lapsed and not refused.holder and "did not answer" not in refused.reason
+                and not self.lost.is_set()):
+            return False
+        rep = await self._ask(actuator, "acquire")
+        if not rep.granted or self.lost.is_set():
+            return False
+        self.ids[actuator] = rep.lease_id
+        self.retaken += 1
+        log.warning("the lease on %s had lapsed (%s): taken back (%d so far)", actuator, refused.reason, self.retaken)
+        return True
 
     async def release(self) -> None:
         if self._beat is not None:

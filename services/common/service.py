@@ -143,7 +143,7 @@ class Service:
         except Exception as exc:  # CancelledError is a BaseException: it passes
             self.count_error(what, exc)
 
-    async def keep_lease(self, lease: Any, actuators: list[str], *, ttl_s: float = 2.0) -> Any:
+    async def keep_lease(self, lease: Any, actuators: list[str], *, ttl_s: float = 2.0, retake_lapsed: bool = False) -> Any:
         """A lease this service keeps for its lifetime: the one given if still held, else a new
         one (a lost lease is released first, e.g. after a sim reset), else None while another
         holds the actuators — the service is then degraded with the holder's name until it gets
@@ -156,7 +156,7 @@ class Service:
         if lease is not None:
             await lease.release()
         try:
-            lease = await Lease(self.bus, self.clock, self.name, actuators, ttl_s=ttl_s).acquire()
+            lease = await Lease(self.bus, self.clock, self.name, actuators, ttl_s=ttl_s, retake_lapsed=retake_lapsed).acquire()
         except LeaseRefused as exc:
             if what not in self._degraded:
                 self.log.warning("cannot hold %s: %s", "+".join(actuators), exc.reason)

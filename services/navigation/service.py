@@ -419,7 +419,9 @@ class NavigationService(Service):
     async def _keep_lease(self) -> None:
         cfg = self.config.gate
         while True:
-            self.lease = await self.keep_lease(self.lease, ["base"], ttl_s=cfg.lease_ttl_s)
+            # a lapse (this process starved past the TTL under load: the base already stopped) is
+            # taken back if the base is still free, so a drive goes on instead of failing
+            self.lease = await self.keep_lease(self.lease, ["base"], ttl_s=cfg.lease_ttl_s, retake_lapsed=True)
             await self.clock.sleep(cfg.lease_retry_s)
 
     # -- output -----------------------------------------------------------------------------------

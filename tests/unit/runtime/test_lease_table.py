@@ -109,3 +109,49 @@ def test_the_renewals_of_several_actuators_go_out_together():
         assert bus.max_in_flight == 3 and lease.held
 
     asyncio.run(main())
+
+
+def test_a_lapsed_lease_is_taken_back_only_if_asked_and_still_free():
+    """Under load a holder not scheduled for its TTL finds its lease lapsed (the driver has held
+    the actuator: the base stopped). With ``retake_lapsed`` (navigation's base) the renewal's
+    refusal is followed by an acquire: the same holder goes on under a new id. Never when
+    someone else holds it now, and never without the flag (then the lease is lost, as before)."""
+    import asyncio
+
+    from services.common.lease import Lease
+
+    class Clock:
+        async def sleep(self, s):
+            await asyncio.sleep(0)
+
+    def driver_bus(table: LeaseTable, lapse_to: str | None):
+        class Bus:
+            renewals = 0
+
+            async def ask(self, spec, req, timeout=None):
+                if req.op == "renew":
+                    Bus.renewals += 1
+                    if Bus.renewals == 2:  # the holder was not scheduled: its lease lapsed meanwhile
+                        table.held.clear()
+                        if lapse_to is not None:  # and another took the actuator
+                            table.request(LeaseRequest(actuator=req.actuator, holder=lapse_to), 0.0, 0.0)
+                return table.request(req, 0.0, 0.0)
+        return Bus()
+
+    async def main(retake: bool, lapse_to: str | None) -> tuple[Lease, LeaseTable, str]:
+        table = LeaseTable()
+        bus = driver_bus(table, lapse_to)
+        lease = await Lease(bus, Clock(), "navigation", ["base"], driver="", retake_lapsed=retake).acquire()
+        first = lease.id("base")
+        for _ in range(20):
+            await asyncio.sleep(0)
+        lease._task.cancel()
+        return lease, table, first
+
+    lease, table, first = asyncio.run(main(True, None))
+    assert lease.held and lease.retaken == 1 and lease.id("base") != first
+    assert table.holder("base", 0.0, 0.0) == "navigation" and table.held["base"].lease_id == lease.id("base")
+    lease, table, _ = asyncio.run(main(True, "executive"))
+    assert not lease.held and "executive" in lease.lost_reason and table.holder("base", 0.0, 0.0) == "executive"
+    lease, _, _ = asyncio.run(main(False, None))
+    assert not lease.held and lease.retaken == 0 and "not the current one" in lease.lost_reason
