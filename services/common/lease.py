@@ -31,10 +31,12 @@ SIGSTOPped perception's carriage ran on until its 2 s TTL).
 from __future__ import annotations
 
 import asyncio
+import atexit
 import logging
 import os
 import threading
 import uuid
+import weakref
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
@@ -53,6 +55,19 @@ LEASE_ALIVE_PERIOD_S = 0.02
 """Wall seconds between two `LeaseAlive` beats of a holder (50 Hz)."""
 
 
+_BEATS: "weakref.WeakSet[_AliveBeat]" = weakref.WeakSet()
+
+
+@atexit.register
+def _stop_beats() -> None:
+    """No beat thread inside a put while the interpreter finalises."""
+    beats = list(_BEATS)
+    for b in beats:
+        b.stop()
+    for b in beats:
+        b._thread.join(0.5)
+
+
 class _AliveBeat:
     """The thread that puts a holder's `LeaseAlive` beats while any of its leases on one bus is
     held (one per bus and holder, for the bus's lifetime; idle while no lease is held)."""
@@ -63,8 +78,10 @@ class _AliveBeat:
         self.users = 0
         self.beats = 0
         self._wake = threading.Event()
+        self._closed = False
         self._thread = threading.Thread(target=self._main, name=f"lease-alive-{holder}", daemon=True)
         self._thread.start()
+        _BEATS.add(self)
 
     @classmethod
     def of(cls, bus, holder: str) -> "_AliveBeat | None":
@@ -84,8 +101,12 @@ class _AliveBeat:
     def let_go(self) -> None:
         self.users = max(0, self.users - 1)
 
+    def stop(self) -> None:
+        self._closed = True
+        self._wake.set()
+
     def _main(self) -> None:
-        while True:
+        while not self._closed:
             if self.users <= 0:
                 self._wake.wait()
                 self._wake.clear()
