@@ -270,7 +270,10 @@ class SimService(Service):
     def _hold(self, actuator: str) -> None:
         """Hold an actuator where it is (its owner released it or vanished)."""
         w = self.world
-        if actuator == "base":
+        if actuator in w.paused:  # its frozen owner's lease ended: stay at the paused set-point
+            w.hold_setpoint(actuator)
+            w.paused = w.paused - {actuator}
+        elif actuator == "base":
             w.set_base_cmd(0.0, 0.0)
         elif actuator == "zenither":
             w.set_zenither_target(float(w.zenither_state().position[0]))

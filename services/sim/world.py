@@ -239,6 +239,20 @@ class SimWorld:
         self._pan_tgt = float(np.clip(_finite(pan_rad), h.pan_min_rad, h.pan_max_rad))
         self._ptilt_tgt = float(np.clip(_finite(tilt_rad), h.tilt_min_rad, h.tilt_max_rad))
 
+    def hold_setpoint(self, actuator: str) -> None:
+        """Make a paused actuator's set-point its target (zenither, tilt, arm, pantilt): it stays
+        exactly where the pause left it, with no nudge toward the measured position."""
+        if actuator == "zenither":
+            self._zen_tgt = self._zen_set
+        elif actuator == "tilt":
+            self._tilt_tgt = self._tilt_set
+        elif actuator == "arm":
+            self._arm_tgt = np.array(self._arm_set, float)
+        elif actuator == "pantilt":
+            self._pan_tgt, self._ptilt_tgt = self._pan_set, self._ptilt_set
+        else:
+            raise ValueError(f"no set-point to hold for {actuator!r}")
+
     def estop(self) -> None:
         """Latched stop: every actuator holds where it is until :meth:`clear_estop`."""
         if self._estop:

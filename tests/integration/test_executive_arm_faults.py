@@ -227,8 +227,8 @@ async def test_sigstop_perception_during_a_scan_fails_the_behaviour_and_recovers
             await tilt.wait_for(lambda t: len(last_moving) == 3 and all(t.header.stamp_s - v >= 1.0 for v in last_moving.values()), 30)
             print("at rest (last motion) after the SIGSTOP, robot s: "
                   + ", ".join(f"{n} {v - t_stop:.2f}" for n, v in sorted(last_moving.items()))
-                  + " (the base does not move during a scan; the frozen scan's lease on the carriage and servo lapses "
-                    "after its TTL)")
+                  + " (the base does not move during a scan; the frozen scan's carriage and servo are paused when its "
+                    "LeaseAlive beats stop, and held there when its lease lapses)")
             assert last_moving["base"] - t_stop < LIMIT_S, "the base moved after the SIGSTOP"
         finally:
             try:
