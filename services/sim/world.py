@@ -42,6 +42,7 @@ from pydantic import BaseModel, ConfigDict
 from services.common.robot import RobotDescription
 from services.sim.cameras import CameraConfig, CameraFrame, CameraRig, extrinsic_errors
 from services.sim.laser import LaserConfig, LaserLine, LaserModel
+from services.sim.render import RenderState
 from services.sim.model import TIMESTEP_S, BuiltWorld, build_world
 from services.sim.scenario import Scenario, load
 
@@ -159,6 +160,7 @@ class SimWorld:
         self._pan_tgt = self._pan_set = 0.0
         self._ptilt_tgt = self._ptilt_set = 0.0
         self._estop = False
+        self.paused: frozenset[str] = frozenset()  # actuators whose motion is paused (their owner is not heard from)
         # odometry: per-run wheel scale errors + per-tick noise
         n = sc.noise
         self._wheel_scale = 1.0 + self.rng.normal(0.0, n.odom_wheel_scale_sigma, 2)
@@ -237,6 +239,20 @@ class SimWorld:
         self._pan_tgt = float(np.clip(_finite(pan_rad), h.pan_min_rad, h.pan_max_rad))
         self._ptilt_tgt = float(np.clip(_finite(tilt_rad), h.tilt_min_rad, h.tilt_max_rad))
 
+    def hold_setpoint(self, actuator: str) -> None:
+        """Make a paused actuator's set-point its target (zenither, tilt, arm, pantilt): it stays
+        exactly where the pause left it, with no nudge toward the measured position."""
+        if actuator == "zenither":
+            self._zen_tgt = self._zen_set
+        elif actuator == "tilt":
+            self._tilt_tgt = self._tilt_set
+        elif actuator == "arm":
+            self._arm_tgt = np.array(self._arm_set, float)
+        elif actuator == "pantilt":
+            self._pan_tgt, self._ptilt_tgt = self._pan_set, self._ptilt_set
+        else:
+            raise ValueError(f"no set-point to hold for {actuator!r}")
+
     def estop(self) -> None:
         """Latched stop: every actuator holds where it is until :meth:`clear_estop`."""
         if self._estop:
@@ -274,14 +290,20 @@ class SimWorld:
         ctrl[self._act["base_y"]] = self._v_set * math.sin(th)
         ctrl[self._act["base_yaw"]] = self._w_set
         if not self._estop:
-            z = rd.zenither
-            self._zen_set = float(_toward(self._zen_set, self._zen_tgt, z.up_speed_mps * dt, z.down_speed_mps * dt))
-            self._tilt_set = float(_toward(self._tilt_set, self._tilt_tgt, self._tilt_speed * dt))
-            self._arm_set = _toward(self._arm_set, self._arm_tgt, self._arm_speed * dt)
+            # a paused actuator's set-point stays where it is (its target is kept: it goes on
+            # when the pause ends); the servos hold the set-point
+            z, paused = rd.zenither, self.paused
+            if "zenither" not in paused:
+                self._zen_set = float(_toward(self._zen_set, self._zen_tgt, z.up_speed_mps * dt, z.down_speed_mps * dt))
+            if "tilt" not in paused:
+                self._tilt_set = float(_toward(self._tilt_set, self._tilt_tgt, self._tilt_speed * dt))
+            if "arm" not in paused:
+                self._arm_set = _toward(self._arm_set, self._arm_tgt, self._arm_speed * dt)
             self._grip_set = float(_toward(self._grip_set, self._grip_tgt, rd.gripper.max_speed_mps * dt))
-            sp = rd.head.pantilt_max_speed_radps * dt
-            self._pan_set = float(_toward(self._pan_set, self._pan_tgt, sp))
-            self._ptilt_set = float(_toward(self._ptilt_set, self._ptilt_tgt, sp))
+            if "pantilt" not in paused:
+                sp = rd.head.pantilt_max_speed_radps * dt
+                self._pan_set = float(_toward(self._pan_set, self._pan_tgt, sp))
+                self._ptilt_set = float(_toward(self._ptilt_set, self._ptilt_tgt, sp))
         ctrl[self._act["zenither"]] = self._zen_set
         ctrl[self._act["laser_tilt"]] = self._tilt_set
         for i, n in enumerate(self._arm_names):
@@ -409,6 +431,19 @@ class SimWorld:
         frame = self.cameras.render(self.d, camera, noise)
         frame.T_camera_in_base = self.camera_pose_reported(camera, frame.T_camera_in_base)
         return frame
+
+    def render_state(self, cameras) -> RenderState:
+        """A copy of what rendering ``cameras`` at this step needs, for `RenderThread` (which
+        renders it later, in its own thread): joint positions, mocap poses (the laser spot, the
+        pop-up boxes), the time and each camera's reported pose. KeyError for an unknown camera."""
+        unknown = [c for c in cameras if c not in self.cameras.sizes]
+        if unknown:
+            raise KeyError(f"no camera {unknown[0]!r} (cameras: {', '.join(self.cameras.names)})")
+        mujoco.mj_kinematics(self.m, self.d)
+        mujoco.mj_camlight(self.m, self.d)
+        poses = {c: self.camera_pose_reported(c, self.cameras.pose_in_base(self.d, c)) for c in cameras}
+        return RenderState(model=self.m, seed=int(self.scenario.seed), time_s=self.time_s, qpos=self.d.qpos.copy(),
+                           mocap_pos=self.d.mocap_pos.copy(), mocap_quat=self.d.mocap_quat.copy(), poses=poses)
 
     def camera_pose_reported(self, camera: str, t_exact: np.ndarray | None = None) -> np.ndarray:
         """Pose (OpenCV optical, in base) an image of ``camera`` carries: the robot description at
