@@ -34,6 +34,15 @@ class SimServiceConfig(BaseModel):
         "make the cameras' renderers (one per image size) before the physics starts and at each reset, instead of at "
         "each size's first frame: MuJoCo holds the GIL while it makes one (~0.25 s idle, seconds under load), which "
         "stalls the physics once per size per world; costs that time at every start even if no camera is used"))
+    camera_lockstep: bool = Field(True, description=(
+        "cameras keep their rate in robot time: at a camera's next frame time, if its last frame is still rendering "
+        "(in the render thread), the physics waits for it (pipelined: a frame renders while the physics runs to the "
+        "next one), so a slow render slows the sim instead of delaying frames by seconds of robot time (at speed "
+        "'max' the physics outran the renders: a first frame arrived 2 robot s late); off: the camera skips its "
+        "turn (counted) and the physics keeps its pace"))
+    camera_lockstep_wait_s: float = Field(10.0, gt=0, description=(
+        "wall seconds the physics waits for a camera's last frame (lockstep) before it skips the turn (counted): "
+        "a hung render thread does not stop the clock"))
     lease_alive_timeout_s: float = Field(0.1, gt=0, description=(
         "wall seconds without a lease holder's `LeaseAlive` beat (50 Hz from a thread of its own) after which the "
         "motion of its zenither, tilt, arm and pan/tilt is paused where they are, until it is heard again; its lease "

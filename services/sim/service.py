@@ -5,8 +5,11 @@ to the wall clock at ``speed`` (or runs as fast as it can with ``speed = "max"``
 clock, and applies commands as they arrive (the base watchdog stops a stale ``cmd_vel``;
 ``estop`` latches). Cameras are rendered only while someone subscribes to them (Zenoh matching
 status), and never on the physics loop: it copies the state a frame needs at the step it is due
-and a render thread with its own GL contexts renders it (services/sim/render.py); a camera whose
-last frame is still being rendered skips its turn (counted), so the physics keeps its rate. Sim-only keys: ``sim/clock``, ``sim/reset`` (query), ``sim/laser_pointer``,
+and a render thread with its own GL contexts renders it (services/sim/render.py), pipelined: a
+frame renders while the physics runs on to the next. At a camera's next frame time with its last
+frame still rendering, the physics waits for it (``camera_lockstep``, the default: every camera
+keeps its rate in robot time, and a slow render slows the sim) or, with lockstep off, the camera
+skips its turn (counted) and the physics keeps its pace. Sim-only keys: ``sim/clock``, ``sim/reset`` (query), ``sim/laser_pointer``,
 ``sim/snapshot`` (query) and ``sim/truth/state`` (for the evaluation harness and tests only).
 
     MUJOCO_GL=egl python -m services.sim --set scenario=phone_on_table --set speed=max
@@ -155,6 +158,8 @@ class SimService(Service):
         # renders run in their own thread (its GL contexts); the loop only copies the state
         self.renders = RenderThread(self.world.rd, cfg.engine.cameras)
         self._cams_rendering: set[str] = set()
+        self._cams_waiting: list[str] = []      # due while their last frame renders (camera_lockstep)
+        self._frames_done = asyncio.Event()    # set when a camera's frame is back from the render thread
         self.frames_skipped = 0  # camera turns skipped: that camera's last frame was still rendering
         await self._prepare_renders()  # (renderers_at_start) before the physics starts: making one holds the GIL
 
@@ -494,6 +499,8 @@ class SimService(Service):
                 self._pause_silent_holders()
             self._promise_clock()
             self._publish_due()
+            if self._cams_waiting:
+                await self._lockstep_cameras()
             now = time.monotonic()
             if now - rtf_wall >= 1.0:
                 self.rtf = (w.time_s - rtf_sim) / (now - rtf_wall)
@@ -541,7 +548,11 @@ class SimService(Service):
         if e["camera"].due(t):
             wanted = [name for name, pub in self.pub_cams.items() if pub.matching]
             due = [name for name in wanted if name not in self._cams_rendering]
-            self.frames_skipped += len(wanted) - len(due)
+            busy = [name for name in wanted if name in self._cams_rendering]
+            if busy and self.config.camera_lockstep:
+                self._cams_waiting = busy  # rendered at this step once their last frame is back (_run)
+            else:
+                self.frames_skipped += len(busy)
             if due:
                 self._render_cameras(due)
         if e["truth"].due(t) and self.pub_truth.matching:
@@ -573,6 +584,23 @@ class SimService(Service):
             self.pub_pt.put(PanTiltState(header=self._h(), pan_rad=float(p.position[0]), tilt_rad=float(p.position[1]),
                                          moving=bool(np.max(np.abs(p.velocity)) > 1e-3)))
 
+    async def _lockstep_cameras(self) -> None:
+        """``camera_lockstep``: the physics is at a frame time of cameras whose last frame is still
+        rendering; wait for them (wall-bounded), then render this step for them, so every camera
+        keeps its robot-time rate whatever the renders cost."""
+        waiting, self._cams_waiting = self._cams_waiting, []
+        deadline = time.monotonic() + self.config.camera_lockstep_wait_s
+        while any(n in self._cams_rendering for n in waiting) and (left := deadline - time.monotonic()) > 0:
+            self._frames_done.clear()
+            try:
+                await within(self._frames_done.wait(), left)
+            except TimeoutError:
+                break
+        ready = [n for n in waiting if n not in self._cams_rendering and self.pub_cams[n].matching]
+        self.frames_skipped += sum(1 for n in waiting if n in self._cams_rendering)
+        if ready:
+            self._render_cameras(ready)
+
     def _render_cameras(self, names: list[str]) -> None:
         """Copy this step's state for ``names`` and hand it to the render thread; the frames
         are encoded there and published from the loop when they are done."""
@@ -591,6 +619,7 @@ class SimService(Service):
 
     def _publish_frames(self, names: list[str], fut) -> None:
         self._cams_rendering.difference_update(names)
+        self._frames_done.set()
         try:
             images = fut.result()
         except Exception as exc:

@@ -263,15 +263,17 @@ async def test_snapshots_and_cameras_do_not_slow_the_physics(router, namespace):
     streaming cameras held the sim at speed 1 to 0.26 of real time (`elle bench sim
     --render-only`): every render ran on the physics loop. Renders now run in a thread of their
     own, so sim time keeps its pace (speed 1: one sim second per wall second) through a burst of
-    snapshots and while four cameras stream; two snapshots are admitted (one renders, one
-    waits), the rest refused with a reason."""
+    snapshots and while four cameras stream (with ``camera_lockstep`` off: a camera skips a turn
+    its last frame is still rendering; with it on, the default, the physics waits for the camera
+    instead, next test); two snapshots are admitted (one renders, one waits), the rest refused
+    with a reason."""
     import shutil
     from pathlib import Path
 
     from schemas.sim import SnapshotReply, SnapshotRequest
 
     out = Path("runs/snapshots") / namespace
-    async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": 1.0}, **SIM):
+    async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": 1.0, "camera_lockstep": False}, **SIM):
         ticks: list[tuple[float, float]] = []
         bus.subscribe(bus.keys.sim_clock, Clock, Fifo(100_000), lambda c: ticks.append((time.monotonic(), c.sim_time_s)))
         while len(ticks) < 20:
@@ -318,3 +320,27 @@ async def test_snapshots_and_cameras_do_not_slow_the_physics(router, namespace):
     # the physics loop for every render is not (old code: 0.26 streaming, load 5)
     assert burst[0] > 0.8, f"sim time ran at {burst[0]:.2f} of real time during the snapshot burst (longest gap {burst[1]:.2f} s)"
     assert streaming[0] > 0.8, f"sim time ran at {streaming[0]:.2f} of real time with four cameras streaming"
+
+
+async def test_camera_lockstep_keeps_every_camera_at_its_rate_in_robot_time(router, namespace):
+    """At speed max the physics outruns the render thread; with ``camera_lockstep`` (the default)
+    it waits at a camera's frame time for that camera's last frame, so the frames keep their
+    robot-time period (10 Hz: one every 0.1 s of sim time, none skipped) and the first arrives
+    within a period or two of the subscription, however slow the renders (with skipping, a first
+    frame came ~2 robot s late at speed max: the eye-in-hand grasp's wait for a frame failed)."""
+    async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": "max"}, **SIM):
+        clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
+        stamps: dict[str, list[float]] = {"hand": [], "omni": []}
+        t_sub = (await clock.get(timeout=30)).sim_time_s
+        for cam, got in stamps.items():
+            bus.subscribe(bus.keys.camera_image(cam), Image, Fifo(256), lambda img, got=got: got.append(img.header.stamp_s))
+        t_end = time.monotonic() + 90
+        while any(len(v) < 15 for v in stamps.values()) and time.monotonic() < t_end:
+            await asyncio.sleep(0.05)
+        period = 1.0 / 10.0  # Rates.camera_hz
+        for cam, got in stamps.items():
+            assert len(got) >= 15, f"{cam}: {len(got)} frames"
+            gaps = np.diff(got[1:15])  # from the second frame: both cameras subscribed by then
+            assert np.all(gaps <= period + 1e-6) and np.all(gaps > 0), f"{cam}: frame gaps {np.round(gaps, 3).tolist()} s (robot)"
+        first = min(v[0] for v in stamps.values())
+        assert first - t_sub < 5 * period, f"the first frame came {first - t_sub:.2f} s (robot) after the subscription"
