@@ -84,59 +84,30 @@ async def test_a_drive_is_refused_while_perception_holds_the_carriage(router, na
         await drive.close()
 
 
-async def test_coarse_navigation_toward_the_phone_on_the_table(router, namespace):
-    """001 sec 4.3.1 on phone_on_table: a click on the phone (from the sim's truth, as a perfect
-    user); Coarse Navigation faces it, runs perception's edge scan as a child goal, asks for the
-    free distance and drives; it stops 0.5 m short of the table's edge (the closest obstacle in
-    the corridor), or, the click being above the floor, no nearer the click than the wall
-    standoff (navigation README), facing the phone; the click it tracked in odom is where the
-    phone is."""
+async def test_coarse_medium_fine_put_the_phone_in_the_grasp_workspace(router, namespace):
+    """001 sec 4.3 on phone_on_table, from a click on the phone (from the sim's truth, as a perfect
+    user), each stage checked against the truth where it ends:
+
+    - Coarse (001 sec 4.3.1) faces the click, runs perception's edge scan as a child goal, asks for
+      the free distance and drives; it stops short of the table's edge (the closest obstacle in
+      the corridor), or, the click being above the floor, no nearer the click than the wall
+      standoff (navigation README), facing the phone; the click it tracked in odom is where the
+      phone is;
+    - Medium (edge scan, 40 cm from the front edge, facing the click) finds the table's height;
+    - Fine (40 cm from the click, grasp scan 20 cm above the surface, manipulator 17 cm from
+      p_close) reports the phone inside the Fig. 8 workspace on its own estimate, and the sim's
+      truth agrees (10-35 cm from the manipulator, +-45 deg).
+
+    Sim speed 2 like the whole-stack tests (robot time throughout)."""
     import numpy as np
 
-    from schemas.navigation import CoarseGoal
-    from schemas.sim import Truth
-    from schemas.specs import NAV_COARSE
-
-    async with router.bus(namespace) as bus, \
-            ServiceUnderTest("sim", router, namespace, config={"speed": 1.0, "scenario": "phone_on_table"}, **SIM), \
-            ServiceUnderTest("perception", router, namespace), \
-            ServiceUnderTest("navigation", router, namespace):
-        bus.clock = RobotClock(bus)
-        status = bus.subscribe(bus.keys.base_gate_status, BaseGateStatus, Latest())
-        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
-        await status.wait_for(lambda s: s.lease_held, 30)
-        t0 = await truth.get(timeout=10)
-        phone = next(o for o in t0.objects if o.category == "cellphone")
-        click = t0.world_to_base(phone.pose.position_m)
-        coarse = ActionClient(bus, NAV_COARSE)
-        res = await coarse.run(CoarseGoal(click_m=tuple(float(v) for v in click)), timeout_s=180)
-        assert res.state == "succeeded", res.reason
-        r = res.result
-        assert r.outcome == "reached" and r.drive is not None and r.drive.outcome == "reached"
-        assert r.free_distance_m < math.hypot(click[0], click[1]), "the table's edge is the closest obstacle"
-        t1 = await truth.get(timeout=5)
-        now = t1.world_to_base(phone.pose.position_m)
-        # where it stopped: the obstacle (the edge) 0.5 m ahead of the base, the phone straight ahead
-        assert abs(math.atan2(now[1], now[0])) < math.radians(5), now
-        moved = math.hypot(t1.robot.x_m - t0.robot.x_m, t1.robot.y_m - t0.robot.y_m)
-        assert abs(moved - r.drive_distance_m) < 0.05, (moved, r.drive_distance_m)
-        # the click tracked in odom is still on the phone (wheel odometry over ~1 m)
-        assert np.linalg.norm(np.asarray(r.click_base_m[:2]) - now[:2]) < 0.03, (r.click_base_m, now)
-        await coarse.close()
-
-
-async def test_coarse_medium_fine_put_the_phone_in_the_grasp_workspace(router, namespace):
-    """001 sec 4.3 on phone_on_table: Coarse, then Medium (edge scan, 40 cm from the front edge,
-    facing the click), then Fine (40 cm from the click, grasp scan 20 cm above the surface,
-    manipulator 17 cm from p_close); Fine reports the phone inside the Fig. 8 workspace on its
-    own estimate, and the sim's truth agrees (10-35 cm from the manipulator, +-45 deg)."""
     from schemas.navigation import CoarseGoal, FineGoal, MediumGoal
     from schemas.sim import Truth
     from schemas.specs import NAV_COARSE, NAV_FINE, NAV_MEDIUM
     from services.common.robot import RobotDescription
 
     async with router.bus(namespace) as bus, \
-            ServiceUnderTest("sim", router, namespace, config={"speed": 1.0, "scenario": "phone_on_table"}, **SIM), \
+            ServiceUnderTest("sim", router, namespace, config={"speed": 2.0, "scenario": "phone_on_table"}, **SIM), \
             ServiceUnderTest("perception", router, namespace), \
             ServiceUnderTest("navigation", router, namespace):
         bus.clock = RobotClock(bus)
@@ -150,6 +121,17 @@ async def test_coarse_medium_fine_put_the_phone_in_the_grasp_workspace(router, n
         coarse, medium, fine = clients
         c = await coarse.run(CoarseGoal(click_m=click), timeout_s=180)
         assert c.state == "succeeded", c.reason
+        r = c.result
+        assert r.outcome == "reached" and r.drive is not None and r.drive.outcome == "reached"
+        assert r.free_distance_m < math.hypot(click[0], click[1]), "the table's edge is the closest obstacle"
+        tc = await truth.get(timeout=5)
+        now = tc.world_to_base(phone.pose.position_m)
+        # where Coarse stopped: facing the phone, having driven what it says
+        assert abs(math.atan2(now[1], now[0])) < math.radians(5), now
+        moved = math.hypot(tc.robot.x_m - t0.robot.x_m, tc.robot.y_m - t0.robot.y_m)
+        assert abs(moved - r.drive_distance_m) < 0.05, (moved, r.drive_distance_m)
+        # the click tracked in odom is still on the phone (wheel odometry over ~1 m)
+        assert np.linalg.norm(np.asarray(r.click_base_m[:2]) - now[:2]) < 0.03, (r.click_base_m, now)
         m = await medium.run(MediumGoal(click_m=c.result.click_odom_m, frame="odom"), timeout_s=180)
         assert m.state == "succeeded", m.reason
         assert m.result.outcome in ("reached", "obstacle")

@@ -104,7 +104,7 @@ async def test_follow_and_back_away_and_a_point_behind_the_wall(router, namespac
 @pytest.mark.timeout(300)
 async def test_align_wall_and_approach_person(router, namespace):
     async with router.bus(namespace) as bus, \
-            ServiceUnderTest("sim", router, namespace, config={"speed": 1.0, "scenario": "person_and_wall"}, **SIM), \
+            ServiceUnderTest("sim", router, namespace, config={"speed": 2.0, "scenario": "person_and_wall"}, **SIM), \
             ServiceUnderTest("perception", router, namespace), \
             ServiceUnderTest("navigation", router, namespace):
         bus.clock = RobotClock(bus)
