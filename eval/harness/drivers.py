@@ -118,6 +118,7 @@ async def run_executive(ctx: TrialContext, timeout_s: float) -> dict[str, Any] |
     statuses = bus.subscribe(k.service("executive", "click", "status"), ClickStatus, Fifo(32))
     requests = bus.subscribe(k.click_request, ClickRequest, Fifo(16))
     state = bus.subscribe(k.service("executive", "state"), ExecutiveState, Latest())
+    nav = watch_nav_results(ctx)   # the surface heights the robot used (not in the outcome's timeline)
     t_end = time.monotonic() + timeout_s
     last: dict[str, Any] | None = None
     all_outcomes: list[dict[str, Any]] = []
@@ -180,8 +181,25 @@ async def run_executive(ctx: TrialContext, timeout_s: float) -> dict[str, Any] |
         ctx.outcomes = all_outcomes
         return last
     finally:
-        for sub in (outcomes, statuses, requests, state):
+        for sub in (outcomes, statuses, requests, state, *nav):
             sub.close()
+
+
+def watch_nav_results(ctx: TrialContext) -> list:
+    """Listen to Medium and Fine Navigation's published results (any goal id, the executive's too):
+    ``ctx.nav_results`` gets (action name, robot time, result dict) for each that succeeded, so the
+    referee can judge the surface height the robot estimated (a harness is a bus client like any)."""
+    from schemas.action import Result
+    from schemas.specs import NAV_FINE, NAV_MEDIUM
+
+    ctx.nav_results = []
+    subs = []
+    for spec in (NAV_MEDIUM, NAV_FINE):
+        def on_result(msg, name=spec.name) -> None:
+            if msg.result is not None:
+                ctx.nav_results.append((name, msg.header.stamp_s, msg.result.model_dump()))
+        subs.append(ctx.bus.subscribe(spec.key(ctx.bus.keys, "result", "*"), Result[spec.Result], Fifo(16), on_result))
+    return subs
 
 
 async def _second_click(ctx: TrialContext, aim_i: int) -> None:
@@ -384,9 +402,11 @@ async def run_trial(stack: EvalStack, truth: TruthLog, protocol, spec: TrialSpec
             # sim's loop, which under heavy load outlasts the supervisor's 10 s hang bound)
             await truth.wait(lambda s: s.scenario == scenario.name, 60)
         else:
-            truth.clear()
+            # a reset keeps the sim's clock (time never goes back): the new world is known by the first
+            # sample that follows the reset's reply, not by a time near zero
             await stack.reset(spec.scenario, spec.seed)
-            await truth.wait(lambda s: s.scenario == scenario.name and s.header.stamp_s < 5.0, 60)
+            truth.clear()
+            await truth.wait(lambda s: s.scenario == scenario.name, 60, what=f"the reset world {scenario.name}")
         stack.fresh = False
         sim0 = truth.latest.header.stamp_s
         if via == "stages":
@@ -400,8 +420,8 @@ async def run_trial(stack: EvalStack, truth: TruthLog, protocol, spec: TrialSpec
             result.failure = f"{SOFTWARE_PREFIX}service restart"
             result.failure_detail = after
         result.sim_s = (truth.latest.header.stamp_s - sim0) if truth.latest else 0.0
-    except asyncio.TimeoutError:
-        result.failure, result.failure_detail = f"{SOFTWARE_PREFIX}timeout", f"the trial passed the harness's {timeout_s:.0f} s"
+    except asyncio.TimeoutError as exc:
+        result.failure, result.failure_detail = f"{SOFTWARE_PREFIX}timeout", str(exc) or f"the trial passed the harness's {timeout_s:.0f} s"
     except Exception as exc:  # noqa: BLE001 - a harness or stack fault is a software failure of the trial
         result.failure, result.failure_detail = f"{SOFTWARE_PREFIX}exception", f"{type(exc).__name__}: {exc}"
     finally:

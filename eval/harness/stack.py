@@ -56,14 +56,14 @@ class TruthLog:
         i = bisect.bisect_right(stamps, t_s) - 1
         return self.samples[max(i, 0)]
 
-    async def wait(self, predicate, timeout_s: float) -> Truth:
+    async def wait(self, predicate, timeout_s: float, what: str = "the condition") -> Truth:
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end:
             s = self.latest
             if s is not None and predicate(s):
                 return s
             await asyncio.sleep(0.05)
-        raise asyncio.TimeoutError("no truth sample matched in time")
+        raise asyncio.TimeoutError(f"no truth sample of {what} within {timeout_s:.0f} s")
 
     def clear(self) -> None:
         self.samples.clear()

@@ -19,9 +19,42 @@ def surface(ctx, outcomes):
     if s is not None:
         chose = outcomes[0].get("behaviour", "") if outcomes else ""
         right = ("Table" in chose) == elevated or not chose
-        return right, f"{name}: done; the executive chose {chose or '(none yet)'}", "perception: surface", {}
+        detail, values = surface_estimate(ctx)
+        err = values.get("height_error_m")
+        if right and err is not None and abs(err) >= SURFACE_OK_M:
+            right = False     # a surface, but not the one the user pointed at
+        return right, f"{name}: done; the executive chose {chose or '(none yet)'}{detail}", "perception: surface", values
     s = step_any(outcomes, name)
     return None, f"{name}: {s.get('outcome')} {s.get('detail', '')}" if s else f"{name} not in the timeline", "", {}
+
+
+SURFACE_OK_M = 0.025   # the estimate within 2.5 cm of the true top is the right surface (as the stages driver)
+
+
+def surface_estimate(ctx) -> tuple[str, dict[str, Any]]:
+    """The height the robot estimated, from navigation's published results (drivers.watch_nav_results):
+    Fine Navigation's when it came from its grasp scan (the robot's final estimate, as 001 sec 4.2.1
+    refines it after the approach), else Medium Navigation's edge scan. (detail, values)."""
+    results = getattr(ctx, "nav_results", [])
+    true_h = ctx.spec.surface_height_m if ctx.spec.surface_height_m is not None else 0.0
+    medium = [r for n, _, r in results if n == "medium" and r.get("outcome") in ("reached", "obstacle")]
+    fine = [r for n, _, r in results if n == "fine" and r.get("surface_height_m") is not None
+            and str(r.get("surface_source", "")).startswith("grasp_scan")]
+    values: dict[str, Any] = {}
+    parts = []
+    if medium:
+        h = float(medium[0]["surface_height_m"])
+        values.update(edge_height_m=h, edge_height_error_m=h - true_h)
+        parts.append(f"the edge scan's surface {h:.4f} m ({(h - true_h) * 1000:+.1f} mm)")
+    if fine:
+        h = float(fine[-1]["surface_height_m"])
+        values.update(height_m=h, height_error_m=h - true_h)
+        parts.append(f"the grasp scan's {h:.4f} m ({(h - true_h) * 1000:+.1f} mm)")
+    elif medium:
+        values.update(height_m=values["edge_height_m"], height_error_m=values["edge_height_error_m"])
+    if not parts:
+        return "", values
+    return "; " + ", ".join(parts) + f", truth {true_h:.3f} m", values
 
 
 def approach(ctx, outcomes):

@@ -138,3 +138,33 @@ def test_the_stages_driver_runs_without_the_executive():
     cfg = tomllib.loads(compose_for_eval(REPO / "compose" / "sim.toml", "s.toml", None, 1.0, without=("executive",)))
     assert "executive" not in cfg["services"] and cfg["services"]["sim"]["config"]["speed"] == 1.0
     assert set(cfg["services"]) == {"sim", "interface", "perception", "navigation", "manipulation"}
+
+
+def _surface_ctx(true_h, nav_results):
+    from types import SimpleNamespace
+
+    spec = TrialSpec(protocol="table1", index=0, seed=0, scenario="s.toml", case="phone on x", group="phone",
+                     stages=["click", "surface"], aims=[], target="phone", surface="t", surface_height_m=true_h)
+    return SimpleNamespace(spec=spec, nav_results=nav_results)
+
+
+def test_the_surface_height_via_the_executive_is_refereed_from_navigations_results():
+    """Via the executive the height is not in the outcome's timeline: the referee takes Fine's grasp-scan
+    height (else Medium's edge scan) from navigation's published results, and a surface 2.5 cm or more
+    off the true top is not the user's surface."""
+    from eval.protocols import checks
+
+    outcomes = [{"behaviour": "Grasp_On_Table", "outcome": "succeeded",
+                 "steps": [{"name": "Medium Navigation", "outcome": "done"}]}]
+    ctx = _surface_ctx(0.70, [("medium", 10.0, {"outcome": "reached", "surface_height_m": 0.7075}),
+                              ("fine", 20.0, {"outcome": "reached", "surface_height_m": 0.705, "surface_source": "grasp_scan"})])
+    ok, detail, _, values = checks.surface(ctx, outcomes)
+    assert ok and values["height_error_m"] == pytest.approx(0.005) and values["edge_height_error_m"] == pytest.approx(0.0075)
+    # Fine fell back to Medium's height: the edge scan's is the estimate
+    ctx = _surface_ctx(0.70, [("medium", 10.0, {"outcome": "reached", "surface_height_m": 0.7075}),
+                              ("fine", 20.0, {"outcome": "reached", "surface_height_m": 0.7075, "surface_source": "medium"})])
+    assert checks.surface(ctx, outcomes)[3]["height_error_m"] == pytest.approx(0.0075)
+    # the wrong surface (e.g. the floor under a table): failed, perception's class
+    ctx = _surface_ctx(0.70, [("medium", 10.0, {"outcome": "reached", "surface_height_m": 0.40})])
+    ok, _, failure, _ = checks.surface(ctx, outcomes)
+    assert ok is False and failure == "perception: surface"

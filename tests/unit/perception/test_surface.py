@@ -71,3 +71,19 @@ def test_voi_mask_is_a_box_around_the_point():
 def test_bad_clouds_are_refused(bad):
     with pytest.raises(PerceptionError):
         detect_surface(bad)
+
+
+@pytest.mark.parametrize("offset_bins,expected_mm", [(0.0, 5.0), (0.2, 4.5), (0.5, 6.25), (-0.4, 6.0)])
+def test_the_papers_z_top_sits_two_bins_above_a_surface_on_the_bin_grid(offset_bins, expected_mm):
+    """Why every Table 1 height read exactly +5.0 mm (issue 13): the paper's rule, not a bin-edge bug.
+    With sigma_z ~ 2.2 mm (the sourced laser on the grasp scan) the count drops below n_max/5 at
+    sqrt(2 ln 5) sigma_z = 3.9 mm above the mean, so z_top is the first bin centre past it: for a
+    surface whose true height is a bin centre (the Table 1 heights are multiples of 2.5 mm) that is
+    exactly 2 bins up; off the grid the same rule reads 4.5-6.5 mm high (whichever bin centre is the
+    first past the crossing, and bin_max itself is up to half a bin off the mean)."""
+    rng = np.random.default_rng(4)
+    h = 0.700 + offset_bins * BIN
+    z = h + rng.normal(0.0, 0.0022, 200_000)
+    pts = np.column_stack([rng.uniform(-0.1, 0.1, (len(z), 2)), z]).astype(np.float32)
+    s = detect_surface(pts)
+    assert (s.height_m - h) * 1000 == pytest.approx(expected_mm, abs=0.01)
