@@ -42,7 +42,7 @@ def json_summary(protocol, results: list[TrialResult]) -> dict[str, Any]:
 
 def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dict[str, Any]) -> str:
     lines = [f"# {protocol.title}", "",
-             f"`elle eval {protocol.name}` via the {meta['via']} driver, seed {meta['seed']}, sim speed {meta['speed']}, "
+             f"`elle eval {protocol.name}` via the {meta['via']} driver, {meta.get('scenarios', 'seed ' + str(meta['seed']))}, sim speed {meta['speed']}, "
              f"{len(results)} trial(s), "
              f"commit {meta['commit']}, {meta['when']}; wall {meta['wall_s'] / 60:.1f} min "
              f"({js['time_per_trial_s'] or 0:.0f} s per trial).", "",
@@ -148,9 +148,10 @@ def make_plots(protocol, results: list[TrialResult], run_dir: Path) -> list[str]
 
 
 def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: str, seed: int, wall_s: float,
-                 plots: bool = True, speed: str = "1.0", commit: str | None = None) -> dict[str, Any]:
+                 plots: bool = True, speed: str = "1.0", commit: str | None = None, scenarios: str = "") -> dict[str, Any]:
     js = json_summary(protocol, results)
     meta = {"protocol": protocol.name, "via": via, "seed": seed, "wall_s": wall_s, "speed": speed,
+            "scenarios": scenarios or f"generated (seed {seed})",
             "commit": _commit() if commit is None else commit,
             "when": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "host": platform.node(),
             "paper": protocol.paper_table()}
@@ -164,19 +165,27 @@ def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: st
     return {"json": js, "figures": figs}
 
 
-def latest_runs() -> dict[tuple[str, str], Path]:
-    """The newest complete run folder of each protocol and driver (by name order: <protocol>-<UTC time>)."""
-    out: dict[tuple[str, str], Path] = {}
-    for p in sorted(RUNS.glob("*-*/results.json")):
+def run_key(meta: dict[str, Any]) -> tuple[str, str, str]:
+    """A run's table in the README: its protocol, its driver and its scene set (seed 0's generated
+    trials and a new seed's are two tables)."""
+    return meta["protocol"], meta["via"], meta.get("scenarios") or f"generated (seed {meta.get('seed', 0)})"
+
+
+def latest_runs(runs: list[Path] | None = None) -> dict[tuple[str, str, str], Path]:
+    """The newest complete run of each protocol, driver and scene set (by the time it was written;
+    a folder's name need not be a time), among ``runs`` (run folders) or every one under runs/eval."""
+    found = [Path(r) / "results.json" for r in runs] if runs else list(RUNS.glob("*/results.json"))
+    out: dict[tuple[str, str, str], Path] = {}
+    for p in sorted(found, key=lambda p: p.stat().st_mtime):
         meta = json.loads(p.read_text())["meta"]
-        out[(meta["protocol"], meta["via"])] = p.parent
+        out[run_key(meta)] = p.parent
     return out
 
 
-def readme_section() -> str:
+def readme_section(runs_given: list[Path] | None = None) -> str:
     from eval.protocols import NAMES, get
 
-    runs = latest_runs()
+    runs = latest_runs(runs_given)
     lines = [README_BEGIN, "", "The papers' experiments in the sim (`elle eval <protocol>`, issue 13): the latest run of each "
              "protocol on this checkout, ours / the paper's. Generated from runs/eval/*/results.json.", ""]
     for name in NAMES:
@@ -195,7 +204,7 @@ def _run_table(proto, run: Path) -> list[str]:
     lines: list[str] = []
     data = json.loads((run / "results.json").read_text())
     meta, js = data["meta"], data["summary"]
-    lines += [f"**{proto.title}** — via the {meta['via']} driver, seed {meta['seed']}, sim speed {meta.get('speed', '1.0')}, "
+    lines += [f"**{proto.title}** — via the {meta['via']} driver, {run_key(meta)[2]}, sim speed {meta.get('speed', '1.0')}, "
               f"{len(data['trials'])} trial(s) (trials {', '.join(str(t['spec']['index']) for t in data['trials'])}), "
               f"commit {meta['commit']}, {meta['when']}, {js['time_per_trial_s'] or 0:.0f} s per trial:", ""]
     lines.append("| group | " + " | ".join(f"{s} (ours / paper)" for s in proto.stages) + " | success (ours / paper) | software faults |")
@@ -215,10 +224,10 @@ def _run_table(proto, run: Path) -> list[str]:
     return lines
 
 
-def update_readme(write: bool = True) -> Path:
+def update_readme(write: bool = True, runs: list[Path] | None = None) -> Path:
     readme = REPO / "README.md"
     text = readme.read_text()
-    section = readme_section()
+    section = readme_section(runs)
     if README_BEGIN in text and README_END in text:
         a = text.index(README_BEGIN)
         b = text.index(README_END) + len(README_END)

@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="reproduce the papers' experiments: elle eval table1|table3|retrieval2008|clickable|fetch; "
                                     "elle eval generate ...; elle eval report")
     p.add_argument("protocol", help="table1, table3, retrieval2008, clickable, fetch; or `generate`, `report`")
-    p.add_argument("rest", nargs="*", help="generate: the protocol")
+    p.add_argument("rest", nargs="*", help="generate: the protocol; report: the run folders to show (default: the "
+                                           "newest run of each protocol, driver and scene set)")
     p.add_argument("--seed", type=int, default=0, help="the generated trial set (and every trial's seed)")
     p.add_argument("--trial", type=int, action="append", help="run only these trial indices (repeatable)")
     p.add_argument("--trials", type=int, default=None, help="run only the first N trials")
@@ -58,7 +59,7 @@ def main(args: argparse.Namespace) -> int:
     if args.protocol == "report":
         from eval.harness.report import update_readme
 
-        path = update_readme(write=args.update_readme)
+        path = update_readme(write=args.update_readme, runs=[Path(r) for r in args.rest] or None)
         print(path.read_text() if not args.update_readme else f"updated {path}")
         return 0
     from eval.protocols import get
@@ -96,7 +97,7 @@ def main(args: argparse.Namespace) -> int:
     from eval.harness.report import write_report
 
     summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots,
-                           speed=str(args.speed), commit=commit)
+                           speed=str(args.speed), commit=commit, scenarios=scenario_source(args))
     if args.json:
         print(json.dumps(summary["json"]))
     else:
@@ -114,6 +115,15 @@ def _generate(args: argparse.Namespace) -> int:
     paths = write(args.rest[0], args.seed, out)
     print(f"{len(paths)} scenario files -> {out}")
     return 0
+
+
+def scenario_source(args) -> str:
+    """What the trials ran on, for the report and the README: the generated set of a seed, or the files."""
+    if args.scenario_dir:
+        return f"the scenarios in {args.scenario_dir}"
+    if args.scenario_file:
+        return f"{len(args.scenario_file)} scenario file(s)"
+    return f"generated (seed {args.seed})"
 
 
 def trial_specs(protocol, args, run_dir: Path) -> list[TrialSpec]:

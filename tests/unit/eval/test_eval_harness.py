@@ -168,3 +168,29 @@ def test_the_surface_height_via_the_executive_is_refereed_from_navigations_resul
     ctx = _surface_ctx(0.70, [("medium", 10.0, {"outcome": "reached", "surface_height_m": 0.40})])
     ok, _, failure, _ = checks.surface(ctx, outcomes)
     assert ok is False and failure == "perception: surface"
+
+
+def test_the_readme_keeps_one_table_per_scene_set_the_newest_run_of_each(tmp_path):
+    import json
+    import os
+
+    from eval.harness.report import latest_runs, run_key
+
+    def run(name, seed, mtime, scenarios=None):
+        d = tmp_path / name
+        d.mkdir()
+        meta = {"protocol": "table1", "via": "executive", "seed": seed}
+        if scenarios:
+            meta["scenarios"] = scenarios
+        (d / "results.json").write_text(json.dumps({"meta": meta}))
+        os.utime(d / "results.json", (mtime, mtime))
+        return d
+
+    # folder names are not times: the write time orders them
+    a, b = run("zz-old", 0, 1000), run("aa-new", 0, 2000)
+    c = run("unseen", 4242, 1500)
+    d = run("lab", 0, 1200, scenarios="the scenarios in my_home/")
+    got = latest_runs([a, b, c, d])
+    assert got == {("table1", "executive", "generated (seed 0)"): b, ("table1", "executive", "generated (seed 4242)"): c,
+                   ("table1", "executive", "the scenarios in my_home/"): d}
+    assert run_key({"protocol": "fetch", "via": "stages", "seed": 3}) == ("fetch", "stages", "generated (seed 3)")
