@@ -22,7 +22,8 @@ REPO = Path(__file__).resolve().parents[2]
 PAPER_FILE_CANDIDATES = (REPO.parent / "shared" / "eval" / "paper_results.yaml", Path("/work/shared/eval/paper_results.yaml"))
 
 # -- failure classes (issue 13 item 4) ------------------------------------------------------------
-PERCEPTION = ("perception: click", "perception: surface", "perception: segmentation", "perception: wrong object")
+PERCEPTION = ("perception: click", "perception: surface", "perception: segmentation", "perception: wrong object",
+              "perception: overhead check")
 NAVIGATION = ("navigation: blocked", "navigation: timeout", "navigation: off target")
 GRASP = ("grasp: miss", "grasp: slip", "grasp: false verdict")
 MANIPULATION = ("manipulation: place", "manipulation: delivery", "manipulation: touch")
@@ -141,6 +142,8 @@ def classify_text(text: str, step: str = "") -> str:
         return "navigation: timeout" if svc == "navigation" else f"{SOFTWARE_PREFIX}timeout"
     if "blocked" in t or "obstacle" in t or "outside the grasp workspace" in t:
         return "navigation: blocked"
+    if "overhead check" in t or "in the way above the grasp" in t:
+        return "perception: overhead check"    # 001 sec 4.4.3: the grasp's sweep not clear (a feature, not the segment)
     if "surface" in t and ("no " in t or "not find" in t or "could not" in t):
         return "perception: surface"
     if "object" in t and ("no " in t or "not find" in t or "segment" in t):

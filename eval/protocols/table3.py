@@ -6,7 +6,7 @@ with the stages driver: the centroid of the segmented object closest to the clic
 
 from __future__ import annotations
 
-from eval.harness.core import fraction, paper
+from eval.harness.core import classify_outcome, fraction, paper
 from eval.protocols import checks
 from eval.protocols.base import Protocol, judge_sequence, step_any
 
@@ -20,7 +20,8 @@ def _segmented(ctx, outcomes):
     g = step_any(outcomes, "grasp scan")
     if g is not None and g.get("outcome") == "done":
         o = outcomes[-1] if outcomes else {}
-        return False, f"after the grasp scan: {o.get('reason', '')}", "perception: segmentation", {}
+        f = classify_outcome(o) if o.get("outcome") != "succeeded" else "perception: segmentation"
+        return False, f"after the grasp scan: {o.get('reason', '')}", f if f.startswith("perception") else "perception: segmentation", {}
     return None, "the grasp scan did not run", "", {}
 
 

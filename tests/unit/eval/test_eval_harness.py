@@ -99,6 +99,9 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
      "software: robot state unknown (no gripper state from manipulation)"),
     ({"outcome": "failed", "reason": "I could not drive: the navigation service is not running", "steps": []},
      "software: navigation not running"),
+    ({"outcome": "failed", "reason": "I could not find an object near the point you selected that I can grasp (something "
+      "is in the way above the grasp (overhead check))", "steps": [{"name": "grasp scan", "outcome": "done"}]},
+     "perception: overhead check"),
     ({"outcome": "failed", "reason": "blocked by an obstacle",
       "steps": [{"name": "Coarse Navigation", "outcome": "failed", "detail": "blocked by an obstacle"}]}, "navigation: blocked"),
 ])
