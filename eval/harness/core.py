@@ -128,6 +128,8 @@ def classify_text(text: str, step: str = "") -> str:
         return f"{SOFTWARE_PREFIX}{m.group(1)}/{m.group(2)} not available"
     if "unknown action" in t:
         return f"{SOFTWARE_PREFIX}{_SERVICE_OF_STEP.get(step, 'a service')}: {step or 'an action'} not available"
+    if "not built yet" in t or "not implemented" in t:   # a method the stack does not have (e.g. 002's eye-in-hand grasp)
+        return f"{SOFTWARE_PREFIX}{_SERVICE_OF_STEP.get(step, 'a service')}: {step or 'a step'} not built"
     m = re.search(r"the (\w+) service is not running", t)
     if m:
         return f"{SOFTWARE_PREFIX}{m.group(1)} not running"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from eval.harness.core import world_to_base
+from eval.harness.core import classify_text, is_software, world_to_base
 from eval.protocols.base import step_any, step_done
 
 
@@ -80,8 +80,8 @@ def grasp(ctx, outcomes):
         return True, f"truth: {how}", "", {}
     if held != said:
         return False, f"truth: {how}; the grasp step {s.get('outcome')}", "grasp: false verdict", {}
-    if s.get("outcome") in ("failed",) and ("not available" in s.get("detail", "") or "not running" in s.get("detail", "")):
-        return None, s.get("detail", ""), "", {}
+    if s.get("outcome") in ("failed",) and is_software(classify_text(s.get("detail", ""), "grasp")):
+        return None, s.get("detail", ""), "", {}     # not tried: the stack could not (not available / running / built)
     tr = ctx.truth.latest
     o = ctx.object_truth(ctx.spec.target, tr)
     moved = math.dist(o.pose.position_m[:2], _start_xy(ctx))

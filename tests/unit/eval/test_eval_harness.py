@@ -102,6 +102,10 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
     ({"outcome": "failed", "reason": "I could not find an object near the point you selected that I can grasp (something "
       "is in the way above the grasp (overhead check))", "steps": [{"name": "grasp scan", "outcome": "done"}]},
      "perception: overhead check"),
+    ({"outcome": "failed", "reason": "I could not grasp the object: it was not possible (the eye-in-hand grasp (002 sec "
+      "4.4) is not built yet; use method overhead_2009)", "steps": [{"name": "grasp", "outcome": "failed", "detail":
+      "I could not grasp the object: it was not possible (the eye-in-hand grasp (002 sec 4.4) is not built yet)"}]},
+     "software: manipulation: grasp not built"),
     ({"outcome": "failed", "reason": "blocked by an obstacle",
       "steps": [{"name": "Coarse Navigation", "outcome": "failed", "detail": "blocked by an obstacle"}]}, "navigation: blocked"),
 ])
