@@ -71,10 +71,10 @@ def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dic
         verdict = "success" if r.success else r.failure
         lines.append(f"| {r.spec.index} | {r.spec.case} | {r.spec.seed} | " + " | ".join(cells) +
                      f" | {verdict} | {r.wall_s:.0f} | {r.sim_s:.0f} |")
-    lines += ["", "Why each failed trial failed:", ""]
-    for r in results:
-        if not r.success:
-            lines.append(f"- trial {r.spec.index} ({r.spec.case}): {r.failure} — {r.failure_detail}")
+    failed = [r for r in results if not r.success]
+    lines += ["", "Why each failed trial failed:" if failed else "No trial failed.", ""]
+    for r in failed:
+        lines.append(f"- trial {r.spec.index} ({r.spec.case}): {r.failure} — {r.failure_detail}")
     lines += ["", f"Replay one: `elle eval {protocol.name} --seed {meta['seed']} --trial N"
               + (f" --via {meta['via']}" if meta["via"] != protocol.default_via else "") + f" --speed {meta.get('speed', '1.0')}`."]
     return "\n".join(lines) + "\n"
