@@ -135,6 +135,8 @@ def classify_text(text: str, step: str = "") -> str:
         return f"{SOFTWARE_PREFIX}{m.group(1)} not running"
     if ("robot state" in t and "unknown" in t) or "gripper status" in t or "gripper state" in t:
         return f"{SOFTWARE_PREFIX}robot state unknown (no gripper state from manipulation)"
+    if "lost the lease" in t or "no lease for" in t:    # an actuator's owner lost it mid-action (a late renewal under load)
+        return f"{SOFTWARE_PREFIX}lease lost"
     if "went wrong in my software" in t or "exception" in t or "error:" in t:
         return f"{SOFTWARE_PREFIX}exception"
     if "hung" in t or "heartbeat" in t or "restart" in t:

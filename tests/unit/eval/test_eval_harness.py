@@ -106,6 +106,9 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
       "4.4) is not built yet; use method overhead_2009)", "steps": [{"name": "grasp", "outcome": "failed", "detail":
       "I could not grasp the object: it was not possible (the eye-in-hand grasp (002 sec 4.4) is not built yet)"}]},
      "software: manipulation: grasp not built"),
+    ({"outcome": "failed", "reason": "I could not grasp the object (lost the lease: no lease for zenither: the hardware "
+      "driver sim did not answer (Timeout))", "steps": [{"name": "grasp", "outcome": "failed", "detail": "lost the lease"}]},
+     "software: lease lost"),
     ({"outcome": "failed", "reason": "blocked by an obstacle",
       "steps": [{"name": "Coarse Navigation", "outcome": "failed", "detail": "blocked by an obstacle"}]}, "navigation: blocked"),
 ])
