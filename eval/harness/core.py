@@ -97,6 +97,35 @@ class TrialResult:
         d["paper_like"] = self.paper_like
         return d
 
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> "TrialResult":
+        spec = dict(d["spec"])
+        spec["aims"] = [Aim(**a) for a in spec.get("aims", [])]
+        fields = {k: v for k, v in d.items() if k not in ("spec", "stages", "paper_like")}
+        return cls(spec=TrialSpec(**spec), stages=[Stage(**s) for s in d["stages"]], **fields)
+
+
+def reclassify(result: TrialResult) -> bool:
+    """Re-read a finished trial's failure class from its stored timeline with today's rules (the
+    classes only: no truth-judged verdict changes). A stage failed *by* the outcome (its detail
+    carries the outcome's reason, or its step was cancelled) whose outcome is a software fault
+    becomes unreached with that class. True when something changed."""
+    o = result.outcome or {}
+    if result.success or is_software(result.failure) or o.get("outcome") not in ("failed", "refused"):
+        return False
+    cls = classify_outcome(o)
+    if not is_software(cls):
+        return False
+    bad = next((s for s in result.stages if s.ok is False), None)
+    reason = (o.get("reason") or "").strip()
+    step = failed_step(o) or {}
+    if bad is None or not ((reason and reason in bad.detail) or "cancelled" in bad.detail or step.get("name") == bad.name):
+        return False
+    bad.ok, bad.failure = None, cls
+    result.failure = cls
+    result.failure_detail = bad.detail if reason in bad.detail else f"{bad.detail}; {o.get('outcome')}: {reason}".strip("; ")
+    return True
+
 
 def finish(result: TrialResult) -> TrialResult:
     """The trial's verdict from its stages: success when every stage succeeded; else the first
@@ -135,11 +164,11 @@ def classify_text(text: str, step: str = "") -> str:
         return f"{SOFTWARE_PREFIX}{m.group(1)} not running"
     if ("robot state" in t and "unknown" in t) or "gripper status" in t or "gripper state" in t:
         return f"{SOFTWARE_PREFIX}robot state unknown (no gripper state from manipulation)"
-    if "lost the lease" in t or "no lease for" in t:    # an actuator's owner lost it mid-action (a late renewal under load)
+    if "lost the lease" in t or "no lease for" in t or "cannot renew" in t or "was lost mid-drive" in t:    # an actuator's owner lost it mid-action (a late renewal under load)
         return f"{SOFTWARE_PREFIX}lease lost"
     if "went wrong in my software" in t or "exception" in t or "error:" in t:
         return f"{SOFTWARE_PREFIX}exception"
-    if "hung" in t or "heartbeat" in t or "restart" in t:
+    if "hung" in t or "heartbeat" in t or "restart" in t or "stopped responding" in t:
         return f"{SOFTWARE_PREFIX}service restart"
     if "timed_out" in t or "timed out" in t or "timeout" in t or "no result within" in t:
         svc = _SERVICE_OF_STEP.get(step, "")

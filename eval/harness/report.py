@@ -45,7 +45,9 @@ def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dic
              f"`elle eval {protocol.name}` via the {meta['via']} driver, {meta.get('scenarios', 'seed ' + str(meta['seed']))}, sim speed {meta['speed']}, "
              f"{len(results)} trial(s), "
              f"commit {meta['commit']}, {meta['when']}; wall {meta['wall_s'] / 60:.1f} min "
-             f"({js['time_per_trial_s'] or 0:.0f} s per trial).", "",
+             f"({js['time_per_trial_s'] or 0:.0f} s per trial)"
+             + (f"; failure classes re-read from the stored timelines ({meta['reclassified']})" if meta.get("reclassified") else "")
+             + ".", "",
              "Ours / the paper's (a stage's denominator is the trials that reached it; software faults are left out "
              "of the counts and listed apart).", "",
              protocol.markdown(results, protocol.summary(results)), ""]
@@ -148,13 +150,15 @@ def make_plots(protocol, results: list[TrialResult], run_dir: Path) -> list[str]
 
 
 def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: str, seed: int, wall_s: float,
-                 plots: bool = True, speed: str = "1.0", commit: str | None = None, scenarios: str = "") -> dict[str, Any]:
+                 plots: bool = True, speed: str = "1.0", commit: str | None = None, scenarios: str = "",
+                 extra_meta: dict[str, Any] | None = None) -> dict[str, Any]:
     js = json_summary(protocol, results)
     meta = {"protocol": protocol.name, "via": via, "seed": seed, "wall_s": wall_s, "speed": speed,
             "scenarios": scenarios or f"generated (seed {seed})",
             "commit": _commit() if commit is None else commit,
             "when": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "host": platform.node(),
             "paper": protocol.paper_table()}
+    meta.update(extra_meta or {})
     (run_dir / "results.json").write_text(json.dumps({"meta": meta, "summary": js, "trials": [r.to_json() for r in results]},
                                                      indent=1, default=str))
     (run_dir / "report.md").write_text(markdown(protocol, results, js, meta))
@@ -163,6 +167,25 @@ def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: st
     if partial.exists():
         partial.unlink()
     return {"json": js, "figures": figs}
+
+
+def reclassify_run(run_dir: Path, plots: bool = True) -> int:
+    """`elle eval report --reclassify DIR`: re-read the failure classes of a finished run from its
+    stored timelines with today's rules (core.reclassify; verdicts judged from truth stay) and
+    rewrite its results.json and report.md. Returns how many trials changed."""
+    from eval.harness.core import TrialResult, reclassify
+    from eval.protocols import get
+
+    data = json.loads((run_dir / "results.json").read_text())
+    meta = data["meta"]
+    results = [TrialResult.from_json(t) for t in data["trials"]]
+    changed = sum(reclassify(r) for r in results)
+    extra = {"when": meta["when"], "host": meta.get("host", ""),
+             "reclassified": (meta.get("reclassified", "") + f"; {changed} trial(s) at {_commit()}").lstrip("; ")}
+    write_report(get(meta["protocol"]), results, run_dir, via=meta["via"], seed=meta["seed"], wall_s=meta["wall_s"],
+                 plots=plots, speed=meta.get("speed", "1.0"), commit=meta["commit"], scenarios=meta.get("scenarios", ""),
+                 extra_meta=extra)
+    return changed
 
 
 def run_key(meta: dict[str, Any]) -> tuple[str, str, str]:
@@ -206,7 +229,8 @@ def _run_table(proto, run: Path) -> list[str]:
     meta, js = data["meta"], data["summary"]
     lines += [f"**{proto.title}** — via the {meta['via']} driver, {run_key(meta)[2]}, sim speed {meta.get('speed', '1.0')}, "
               f"{len(data['trials'])} trial(s) (trials {', '.join(str(t['spec']['index']) for t in data['trials'])}), "
-              f"commit {meta['commit']}, {meta['when']}, {js['time_per_trial_s'] or 0:.0f} s per trial:", ""]
+              f"commit {meta['commit']}, {meta['when']}, {js['time_per_trial_s'] or 0:.0f} s per trial"
+              + (f" (failure classes re-read: {meta['reclassified']})" if meta.get("reclassified") else "") + ":", ""]
     lines.append("| group | " + " | ".join(f"{s} (ours / paper)" for s in proto.stages) + " | success (ours / paper) | software faults |")
     lines.append("|---|" + "---|" * (len(proto.stages) + 2))
     for g in proto.groups:

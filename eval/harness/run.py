@@ -50,6 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--no-snapshots", action="store_true")
     p.add_argument("--update-readme", action="store_true", help="report: rewrite README's Evaluation section")
+    p.add_argument("--reclassify", action="store_true",
+                   help="report: re-read the failure classes of the given run folders with today's rules, rewrite their reports")
     p.set_defaults(fn=main)
 
 
@@ -57,8 +59,12 @@ def main(args: argparse.Namespace) -> int:
     if args.protocol == "generate":
         return _generate(args)
     if args.protocol == "report":
-        from eval.harness.report import update_readme
+        from eval.harness.report import reclassify_run, update_readme
 
+        if args.reclassify:
+            for r in args.rest:
+                print(f"{r}: {reclassify_run(Path(r), plots=not args.no_plots)} trial(s) reclassified")
+            return 0
         path = update_readme(write=args.update_readme, runs=[Path(r) for r in args.rest] or None)
         print(path.read_text() if not args.update_readme else f"updated {path}")
         return 0

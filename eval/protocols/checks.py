@@ -75,6 +75,8 @@ def grasp(ctx, outcomes):
     if s is None:
         return None, "grasp not in the timeline", "", {}
     held, how = ctx.held(ctx.start_z[ctx.spec.target])
+    if s.get("outcome") == "cancelled":    # the executive stopped it (a monitor's fault, a stop): not the grasp's verdict
+        return None, f"the grasp step was cancelled (truth: {how})", "", {}
     said = s.get("outcome") == "done"
     if held and said:
         return True, f"truth: {how}", "", {}

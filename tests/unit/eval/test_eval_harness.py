@@ -109,6 +109,13 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
     ({"outcome": "failed", "reason": "I could not grasp the object (lost the lease: no lease for zenither: the hardware "
       "driver sim did not answer (Timeout))", "steps": [{"name": "grasp", "outcome": "failed", "detail": "lost the lease"}]},
      "software: lease lost"),
+    ({"outcome": "failed", "reason": "I could not drive toward the point: something is in the way (the base was lost "
+      "mid-drive: cannot renew base: lease f67 is not the current one)",
+      "steps": [{"name": "drive toward the point", "outcome": "failed", "detail": "I could not drive toward the point: something "
+                 "is in the way (the base was lost mid-drive: cannot renew base: lease f67 is not the current one)"}]},
+     "software: lease lost"),
+    ({"outcome": "failed", "reason": "the manipulation service stopped responding (no heartbeat for 5.0 s)",
+      "steps": [{"name": "grasp", "outcome": "cancelled", "detail": ""}]}, "software: service restart"),
     ({"outcome": "failed", "reason": "blocked by an obstacle",
       "steps": [{"name": "Coarse Navigation", "outcome": "failed", "detail": "blocked by an obstacle"}]}, "navigation: blocked"),
 ])
@@ -204,3 +211,31 @@ def test_the_readme_keeps_one_table_per_scene_set_the_newest_run_of_each(tmp_pat
     assert got == {("table1", "executive", "generated (seed 0)"): b, ("table1", "executive", "generated (seed 4242)"): c,
                    ("table1", "executive", "the scenarios in my_home/"): d}
     assert run_key({"protocol": "fetch", "via": "stages", "seed": 3}) == ("fetch", "stages", "generated (seed 3)")
+
+
+def test_reclassify_reads_a_stored_timeline_with_todays_rules_and_keeps_truths_verdicts():
+    from eval.harness.core import reclassify
+
+    lost = "I could not approach the edge of the surface: something is in the way (the base was lost mid-drive: cannot renew base)"
+    r = _result("phone", [("click", True), ("surface", False), ("approach", None), ("grasp", None)])
+    r.stages[1].detail = f"Medium Navigation: failed {lost}"
+    r.failure = ""
+    r.outcome = {"outcome": "failed", "reason": lost, "steps": [{"name": "Medium Navigation", "outcome": "failed", "detail": lost}]}
+    r = finish(r)
+    r.failure = "perception: surface"           # what the older rules said
+    back = TrialResult.from_json(r.to_json())
+    assert reclassify(back) and back.failure == "software: lease lost" and back.stage("surface").ok is None
+    assert not back.paper_like
+    # a grasp judged from truth (robot said done, nothing held) stays, whatever ended the outcome later
+    g = _result("phone", [("click", True), ("surface", True), ("approach", True), ("grasp", False)])
+    g.stages[3].detail = "truth: lifted 0.0 cm, fingers []; the grasp step done"
+    g.failure = "grasp: false verdict"
+    g.outcome = {"outcome": "failed", "reason": "the manipulation service stopped responding (no heartbeat for 5.0 s)",
+                 "steps": [{"name": "grasp", "outcome": "done"}, {"name": "back away and turn", "outcome": "cancelled"}]}
+    assert not reclassify(g) and g.failure == "grasp: false verdict"
+    # the step itself failed for a software reason (a method not built): not the grasp's miss
+    nb = "I could not grasp the object: it was not possible (the eye-in-hand grasp (002 sec 4.4) is not built yet)"
+    m = _result("all", [("click", True), ("approach", True), ("grasp", False)])
+    m.stages[2].detail, m.failure = "truth: lifted 0.0 cm, fingers []", "grasp: miss"
+    m.outcome = {"outcome": "failed", "reason": nb, "steps": [{"name": "grasp", "outcome": "failed", "detail": nb}]}
+    assert reclassify(m) and m.failure == "software: manipulation: grasp not built"
