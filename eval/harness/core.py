@@ -114,6 +114,18 @@ def reclassify(result: TrialResult) -> bool:
     if result.success or is_software(result.failure) or o.get("outcome") not in ("failed", "refused"):
         return False
     cls = classify_outcome(o)
+    bad = next((s for s in result.stages if s.ok is False), None)
+    if cls == "perception: click" and bad is not None and bad.name not in ("click", "second_click") \
+            and "second click" in bad.detail:
+        # no second click seen: charge it to the second click, not to the protocol's next stage
+        bad.ok, bad.failure = None, ""
+        st = next((s for s in result.stages if s.name == "second_click"), None)
+        if st is None:
+            st = Stage("second_click")
+            result.stages.append(st)
+        st.ok, st.failure, st.detail = False, cls, f"{o.get('outcome')}: {o.get('reason', '')}"
+        result.failure, result.failure_detail = cls, st.detail
+        return True
     if not is_software(cls):
         return False
     bad = next((s for s in result.stages if s.ok is False), None)

@@ -144,12 +144,25 @@ def judge_sequence(ctx, outcomes: list[dict[str, Any]], checks) -> None:
             f = failure or classify_outcome(o)
             if o.get("harness_timeout"):
                 f = f"{SOFTWARE_PREFIX}timeout"
+            if f == "perception: click":   # the robot never saw the second click: the click's failure, not this stage's
+                mark_second_click_failed(ctx.stages, f"{o.get('outcome')}: {o.get('reason', '')}")
+                return
             ctx.stage(stage, None if is_software(f) else False, f"{detail}; {o.get('outcome')}: {o.get('reason', '')}".strip("; "),
                       f, **values)
             return
         ctx.stage(stage, ok, detail, failure, **values)
         if not ok:
             return
+
+
+def mark_second_click_failed(stages: dict, detail: str) -> None:
+    """The robot asked again and saw no second click (002 sec 4.2): a ``second_click`` stage fails
+    (the protocol's later stages stay unreached)."""
+    from eval.harness.core import Stage
+
+    st = stages.setdefault("second_click", Stage("second_click"))
+    st.ok, st.failure = False, "perception: click"
+    st.detail = f"{st.detail}; {detail}".strip("; ") if st.ok is not None and st.detail else detail
 
 
 def mean_abs(xs: list[float]) -> float | None:

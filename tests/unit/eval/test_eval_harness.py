@@ -239,3 +239,28 @@ def test_reclassify_reads_a_stored_timeline_with_todays_rules_and_keeps_truths_v
     m.stages[2].detail, m.failure = "truth: lifted 0.0 cm, fingers []", "grasp: miss"
     m.outcome = {"outcome": "failed", "reason": nb, "steps": [{"name": "grasp", "outcome": "failed", "detail": nb}]}
     assert reclassify(m) and m.failure == "software: manipulation: grasp not built"
+    # no second click seen: the second click fails, not the surface stage
+    nc = "I did not see a second click within 60 s; please point again"
+    c = _result("phone", [("click", True), ("surface", False), ("approach", None), ("grasp", None)])
+    c.stages[1].detail, c.failure = f"Medium Navigation not in the timeline; failed: {nc}", "perception: click"
+    c.outcome = {"outcome": "failed", "reason": nc, "steps": [{"name": "wait for a second click", "outcome": "failed", "detail": nc}]}
+    assert reclassify(c) and c.stage("surface").ok is None and c.stage("second_click").ok is False
+    assert c.failure == "perception: click" and c.paper_like
+
+
+def test_judge_sequence_charges_a_missing_second_click_to_the_second_click():
+    from types import SimpleNamespace
+
+    from eval.protocols import checks
+    from eval.protocols.base import judge_sequence
+
+    nc = "I did not see a second click within 60 s; please point again"
+    stages = {n: Stage(n) for n in ("click", "surface", "approach", "grasp")}
+    stages["click"].ok = True
+    ctx = SimpleNamespace(stages=stages, spec=SimpleNamespace(surface_height_m=0.7), nav_results=[])
+    ctx.stage = lambda name, ok, detail="", failure="", **v: setattr(stages[name], "ok", ok)
+    outcomes = [{"outcome": "failed", "reason": nc, "behaviour": "",
+                 "steps": [{"name": "wait for a second click", "outcome": "failed", "detail": nc}]}]
+    judge_sequence(ctx, outcomes, [("surface", checks.surface), ("approach", checks.approach)])
+    assert stages["surface"].ok is None and stages["second_click"].ok is False
+    assert stages["second_click"].failure == "perception: click"
