@@ -111,6 +111,14 @@ def reclassify(result: TrialResult) -> bool:
     carries the outcome's reason, or its step was cancelled) whose outcome is a software fault
     becomes unreached with that class. True when something changed."""
     o = result.outcome or {}
+    grasp = next((s for s in result.stages if s.name == "grasp"), None)
+    if (not result.success and result.failure.startswith(f"{SOFTWARE_PREFIX}unclassified") and grasp is not None
+            and grasp.ok is None and o.get("behaviour") == "Follow_Laserpoint" and result.spec.target):
+        # an older rule's gap: no object found near a floor click, the executive drove there (003 Fig. 2)
+        grasp.ok, grasp.failure = False, "perception: segmentation"
+        grasp.detail = "the executive found no object near the click and drove to the point instead (003 Fig. 2)"
+        result.failure, result.failure_detail = grasp.failure, grasp.detail
+        return True
     if result.success or is_software(result.failure) or o.get("outcome") not in ("failed", "refused"):
         return False
     cls = classify_outcome(o)

@@ -73,6 +73,11 @@ def grasp(ctx, outcomes):
     """The grasp step done and the object held by truth (both fingers on it, 3 cm above where it lay)."""
     s = step_any(outcomes, "grasp")
     if s is None:
+        chose = outcomes[0].get("behaviour", "") if outcomes else ""
+        if chose == "Follow_Laserpoint" and ctx.spec.target:
+            # 003 Fig. 2: a floor click with no object found near it is a point to drive to
+            return False, "the executive found no object near the click and drove to the point instead (003 Fig. 2)", \
+                "perception: segmentation", {}
         return None, "grasp not in the timeline", "", {}
     held, how = ctx.held(ctx.start_z[ctx.spec.target])
     if s.get("outcome") == "cancelled":    # the executive stopped it (a monitor's fault, a stop): not the grasp's verdict

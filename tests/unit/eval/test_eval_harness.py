@@ -264,3 +264,21 @@ def test_judge_sequence_charges_a_missing_second_click_to_the_second_click():
     judge_sequence(ctx, outcomes, [("surface", checks.surface), ("approach", checks.approach)])
     assert stages["surface"].ok is None and stages["second_click"].ok is False
     assert stages["second_click"].failure == "perception: click"
+
+
+def test_a_grasp_trial_the_executive_took_for_a_floor_point_is_a_segmentation_failure():
+    from types import SimpleNamespace
+
+    from eval.protocols import checks
+
+    ctx = SimpleNamespace(spec=SimpleNamespace(target="pill"))
+    outcomes = [{"behaviour": "Follow_Laserpoint", "outcome": "succeeded", "steps": [{"name": "drive to the point", "outcome": "done"}]}]
+    ok, _, failure, _ = checks.grasp(ctx, outcomes)
+    assert ok is False and failure == "perception: segmentation"
+    from eval.harness.core import reclassify
+
+    r = _result("pill", [("click", True), ("surface", True), ("approach", True), ("grasp", None)],
+                failure="software: unclassified (Follow_Laserpoint done)", protocol="table1")
+    r.spec.target = "pill"
+    r.outcome = outcomes[0]
+    assert reclassify(r) and r.failure == "perception: segmentation" and r.paper_like and r.stage("grasp").ok is False
