@@ -47,6 +47,7 @@ def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dic
              f"commit {meta['commit']}, {meta['when']}; wall {meta['wall_s'] / 60:.1f} min "
              f"({js['time_per_trial_s'] or 0:.0f} s per trial)"
              + (f"; failure classes re-read from the stored timelines ({meta['reclassified']})" if meta.get("reclassified") else "")
+             + "".join(f"; {n}" for n in meta.get("reruns", []))
              + ".", "",
              "Ours / the paper's (a stage's denominator is the trials that reached it; software faults are left out "
              "of the counts and listed apart).", "",
@@ -180,7 +181,7 @@ def reclassify_run(run_dir: Path, plots: bool = True) -> int:
     meta = data["meta"]
     results = [TrialResult.from_json(t) for t in data["trials"]]
     changed = sum(reclassify(r) for r in results)
-    extra = {"when": meta["when"], "host": meta.get("host", ""),
+    extra = {"when": meta["when"], "host": meta.get("host", ""), "reruns": meta.get("reruns", []),
              "reclassified": (meta.get("reclassified", "") + f"; {changed} trial(s) at {_commit()}").lstrip("; ")}
     write_report(get(meta["protocol"]), results, run_dir, via=meta["via"], seed=meta["seed"], wall_s=meta["wall_s"],
                  plots=plots, speed=meta.get("speed", "1.0"), commit=meta["commit"], scenarios=meta.get("scenarios", ""),
@@ -230,7 +231,8 @@ def _run_table(proto, run: Path) -> list[str]:
     lines += [f"**{proto.title}** — via the {meta['via']} driver, {run_key(meta)[2]}, sim speed {meta.get('speed', '1.0')}, "
               f"{len(data['trials'])} trial(s) (trials {', '.join(str(t['spec']['index']) for t in data['trials'])}), "
               f"commit {meta['commit']}, {meta['when']}, {js['time_per_trial_s'] or 0:.0f} s per trial"
-              + (f" (failure classes re-read: {meta['reclassified']})" if meta.get("reclassified") else "") + ":", ""]
+              + (f" (failure classes re-read: {meta['reclassified']})" if meta.get("reclassified") else "")
+              + "".join(f"; {n}" for n in meta.get("reruns", [])) + ":", ""]
     lines.append("| group | " + " | ".join(f"{s} (ours / paper)" for s in proto.stages) + " | success (ours / paper) | software faults |")
     lines.append("|---|" + "---|" * (len(proto.stages) + 2))
     for g in proto.groups:

@@ -50,6 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--no-snapshots", action="store_true")
     p.add_argument("--update-readme", action="store_true", help="report: rewrite README's Evaluation section")
+    p.add_argument("--rerun-faults", metavar="RUN_DIR",
+                   help="run again the trials of RUN_DIR that ended in a software fault, and merge them into its report")
     p.add_argument("--reclassify", action="store_true",
                    help="report: re-read the failure classes of the given run folders with today's rules, rewrite their reports")
     p.set_defaults(fn=main)
@@ -76,11 +78,16 @@ def main(args: argparse.Namespace) -> int:
         print(f"elle eval: {exc.args[0]}", file=sys.stderr)
         return 2
     stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(args.out) if args.out else RUNS / f"{protocol.name}-{stamp}"
+    parent = None
+    if args.rerun_faults:   # the software-fault trials of a finished run, again; merged into its report
+        parent = Path(args.rerun_faults).resolve()
+        run_dir = parent / f"rerun-{stamp}"
+    else:
+        run_dir = Path(args.out) if args.out else RUNS / f"{protocol.name}-{stamp}"
     if not run_dir.is_absolute():
         run_dir = REPO / run_dir
     run_dir.mkdir(parents=True, exist_ok=True)
-    specs = trial_specs(protocol, args, run_dir)
+    specs = rerun_specs(parent) if parent else trial_specs(protocol, args, run_dir)
     if not specs:
         print("elle eval: no trials selected", file=sys.stderr)
         return 2
@@ -104,6 +111,8 @@ def main(args: argparse.Namespace) -> int:
 
     summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots,
                            speed=str(args.speed), commit=commit, scenarios=scenario_source(args))
+    if parent is not None:
+        summary = merge_rerun(protocol, parent, results, run_dir, commit, plots=not args.no_plots)
     if args.json:
         print(json.dumps(summary["json"]))
     else:
@@ -121,6 +130,33 @@ def _generate(args: argparse.Namespace) -> int:
     paths = write(args.rest[0], args.seed, out)
     print(f"{len(paths)} scenario files -> {out}")
     return 0
+
+
+def rerun_specs(parent: Path) -> list[TrialSpec]:
+    """The trials of a finished run that ended in a software fault (their own scenario files and seeds)."""
+    data = json.loads((parent / "results.json").read_text())
+    return [TrialResult.from_json(t).spec for t in data["trials"] if not t.get("paper_like", True)]
+
+
+def merge_rerun(protocol, parent: Path, rerun: list[TrialResult], rerun_dir: Path, commit: str, plots: bool = True) -> dict:
+    """Put the re-run trials in place of the parent run's software faults and rewrite its report,
+    saying which trials were re-run, when and at which commit (a lab re-runs a trial its own
+    software spoiled; a paper-like failure is never re-run)."""
+    from eval.harness.report import write_report
+
+    data = json.loads((parent / "results.json").read_text())
+    meta = data["meta"]
+    by_index = {r.spec.index: r for r in rerun}
+    merged = [by_index.get(t["spec"]["index"]) or TrialResult.from_json(t) for t in data["trials"]]
+    note = (f"trials {', '.join(str(i) for i in sorted(by_index))} re-run after software faults at {commit} "
+            f"({rerun_dir.name}: {sum(not r.paper_like for r in rerun)} software fault(s) again)")
+    extra = {"when": meta["when"], "reruns": meta.get("reruns", []) + [note]}
+    if meta.get("reclassified"):
+        extra["reclassified"] = meta["reclassified"]
+    wall = meta["wall_s"] + sum(r.wall_s for r in rerun)
+    return write_report(protocol, merged, parent, via=meta["via"], seed=meta["seed"], wall_s=wall, plots=plots,
+                        speed=meta.get("speed", "1.0"), commit=meta["commit"], scenarios=meta.get("scenarios", ""),
+                        extra_meta=extra)
 
 
 def scenario_source(args) -> str:

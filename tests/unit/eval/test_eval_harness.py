@@ -282,3 +282,25 @@ def test_a_grasp_trial_the_executive_took_for_a_floor_point_is_a_segmentation_fa
     r.spec.target = "pill"
     r.outcome = outcomes[0]
     assert reclassify(r) and r.failure == "perception: segmentation" and r.paper_like and r.stage("grasp").ok is False
+
+
+def test_a_rerun_of_the_software_faults_replaces_them_in_the_parent_report(tmp_path):
+    import json
+
+    from eval.harness.report import write_report
+    from eval.harness.run import merge_rerun, rerun_specs
+
+    p = get("table1")
+    ok = _result("phone", [("click", True), ("surface", True), ("approach", True), ("grasp", True)], protocol="table1")
+    sw = _result("phone", [("click", True), ("surface", None), ("approach", None), ("grasp", None)],
+                 failure="software: lease lost", protocol="table1")
+    sw.spec.index = 1
+    write_report(p, [ok, sw], tmp_path, via="executive", seed=0, wall_s=10.0, plots=False, commit="abc")
+    assert [s.index for s in rerun_specs(tmp_path)] == [1]
+    again = _result("phone", [("click", True), ("surface", True), ("approach", True), ("grasp", True)], protocol="table1")
+    again.spec.index = 1
+    merge_rerun(p, tmp_path, [again], tmp_path / "rerun-x", "def", plots=False)
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["summary"]["phone"]["successes"] == 2 and data["summary"]["phone"]["software_faults"] == 0
+    assert data["meta"]["commit"] == "abc" and "re-run after software faults at def" in data["meta"]["reruns"][0]
+    assert "re-run after software faults" in (tmp_path / "report.md").read_text()
