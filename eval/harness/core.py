@@ -134,10 +134,15 @@ def reclassify(result: TrialResult) -> bool:
         st.ok, st.failure, st.detail = False, cls, f"{o.get('outcome')}: {o.get('reason', '')}"
         result.failure, result.failure_detail = cls, st.detail
         return True
-    if not is_software(cls):
-        return False
     bad = next((s for s in result.stages if s.ok is False), None)
     reason = (o.get("reason") or "").strip()
+    if not is_software(cls):
+        # a paper-like class the older rules named otherwise (e.g. the overhead check): only for a stage the
+        # outcome's own words failed (a verdict judged from truth keeps its class)
+        if bad is None or not reason or reason not in bad.detail or cls == bad.failure or bad.failure != result.failure:
+            return False
+        bad.failure = result.failure = cls
+        return True
     step = failed_step(o) or {}
     if bad is None or not ((reason and reason in bad.detail) or "cancelled" in bad.detail or step.get("name") == bad.name):
         return False

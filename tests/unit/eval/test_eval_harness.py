@@ -304,3 +304,15 @@ def test_a_rerun_of_the_software_faults_replaces_them_in_the_parent_report(tmp_p
     assert data["summary"]["phone"]["successes"] == 2 and data["summary"]["phone"]["software_faults"] == 0
     assert data["meta"]["commit"] == "abc" and "re-run after software faults at def" in data["meta"]["reruns"][0]
     assert "re-run after software faults" in (tmp_path / "report.md").read_text()
+
+
+def test_reclassify_renames_a_paper_like_class_the_outcome_gave():
+    from eval.harness.core import reclassify
+
+    oc = "I could not find an object near the point you selected that I can grasp (something is in the way above the grasp (overhead check))"
+    r = _result("place", [("click", True), ("grasp", False), ("place", None)], protocol="clickable")
+    r.stages[1].detail = f"grasp not in the timeline; failed: {oc}"
+    r.failure = r.stages[1].failure = "perception: segmentation"
+    r.outcome = {"outcome": "failed", "reason": oc, "steps": [{"name": "grasp scan", "outcome": "done"}]}
+    assert reclassify(r) and r.failure == "perception: overhead check" and r.stage("grasp").ok is False
+    assert not reclassify(r)      # idempotent
