@@ -98,7 +98,11 @@ async def _click(ctx: TrialContext, aim_i: int, ask: bool) -> Click | None:
     click, aimed, why = await ctx.user.click(aim, ctx.scenario, ask=ask)
     name = "click" if aim_i == 0 else f"click{aim_i + 1}"
     if click is None:
-        ctx.stage("click", False, why, "perception: click")
+        if name == "click":
+            ctx.stage("click", False, why, "perception: click")
+        else:   # the trial's next click (e.g. the face to deliver to): its own stage, the first click stays judged
+            st = ctx.stages.setdefault(name, Stage(name))
+            st.ok, st.detail, st.failure = False, why, "perception: click"
         return None
     ok, err, detail = referee_click(ctx, click, aimed)
     if name == "click":

@@ -137,6 +137,8 @@ def judge_sequence(ctx, outcomes: list[dict[str, Any]], checks) -> None:
             continue
         ok, detail, failure, values = fn(ctx, outcomes)
         if ok is None:
+            if any(n.startswith("click") and n != "click" and st.ok is False for n, st in ctx.stages.items()):
+                return   # the user's next click was never taken: that stage carries the trial's failure
             if not outcomes:
                 ctx.stage(stage, None, "no behaviour ran", f"{SOFTWARE_PREFIX}no outcome")
                 return

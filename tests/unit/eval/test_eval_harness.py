@@ -316,3 +316,25 @@ def test_reclassify_renames_a_paper_like_class_the_outcome_gave():
     r.outcome = {"outcome": "failed", "reason": oc, "steps": [{"name": "grasp scan", "outcome": "done"}]}
     assert reclassify(r) and r.failure == "perception: overhead check" and r.stage("grasp").ok is False
     assert not reclassify(r)      # idempotent
+
+
+def test_a_next_click_never_taken_carries_the_trials_failure():
+    """The deliver trial's face click was never taken (drivers._click gives it its own click2 stage):
+    the delivery stage is not charged with it, and the trial fails on the click."""
+    from types import SimpleNamespace
+
+    from eval.protocols import checks
+    from eval.protocols.base import judge_sequence
+
+    stages = {n: Stage(n) for n in ("click", "deliver")}
+    stages["click"].ok = True
+    stages["click2"] = Stage("click2", ok=False, detail="no click within 90 s of the laser on", failure="perception: click")
+    ctx = SimpleNamespace(stages=stages, spec=SimpleNamespace(target="phone"))
+    ctx.stage = lambda name, ok, detail="", failure="", **v: setattr(stages[name], "ok", ok)
+    outcomes = [{"behaviour": "Grasp_On_Table", "outcome": "succeeded", "steps": []}]
+    judge_sequence(ctx, outcomes, [("deliver", checks.delivered)])
+    assert stages["deliver"].ok is None
+    spec = TrialSpec(protocol="clickable", index=0, seed=0, scenario="x", case="c", group="deliver", stages=["click", "deliver"],
+                     aims=[])
+    r = finish(TrialResult(spec=spec, stages=list(stages.values())))
+    assert r.failure == "perception: click" and r.paper_like
