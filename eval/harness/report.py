@@ -210,8 +210,10 @@ def readme_section(runs_given: list[Path] | None = None) -> str:
     from eval.protocols import NAMES, get
 
     runs = latest_runs(runs_given)
-    lines = [README_BEGIN, "", "The papers' experiments in the sim (`elle eval <protocol>`, issue 13): the latest run of each "
-             "protocol on this checkout, ours / the paper's. Generated from runs/eval/*/results.json.", ""]
+    lines = [README_BEGIN, "", "The papers' experiments in the sim (`elle eval <protocol>`, issue 13), ours / the paper's: the newest "
+             "run of each protocol, driver and scene set (or the runs named to `elle eval report DIR... --update-readme`). "
+             "A run of fewer trials than the paper's lists its trial indices: it is a sample, not the table. "
+             "Generated from the runs' results.json.", ""]
     for name in NAMES:
         proto = get(name)
         mine = [runs[k] for k in sorted(runs) if k[0] == name]
