@@ -22,7 +22,8 @@ REPO = Path(__file__).resolve().parents[2]
 PAPER_FILE_CANDIDATES = (REPO.parent / "shared" / "eval" / "paper_results.yaml", Path("/work/shared/eval/paper_results.yaml"))
 
 # -- failure classes (issue 13 item 4) ------------------------------------------------------------
-PERCEPTION = ("perception: click", "perception: surface", "perception: segmentation", "perception: wrong object")
+PERCEPTION = ("perception: click", "perception: surface", "perception: segmentation", "perception: wrong object",
+              "perception: overhead check")
 NAVIGATION = ("navigation: blocked", "navigation: timeout", "navigation: off target")
 GRASP = ("grasp: miss", "grasp: slip", "grasp: false verdict")
 MANIPULATION = ("manipulation: place", "manipulation: delivery", "manipulation: touch")
@@ -96,6 +97,60 @@ class TrialResult:
         d["paper_like"] = self.paper_like
         return d
 
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> "TrialResult":
+        spec = dict(d["spec"])
+        spec["aims"] = [Aim(**a) for a in spec.get("aims", [])]
+        fields = {k: v for k, v in d.items() if k not in ("spec", "stages", "paper_like")}
+        return cls(spec=TrialSpec(**spec), stages=[Stage(**s) for s in d["stages"]], **fields)
+
+
+def reclassify(result: TrialResult) -> bool:
+    """Re-read a finished trial's failure class from its stored timeline with today's rules (the
+    classes only: no truth-judged verdict changes). A stage failed *by* the outcome (its detail
+    carries the outcome's reason, or its step was cancelled) whose outcome is a software fault
+    becomes unreached with that class. True when something changed."""
+    o = result.outcome or {}
+    grasp = next((s for s in result.stages if s.name == "grasp"), None)
+    if (not result.success and result.failure.startswith(f"{SOFTWARE_PREFIX}unclassified") and grasp is not None
+            and grasp.ok is None and o.get("behaviour") == "Follow_Laserpoint" and result.spec.target):
+        # an older rule's gap: no object found near a floor click, the executive drove there (003 Fig. 2)
+        grasp.ok, grasp.failure = False, "perception: segmentation"
+        grasp.detail = "the executive found no object near the click and drove to the point instead (003 Fig. 2)"
+        result.failure, result.failure_detail = grasp.failure, grasp.detail
+        return True
+    if result.success or is_software(result.failure) or o.get("outcome") not in ("failed", "refused"):
+        return False
+    cls = classify_outcome(o)
+    bad = next((s for s in result.stages if s.ok is False), None)
+    if cls == "perception: click" and bad is not None and bad.name not in ("click", "second_click") \
+            and "second click" in bad.detail:
+        # no second click seen: charge it to the second click, not to the protocol's next stage
+        bad.ok, bad.failure = None, ""
+        st = next((s for s in result.stages if s.name == "second_click"), None)
+        if st is None:
+            st = Stage("second_click")
+            result.stages.append(st)
+        st.ok, st.failure, st.detail = False, cls, f"{o.get('outcome')}: {o.get('reason', '')}"
+        result.failure, result.failure_detail = cls, st.detail
+        return True
+    bad = next((s for s in result.stages if s.ok is False), None)
+    reason = (o.get("reason") or "").strip()
+    if not is_software(cls):
+        # a paper-like class the older rules named otherwise (e.g. the overhead check): only for a stage the
+        # outcome's own words failed (a verdict judged from truth keeps its class)
+        if bad is None or not reason or reason not in bad.detail or cls == bad.failure or bad.failure != result.failure:
+            return False
+        bad.failure = result.failure = cls
+        return True
+    step = failed_step(o) or {}
+    if bad is None or not ((reason and reason in bad.detail) or "cancelled" in bad.detail or step.get("name") == bad.name):
+        return False
+    bad.ok, bad.failure = None, cls
+    result.failure = cls
+    result.failure_detail = bad.detail if reason in bad.detail else f"{bad.detail}; {o.get('outcome')}: {reason}".strip("; ")
+    return True
+
 
 def finish(result: TrialResult) -> TrialResult:
     """The trial's verdict from its stages: success when every stage succeeded; else the first
@@ -127,20 +182,26 @@ def classify_text(text: str, step: str = "") -> str:
         return f"{SOFTWARE_PREFIX}{m.group(1)}/{m.group(2)} not available"
     if "unknown action" in t:
         return f"{SOFTWARE_PREFIX}{_SERVICE_OF_STEP.get(step, 'a service')}: {step or 'an action'} not available"
+    if "not built yet" in t or "not implemented" in t:   # a method the stack does not have (e.g. 002's eye-in-hand grasp)
+        return f"{SOFTWARE_PREFIX}{_SERVICE_OF_STEP.get(step, 'a service')}: {step or 'a step'} not built"
     m = re.search(r"the (\w+) service is not running", t)
     if m:
         return f"{SOFTWARE_PREFIX}{m.group(1)} not running"
     if ("robot state" in t and "unknown" in t) or "gripper status" in t or "gripper state" in t:
         return f"{SOFTWARE_PREFIX}robot state unknown (no gripper state from manipulation)"
+    if "lost the lease" in t or "no lease for" in t or "cannot renew" in t or "was lost mid-drive" in t:    # an actuator's owner lost it mid-action (a late renewal under load)
+        return f"{SOFTWARE_PREFIX}lease lost"
     if "went wrong in my software" in t or "exception" in t or "error:" in t:
         return f"{SOFTWARE_PREFIX}exception"
-    if "hung" in t or "heartbeat" in t or "restart" in t:
+    if "hung" in t or "heartbeat" in t or "restart" in t or "stopped responding" in t:
         return f"{SOFTWARE_PREFIX}service restart"
     if "timed_out" in t or "timed out" in t or "timeout" in t or "no result within" in t:
         svc = _SERVICE_OF_STEP.get(step, "")
         return "navigation: timeout" if svc == "navigation" else f"{SOFTWARE_PREFIX}timeout"
     if "blocked" in t or "obstacle" in t or "outside the grasp workspace" in t:
         return "navigation: blocked"
+    if "overhead check" in t or "in the way above the grasp" in t:
+        return "perception: overhead check"    # 001 sec 4.4.3: the grasp's sweep not clear (a feature, not the segment)
     if "surface" in t and ("no " in t or "not find" in t or "could not" in t):
         return "perception: surface"
     if "object" in t and ("no " in t or "not find" in t or "segment" in t):

@@ -42,10 +42,13 @@ def json_summary(protocol, results: list[TrialResult]) -> dict[str, Any]:
 
 def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dict[str, Any]) -> str:
     lines = [f"# {protocol.title}", "",
-             f"`elle eval {protocol.name}` via the {meta['via']} driver, seed {meta['seed']}, sim speed {meta['speed']}, "
+             f"`elle eval {protocol.name}` via the {meta['via']} driver, {meta.get('scenarios', 'seed ' + str(meta['seed']))}, sim speed {meta['speed']}, "
              f"{len(results)} trial(s), "
              f"commit {meta['commit']}, {meta['when']}; wall {meta['wall_s'] / 60:.1f} min "
-             f"({js['time_per_trial_s'] or 0:.0f} s per trial).", "",
+             f"({js['time_per_trial_s'] or 0:.0f} s per trial)"
+             + (f"; failure classes re-read from the stored timelines ({meta['reclassified']})" if meta.get("reclassified") else "")
+             + "".join(f"; {n}" for n in meta.get("reruns", []))
+             + ".", "",
              "Ours / the paper's (a stage's denominator is the trials that reached it; software faults are left out "
              "of the counts and listed apart).", "",
              protocol.markdown(results, protocol.summary(results)), ""]
@@ -71,10 +74,10 @@ def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dic
         verdict = "success" if r.success else r.failure
         lines.append(f"| {r.spec.index} | {r.spec.case} | {r.spec.seed} | " + " | ".join(cells) +
                      f" | {verdict} | {r.wall_s:.0f} | {r.sim_s:.0f} |")
-    lines += ["", "Why each failed trial failed:", ""]
-    for r in results:
-        if not r.success:
-            lines.append(f"- trial {r.spec.index} ({r.spec.case}): {r.failure} — {r.failure_detail}")
+    failed = [r for r in results if not r.success]
+    lines += ["", "Why each failed trial failed:" if failed else "No trial failed.", ""]
+    for r in failed:
+        lines.append(f"- trial {r.spec.index} ({r.spec.case}): {r.failure} — {r.failure_detail}")
     lines += ["", f"Replay one: `elle eval {protocol.name} --seed {meta['seed']} --trial N"
               + (f" --via {meta['via']}" if meta["via"] != protocol.default_via else "") + f" --speed {meta.get('speed', '1.0')}`."]
     return "\n".join(lines) + "\n"
@@ -148,12 +151,15 @@ def make_plots(protocol, results: list[TrialResult], run_dir: Path) -> list[str]
 
 
 def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: str, seed: int, wall_s: float,
-                 plots: bool = True, speed: str = "1.0", commit: str | None = None) -> dict[str, Any]:
+                 plots: bool = True, speed: str = "1.0", commit: str | None = None, scenarios: str = "",
+                 extra_meta: dict[str, Any] | None = None) -> dict[str, Any]:
     js = json_summary(protocol, results)
     meta = {"protocol": protocol.name, "via": via, "seed": seed, "wall_s": wall_s, "speed": speed,
+            "scenarios": scenarios or f"generated (seed {seed})",
             "commit": _commit() if commit is None else commit,
             "when": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "host": platform.node(),
             "paper": protocol.paper_table()}
+    meta.update(extra_meta or {})
     (run_dir / "results.json").write_text(json.dumps({"meta": meta, "summary": js, "trials": [r.to_json() for r in results]},
                                                      indent=1, default=str))
     (run_dir / "report.md").write_text(markdown(protocol, results, js, meta))
@@ -164,21 +170,50 @@ def write_report(protocol, results: list[TrialResult], run_dir: Path, *, via: st
     return {"json": js, "figures": figs}
 
 
-def latest_runs() -> dict[tuple[str, str], Path]:
-    """The newest complete run folder of each protocol and driver (by name order: <protocol>-<UTC time>)."""
-    out: dict[tuple[str, str], Path] = {}
-    for p in sorted(RUNS.glob("*-*/results.json")):
+def reclassify_run(run_dir: Path, plots: bool = True) -> int:
+    """`elle eval report --reclassify DIR`: re-read the failure classes of a finished run from its
+    stored timelines with today's rules (core.reclassify; verdicts judged from truth stay) and
+    rewrite its results.json and report.md. Returns how many trials changed."""
+    from eval.harness.core import TrialResult, reclassify
+    from eval.protocols import get
+
+    data = json.loads((run_dir / "results.json").read_text())
+    meta = data["meta"]
+    results = [TrialResult.from_json(t) for t in data["trials"]]
+    changed = sum(reclassify(r) for r in results)
+    extra = {"when": meta["when"], "host": meta.get("host", ""), "reruns": meta.get("reruns", []),
+             "reclassified": (meta.get("reclassified", "") + (f"; {changed} trial(s) at {_commit()}" if changed else "")).lstrip("; ")}
+    write_report(get(meta["protocol"]), results, run_dir, via=meta["via"], seed=meta["seed"], wall_s=meta["wall_s"],
+                 plots=plots, speed=meta.get("speed", "1.0"), commit=meta["commit"], scenarios=meta.get("scenarios", ""),
+                 extra_meta=extra)
+    return changed
+
+
+def run_key(meta: dict[str, Any]) -> tuple[str, str, str]:
+    """A run's table in the README: its protocol, its driver and its scene set (seed 0's generated
+    trials and a new seed's are two tables)."""
+    return meta["protocol"], meta["via"], meta.get("scenarios") or f"generated (seed {meta.get('seed', 0)})"
+
+
+def latest_runs(runs: list[Path] | None = None) -> dict[tuple[str, str, str], Path]:
+    """The newest complete run of each protocol, driver and scene set (by the time it was written;
+    a folder's name need not be a time), among ``runs`` (run folders) or every one under runs/eval."""
+    found = [Path(r) / "results.json" for r in runs] if runs else list(RUNS.glob("*/results.json"))
+    out: dict[tuple[str, str, str], Path] = {}
+    for p in sorted(found, key=lambda p: p.stat().st_mtime):
         meta = json.loads(p.read_text())["meta"]
-        out[(meta["protocol"], meta["via"])] = p.parent
+        out[run_key(meta)] = p.parent
     return out
 
 
-def readme_section() -> str:
+def readme_section(runs_given: list[Path] | None = None) -> str:
     from eval.protocols import NAMES, get
 
-    runs = latest_runs()
-    lines = [README_BEGIN, "", "The papers' experiments in the sim (`elle eval <protocol>`, issue 13): the latest run of each "
-             "protocol on this checkout, ours / the paper's. Generated from runs/eval/*/results.json.", ""]
+    runs = latest_runs(runs_given)
+    lines = [README_BEGIN, "", "The papers' experiments in the sim (`elle eval <protocol>`, issue 13), ours / the paper's: the newest "
+             "run of each protocol, driver and scene set (or the runs named to `elle eval report DIR... --update-readme`). "
+             "A run of fewer trials than the paper's lists its trial indices: it is a sample, not the table. "
+             "Generated from the runs' results.json.", ""]
     for name in NAMES:
         proto = get(name)
         mine = [runs[k] for k in sorted(runs) if k[0] == name]
@@ -195,9 +230,11 @@ def _run_table(proto, run: Path) -> list[str]:
     lines: list[str] = []
     data = json.loads((run / "results.json").read_text())
     meta, js = data["meta"], data["summary"]
-    lines += [f"**{proto.title}** — via the {meta['via']} driver, seed {meta['seed']}, sim speed {meta.get('speed', '1.0')}, "
+    lines += [f"**{proto.title}** — via the {meta['via']} driver, {run_key(meta)[2]}, sim speed {meta.get('speed', '1.0')}, "
               f"{len(data['trials'])} trial(s) (trials {', '.join(str(t['spec']['index']) for t in data['trials'])}), "
-              f"commit {meta['commit']}, {meta['when']}, {js['time_per_trial_s'] or 0:.0f} s per trial:", ""]
+              f"commit {meta['commit']}, {meta['when']}, {js['time_per_trial_s'] or 0:.0f} s per trial"
+              + (f" (failure classes re-read: {meta['reclassified']})" if meta.get("reclassified") else "")
+              + "".join(f"; {n}" for n in meta.get("reruns", [])) + ":", ""]
     lines.append("| group | " + " | ".join(f"{s} (ours / paper)" for s in proto.stages) + " | success (ours / paper) | software faults |")
     lines.append("|---|" + "---|" * (len(proto.stages) + 2))
     for g in proto.groups:
@@ -215,10 +252,10 @@ def _run_table(proto, run: Path) -> list[str]:
     return lines
 
 
-def update_readme(write: bool = True) -> Path:
+def update_readme(write: bool = True, runs: list[Path] | None = None) -> Path:
     readme = REPO / "README.md"
     text = readme.read_text()
-    section = readme_section()
+    section = readme_section(runs)
     if README_BEGIN in text and README_END in text:
         a = text.index(README_BEGIN)
         b = text.index(README_END) + len(README_END)

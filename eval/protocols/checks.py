@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from eval.harness.core import world_to_base
+from eval.harness.core import classify_text, is_software, world_to_base
 from eval.protocols.base import step_any, step_done
 
 
@@ -19,9 +19,42 @@ def surface(ctx, outcomes):
     if s is not None:
         chose = outcomes[0].get("behaviour", "") if outcomes else ""
         right = ("Table" in chose) == elevated or not chose
-        return right, f"{name}: done; the executive chose {chose or '(none yet)'}", "perception: surface", {}
+        detail, values = surface_estimate(ctx)
+        err = values.get("height_error_m")
+        if right and err is not None and abs(err) >= SURFACE_OK_M:
+            right = False     # a surface, but not the one the user pointed at
+        return right, f"{name}: done; the executive chose {chose or '(none yet)'}{detail}", "perception: surface", values
     s = step_any(outcomes, name)
     return None, f"{name}: {s.get('outcome')} {s.get('detail', '')}" if s else f"{name} not in the timeline", "", {}
+
+
+SURFACE_OK_M = 0.025   # the estimate within 2.5 cm of the true top is the right surface (as the stages driver)
+
+
+def surface_estimate(ctx) -> tuple[str, dict[str, Any]]:
+    """The height the robot estimated, from navigation's published results (drivers.watch_nav_results):
+    Fine Navigation's when it came from its grasp scan (the robot's final estimate, as 001 sec 4.2.1
+    refines it after the approach), else Medium Navigation's edge scan. (detail, values)."""
+    results = getattr(ctx, "nav_results", [])
+    true_h = ctx.spec.surface_height_m if ctx.spec.surface_height_m is not None else 0.0
+    medium = [r for n, _, r in results if n == "medium" and r.get("outcome") in ("reached", "obstacle")]
+    fine = [r for n, _, r in results if n == "fine" and r.get("surface_height_m") is not None
+            and str(r.get("surface_source", "")).startswith("grasp_scan")]
+    values: dict[str, Any] = {}
+    parts = []
+    if medium:
+        h = float(medium[0]["surface_height_m"])
+        values.update(edge_height_m=h, edge_height_error_m=h - true_h)
+        parts.append(f"the edge scan's surface {h:.4f} m ({(h - true_h) * 1000:+.1f} mm)")
+    if fine:
+        h = float(fine[-1]["surface_height_m"])
+        values.update(height_m=h, height_error_m=h - true_h)
+        parts.append(f"the grasp scan's {h:.4f} m ({(h - true_h) * 1000:+.1f} mm)")
+    elif medium:
+        values.update(height_m=values["edge_height_m"], height_error_m=values["edge_height_error_m"])
+    if not parts:
+        return "", values
+    return "; " + ", ".join(parts) + f", truth {true_h:.3f} m", values
 
 
 def approach(ctx, outcomes):
@@ -40,15 +73,22 @@ def grasp(ctx, outcomes):
     """The grasp step done and the object held by truth (both fingers on it, 3 cm above where it lay)."""
     s = step_any(outcomes, "grasp")
     if s is None:
+        chose = outcomes[0].get("behaviour", "") if outcomes else ""
+        if chose == "Follow_Laserpoint" and ctx.spec.target:
+            # 003 Fig. 2: a floor click with no object found near it is a point to drive to
+            return False, "the executive found no object near the click and drove to the point instead (003 Fig. 2)", \
+                "perception: segmentation", {}
         return None, "grasp not in the timeline", "", {}
     held, how = ctx.held(ctx.start_z[ctx.spec.target])
+    if s.get("outcome") == "cancelled":    # the executive stopped it (a monitor's fault, a stop): not the grasp's verdict
+        return None, f"the grasp step was cancelled (truth: {how})", "", {}
     said = s.get("outcome") == "done"
     if held and said:
         return True, f"truth: {how}", "", {}
     if held != said:
         return False, f"truth: {how}; the grasp step {s.get('outcome')}", "grasp: false verdict", {}
-    if s.get("outcome") in ("failed",) and ("not available" in s.get("detail", "") or "not running" in s.get("detail", "")):
-        return None, s.get("detail", ""), "", {}
+    if s.get("outcome") in ("failed",) and is_software(classify_text(s.get("detail", ""), "grasp")):
+        return None, s.get("detail", ""), "", {}     # not tried: the stack could not (not available / running / built)
     tr = ctx.truth.latest
     o = ctx.object_truth(ctx.spec.target, tr)
     moved = math.dist(o.pose.position_m[:2], _start_xy(ctx))

@@ -99,6 +99,23 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
      "software: robot state unknown (no gripper state from manipulation)"),
     ({"outcome": "failed", "reason": "I could not drive: the navigation service is not running", "steps": []},
      "software: navigation not running"),
+    ({"outcome": "failed", "reason": "I could not find an object near the point you selected that I can grasp (something "
+      "is in the way above the grasp (overhead check))", "steps": [{"name": "grasp scan", "outcome": "done"}]},
+     "perception: overhead check"),
+    ({"outcome": "failed", "reason": "I could not grasp the object: it was not possible (the eye-in-hand grasp (002 sec "
+      "4.4) is not built yet; use method overhead_2009)", "steps": [{"name": "grasp", "outcome": "failed", "detail":
+      "I could not grasp the object: it was not possible (the eye-in-hand grasp (002 sec 4.4) is not built yet)"}]},
+     "software: manipulation: grasp not built"),
+    ({"outcome": "failed", "reason": "I could not grasp the object (lost the lease: no lease for zenither: the hardware "
+      "driver sim did not answer (Timeout))", "steps": [{"name": "grasp", "outcome": "failed", "detail": "lost the lease"}]},
+     "software: lease lost"),
+    ({"outcome": "failed", "reason": "I could not drive toward the point: something is in the way (the base was lost "
+      "mid-drive: cannot renew base: lease f67 is not the current one)",
+      "steps": [{"name": "drive toward the point", "outcome": "failed", "detail": "I could not drive toward the point: something "
+                 "is in the way (the base was lost mid-drive: cannot renew base: lease f67 is not the current one)"}]},
+     "software: lease lost"),
+    ({"outcome": "failed", "reason": "the manipulation service stopped responding (no heartbeat for 5.0 s)",
+      "steps": [{"name": "grasp", "outcome": "cancelled", "detail": ""}]}, "software: service restart"),
     ({"outcome": "failed", "reason": "blocked by an obstacle",
       "steps": [{"name": "Coarse Navigation", "outcome": "failed", "detail": "blocked by an obstacle"}]}, "navigation: blocked"),
 ])
@@ -138,3 +155,186 @@ def test_the_stages_driver_runs_without_the_executive():
     cfg = tomllib.loads(compose_for_eval(REPO / "compose" / "sim.toml", "s.toml", None, 1.0, without=("executive",)))
     assert "executive" not in cfg["services"] and cfg["services"]["sim"]["config"]["speed"] == 1.0
     assert set(cfg["services"]) == {"sim", "interface", "perception", "navigation", "manipulation"}
+
+
+def _surface_ctx(true_h, nav_results):
+    from types import SimpleNamespace
+
+    spec = TrialSpec(protocol="table1", index=0, seed=0, scenario="s.toml", case="phone on x", group="phone",
+                     stages=["click", "surface"], aims=[], target="phone", surface="t", surface_height_m=true_h)
+    return SimpleNamespace(spec=spec, nav_results=nav_results)
+
+
+def test_the_surface_height_via_the_executive_is_refereed_from_navigations_results():
+    """Via the executive the height is not in the outcome's timeline: the referee takes Fine's grasp-scan
+    height (else Medium's edge scan) from navigation's published results, and a surface 2.5 cm or more
+    off the true top is not the user's surface."""
+    from eval.protocols import checks
+
+    outcomes = [{"behaviour": "Grasp_On_Table", "outcome": "succeeded",
+                 "steps": [{"name": "Medium Navigation", "outcome": "done"}]}]
+    ctx = _surface_ctx(0.70, [("medium", 10.0, {"outcome": "reached", "surface_height_m": 0.7075}),
+                              ("fine", 20.0, {"outcome": "reached", "surface_height_m": 0.705, "surface_source": "grasp_scan"})])
+    ok, detail, _, values = checks.surface(ctx, outcomes)
+    assert ok and values["height_error_m"] == pytest.approx(0.005) and values["edge_height_error_m"] == pytest.approx(0.0075)
+    # Fine fell back to Medium's height: the edge scan's is the estimate
+    ctx = _surface_ctx(0.70, [("medium", 10.0, {"outcome": "reached", "surface_height_m": 0.7075}),
+                              ("fine", 20.0, {"outcome": "reached", "surface_height_m": 0.7075, "surface_source": "medium"})])
+    assert checks.surface(ctx, outcomes)[3]["height_error_m"] == pytest.approx(0.0075)
+    # the wrong surface (e.g. the floor under a table): failed, perception's class
+    ctx = _surface_ctx(0.70, [("medium", 10.0, {"outcome": "reached", "surface_height_m": 0.40})])
+    ok, _, failure, _ = checks.surface(ctx, outcomes)
+    assert ok is False and failure == "perception: surface"
+
+
+def test_the_readme_keeps_one_table_per_scene_set_the_newest_run_of_each(tmp_path):
+    import json
+    import os
+
+    from eval.harness.report import latest_runs, run_key
+
+    def run(name, seed, mtime, scenarios=None):
+        d = tmp_path / name
+        d.mkdir()
+        meta = {"protocol": "table1", "via": "executive", "seed": seed}
+        if scenarios:
+            meta["scenarios"] = scenarios
+        (d / "results.json").write_text(json.dumps({"meta": meta}))
+        os.utime(d / "results.json", (mtime, mtime))
+        return d
+
+    # folder names are not times: the write time orders them
+    a, b = run("zz-old", 0, 1000), run("aa-new", 0, 2000)
+    c = run("unseen", 4242, 1500)
+    d = run("lab", 0, 1200, scenarios="the scenarios in my_home/")
+    got = latest_runs([a, b, c, d])
+    assert got == {("table1", "executive", "generated (seed 0)"): b, ("table1", "executive", "generated (seed 4242)"): c,
+                   ("table1", "executive", "the scenarios in my_home/"): d}
+    assert run_key({"protocol": "fetch", "via": "stages", "seed": 3}) == ("fetch", "stages", "generated (seed 3)")
+
+
+def test_reclassify_reads_a_stored_timeline_with_todays_rules_and_keeps_truths_verdicts():
+    from eval.harness.core import reclassify
+
+    lost = "I could not approach the edge of the surface: something is in the way (the base was lost mid-drive: cannot renew base)"
+    r = _result("phone", [("click", True), ("surface", False), ("approach", None), ("grasp", None)])
+    r.stages[1].detail = f"Medium Navigation: failed {lost}"
+    r.failure = ""
+    r.outcome = {"outcome": "failed", "reason": lost, "steps": [{"name": "Medium Navigation", "outcome": "failed", "detail": lost}]}
+    r = finish(r)
+    r.failure = "perception: surface"           # what the older rules said
+    back = TrialResult.from_json(r.to_json())
+    assert reclassify(back) and back.failure == "software: lease lost" and back.stage("surface").ok is None
+    assert not back.paper_like
+    # a grasp judged from truth (robot said done, nothing held) stays, whatever ended the outcome later
+    g = _result("phone", [("click", True), ("surface", True), ("approach", True), ("grasp", False)])
+    g.stages[3].detail = "truth: lifted 0.0 cm, fingers []; the grasp step done"
+    g.failure = "grasp: false verdict"
+    g.outcome = {"outcome": "failed", "reason": "the manipulation service stopped responding (no heartbeat for 5.0 s)",
+                 "steps": [{"name": "grasp", "outcome": "done"}, {"name": "back away and turn", "outcome": "cancelled"}]}
+    assert not reclassify(g) and g.failure == "grasp: false verdict"
+    # the step itself failed for a software reason (a method not built): not the grasp's miss
+    nb = "I could not grasp the object: it was not possible (the eye-in-hand grasp (002 sec 4.4) is not built yet)"
+    m = _result("all", [("click", True), ("approach", True), ("grasp", False)])
+    m.stages[2].detail, m.failure = "truth: lifted 0.0 cm, fingers []", "grasp: miss"
+    m.outcome = {"outcome": "failed", "reason": nb, "steps": [{"name": "grasp", "outcome": "failed", "detail": nb}]}
+    assert reclassify(m) and m.failure == "software: manipulation: grasp not built"
+    # no second click seen: the second click fails, not the surface stage
+    nc = "I did not see a second click within 60 s; please point again"
+    c = _result("phone", [("click", True), ("surface", False), ("approach", None), ("grasp", None)])
+    c.stages[1].detail, c.failure = f"Medium Navigation not in the timeline; failed: {nc}", "perception: click"
+    c.outcome = {"outcome": "failed", "reason": nc, "steps": [{"name": "wait for a second click", "outcome": "failed", "detail": nc}]}
+    assert reclassify(c) and c.stage("surface").ok is None and c.stage("second_click").ok is False
+    assert c.failure == "perception: click" and c.paper_like
+
+
+def test_judge_sequence_charges_a_missing_second_click_to_the_second_click():
+    from types import SimpleNamespace
+
+    from eval.protocols import checks
+    from eval.protocols.base import judge_sequence
+
+    nc = "I did not see a second click within 60 s; please point again"
+    stages = {n: Stage(n) for n in ("click", "surface", "approach", "grasp")}
+    stages["click"].ok = True
+    ctx = SimpleNamespace(stages=stages, spec=SimpleNamespace(surface_height_m=0.7), nav_results=[])
+    ctx.stage = lambda name, ok, detail="", failure="", **v: setattr(stages[name], "ok", ok)
+    outcomes = [{"outcome": "failed", "reason": nc, "behaviour": "",
+                 "steps": [{"name": "wait for a second click", "outcome": "failed", "detail": nc}]}]
+    judge_sequence(ctx, outcomes, [("surface", checks.surface), ("approach", checks.approach)])
+    assert stages["surface"].ok is None and stages["second_click"].ok is False
+    assert stages["second_click"].failure == "perception: click"
+
+
+def test_a_grasp_trial_the_executive_took_for_a_floor_point_is_a_segmentation_failure():
+    from types import SimpleNamespace
+
+    from eval.protocols import checks
+
+    ctx = SimpleNamespace(spec=SimpleNamespace(target="pill"))
+    outcomes = [{"behaviour": "Follow_Laserpoint", "outcome": "succeeded", "steps": [{"name": "drive to the point", "outcome": "done"}]}]
+    ok, _, failure, _ = checks.grasp(ctx, outcomes)
+    assert ok is False and failure == "perception: segmentation"
+    from eval.harness.core import reclassify
+
+    r = _result("pill", [("click", True), ("surface", True), ("approach", True), ("grasp", None)],
+                failure="software: unclassified (Follow_Laserpoint done)", protocol="table1")
+    r.spec.target = "pill"
+    r.outcome = outcomes[0]
+    assert reclassify(r) and r.failure == "perception: segmentation" and r.paper_like and r.stage("grasp").ok is False
+
+
+def test_a_rerun_of_the_software_faults_replaces_them_in_the_parent_report(tmp_path):
+    import json
+
+    from eval.harness.report import write_report
+    from eval.harness.run import merge_rerun, rerun_specs
+
+    p = get("table1")
+    ok = _result("phone", [("click", True), ("surface", True), ("approach", True), ("grasp", True)], protocol="table1")
+    sw = _result("phone", [("click", True), ("surface", None), ("approach", None), ("grasp", None)],
+                 failure="software: lease lost", protocol="table1")
+    sw.spec.index = 1
+    write_report(p, [ok, sw], tmp_path, via="executive", seed=0, wall_s=10.0, plots=False, commit="abc")
+    assert [s.index for s in rerun_specs(tmp_path)] == [1]
+    again = _result("phone", [("click", True), ("surface", True), ("approach", True), ("grasp", True)], protocol="table1")
+    again.spec.index = 1
+    merge_rerun(p, tmp_path, [again], tmp_path / "rerun-x", "def", plots=False)
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["summary"]["phone"]["successes"] == 2 and data["summary"]["phone"]["software_faults"] == 0
+    assert data["meta"]["commit"] == "abc" and "re-run after software faults at def" in data["meta"]["reruns"][0]
+    assert "re-run after software faults" in (tmp_path / "report.md").read_text()
+
+
+def test_reclassify_renames_a_paper_like_class_the_outcome_gave():
+    from eval.harness.core import reclassify
+
+    oc = "I could not find an object near the point you selected that I can grasp (something is in the way above the grasp (overhead check))"
+    r = _result("place", [("click", True), ("grasp", False), ("place", None)], protocol="clickable")
+    r.stages[1].detail = f"grasp not in the timeline; failed: {oc}"
+    r.failure = r.stages[1].failure = "perception: segmentation"
+    r.outcome = {"outcome": "failed", "reason": oc, "steps": [{"name": "grasp scan", "outcome": "done"}]}
+    assert reclassify(r) and r.failure == "perception: overhead check" and r.stage("grasp").ok is False
+    assert not reclassify(r)      # idempotent
+
+
+def test_a_next_click_never_taken_carries_the_trials_failure():
+    """The deliver trial's face click was never taken (drivers._click gives it its own click2 stage):
+    the delivery stage is not charged with it, and the trial fails on the click."""
+    from types import SimpleNamespace
+
+    from eval.protocols import checks
+    from eval.protocols.base import judge_sequence
+
+    stages = {n: Stage(n) for n in ("click", "deliver")}
+    stages["click"].ok = True
+    stages["click2"] = Stage("click2", ok=False, detail="no click within 90 s of the laser on", failure="perception: click")
+    ctx = SimpleNamespace(stages=stages, spec=SimpleNamespace(target="phone"))
+    ctx.stage = lambda name, ok, detail="", failure="", **v: setattr(stages[name], "ok", ok)
+    outcomes = [{"behaviour": "Grasp_On_Table", "outcome": "succeeded", "steps": []}]
+    judge_sequence(ctx, outcomes, [("deliver", checks.delivered)])
+    assert stages["deliver"].ok is None
+    spec = TrialSpec(protocol="clickable", index=0, seed=0, scenario="x", case="c", group="deliver", stages=["click", "deliver"],
+                     aims=[])
+    r = finish(TrialResult(spec=spec, stages=list(stages.values())))
+    assert r.failure == "perception: click" and r.paper_like
