@@ -54,9 +54,10 @@ async def test_elle_nav_drive_drives_and_a_ctrl_c_stops_the_base(router, namespa
         await odom.wait_for(lambda o: abs(o.linear_mps) > 0.3, 60)
         t_int = bus.clock.now()
         proc.send_signal(signal.SIGINT)
-        await asyncio.wait_for(proc.communicate(), 30)
+        out, _ = await asyncio.wait_for(proc.communicate(), 30)
         stopped = await odom.wait_for(lambda o: abs(o.linear_mps) < 0.01 and abs(o.angular_radps) < 0.02, 10)
-        assert stopped.header.stamp_s - t_int < 2.0, f"stood {stopped.header.stamp_s - t_int:.2f} s after the Ctrl-C"
+        assert stopped.header.stamp_s - t_int < 2.0, \
+            f"stood {stopped.header.stamp_s - t_int:.2f} s after the Ctrl-C; the command said (exit {proc.returncode}):\n{out.decode()}"
         later = await odom.wait_for(lambda o: o.header.stamp_s > stopped.header.stamp_s + 1.0, 5)
         assert math.hypot(later.pose.x_m - stopped.pose.x_m, later.pose.y_m - stopped.pose.y_m) < 0.01, "and stays"
 
