@@ -32,6 +32,15 @@ def _unit_only(config: pytest.Config) -> bool:
 def pytest_configure(config: pytest.Config) -> None:
     if _unit_only(config):
         UNIT_GUARD.install()
+    # A test run started in the background of a non-interactive shell (`make test &`, CI runners,
+    # nohup) inherits SIGINT *ignored*, and so would every process a test starts: `elle nav drive`
+    # then shrugged off the test's Ctrl-C and drove on to its goal (2.78 s), and `elle up` would
+    # wait out its stop timeout. The tests send SIGINT on purpose, so their children get the
+    # default disposition (exec resets a caught signal to default; an ignored one stays ignored).
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
