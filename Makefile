@@ -18,10 +18,12 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# every tier; the unit tier runs alone first, so its guard (no mujoco, no zenoh) binds
+# every tier; the unit tier runs alone first, so its guard (no mujoco, no zenoh) binds; the others on
+# TEST_JOBS pytest-xdist workers (tests/conftest.py: the long whole-stack files share one worker)
+TEST_JOBS ?= 2
 test: $(STAMP)
 	$(PY) -m pytest -q tests/unit
-	$(PY) -m pytest -q tests/sim tests/contract tests/integration
+	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadgroup --no-loadscope-reorder tests/sim tests/contract tests/integration
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q tests/unit

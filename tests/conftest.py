@@ -43,11 +43,33 @@ def pytest_configure(config: pytest.Config) -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+# `make test` runs the sim, contract and integration tiers on two pytest-xdist workers
+# (`--dist loadgroup`). A whole robot at sim speed 2 takes about one of the machine's two cores, so
+# the longest whole-stack files share one worker ("stack": one after the other, never two of them at
+# once), and start first; the other worker takes every other file, whole (one module = one group, so
+# a module-scoped fixture is made once), the longer ones first. Without xdist the order is the same.
+STACK_GROUP = ("test_executive_rows.py", "test_demo.py", "test_executive_arm_faults.py", "test_navigation_behaviours.py",
+               "test_manipulation_sim.py", "test_navigation_point_behaviours.py", "test_executive_faults.py",
+               "test_navigation_drive.py")
+LONG_FIRST = ("test_interface_sim.py", "test_touch_sim.py", "test_eval_smoke.py", "test_navigation_2008.py",
+              "test_multihost.py", "test_supervisor.py", "test_sim_accuracy.py")
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         tier = tier_of(item.path)
         if tier in TIERS:
             item.add_marker(getattr(pytest.mark, tier))
+        stack = item.path.name in STACK_GROUP and tier == "integration"  # (names are unique within a tier)
+        item.add_marker(pytest.mark.xdist_group("stack" if stack else str(item.path)))
+
+    def rank(item: pytest.Item) -> tuple[int, int]:
+        name = item.path.name
+        if name in STACK_GROUP and tier_of(item.path) == "integration":
+            return 0, STACK_GROUP.index(name)
+        return (1, LONG_FIRST.index(name)) if name in LONG_FIRST else (2, 0)
+
+    items.sort(key=rank)   # stable: a module's tests keep their order
 
 
 @pytest.hookimpl(tryfirst=True)
