@@ -46,6 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout", type=float, default=None, help="wall seconds per trial")
     p.add_argument("--fresh-stack", action="store_true",
                    help="start a new stack for every trial (on the trial's scenario) instead of resetting the sim")
+    p.add_argument("--parallel", type=int, default=1, metavar="N",
+                   help="run the trials on N stacks at once, each on its own port and namespace (default 1); on this "
+                        "2-core machine 2 stacks finish a table sooner when each stack alone leaves a core idle "
+                        "(`elle bench` the figures in the README's Evaluation section)")
     p.add_argument("--json", action="store_true", help="print one JSON object (the summary)")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--no-snapshots", action="store_true")
@@ -104,6 +108,7 @@ def main(args: argparse.Namespace) -> int:
         asyncio.run(run_trials(protocol, specs, via, run_dir, args, log, results))
     except KeyboardInterrupt:   # Ctrl-C: the report of the trials done so far
         print(f"interrupted: reporting the {len(results)} trial(s) done", file=log, flush=True)
+    results.sort(key=lambda r: r.spec.index)   # with --parallel they end out of order
     wall = time.monotonic() - t0
     if not results:
         return 1
@@ -204,39 +209,63 @@ def progress_line(done: list[TrialResult], total: int, t0: float) -> str:
 
 
 async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, args, log,
-                     results: list[TrialResult] | None = None) -> list[TrialResult]:
-    from eval.harness.drivers import run_trial
-    from eval.harness.stack import EvalStack, TruthLog
-
+                     results: list[TrialResult] | None = None, *, make_stack=None, trial=None) -> list[TrialResult]:
+    """Run the trials on ``args.parallel`` stacks (default 1), each on its own port and namespace,
+    each taking the next trial when it is done with one; results in the order they end.
+    ``make_stack(ident, scenario)`` / ``trial(stack, spec, snapshot_dir)``: the stack and the trial
+    runner (default: EvalStack and drivers.run_trial; tests give fakes)."""
     speed = args.speed if args.speed == "max" else float(args.speed)
-    # the stages driver is the executive itself: the stack runs without one (its monitors would act on the robot too)
-    dirs = tuple(sorted({str(Path(s.scenario).resolve().parent) for s in specs if Path(s.scenario).suffix == ".toml"}))
-    stack = EvalStack(run_dir, specs[0].scenario, protocol.executive_config, speed=speed,
-                      without=("executive",) if via == "stages" else (), scenario_dirs=dirs)
     results = [] if results is None else results
+    queue: asyncio.Queue[TrialSpec] = asyncio.Queue()
+    for spec in specs:
+        queue.put_nowait(spec)
     t0 = time.monotonic()
-    timeout = args.timeout or protocol.trial_timeout_s
+    n = max(1, min(int(getattr(args, "parallel", 1) or 1), len(specs)))
+
+    def done(r: TrialResult) -> None:
+        results.append(r)
+        (run_dir / "results.partial.json").write_text(json.dumps([x.to_json() for x in results], default=str))
+        print(progress_line(results, len(specs), t0), file=log, flush=True)
+
+    if make_stack is None or trial is None:
+        from eval.harness.drivers import run_trial
+        from eval.harness.stack import EvalStack
+
+        # the stages driver is the executive itself: the stack runs without one (its monitors would act on the robot too)
+        dirs = tuple(sorted({str(Path(s.scenario).resolve().parent) for s in specs if Path(s.scenario).suffix == ".toml"}))
+        timeout = args.timeout or protocol.trial_timeout_s
+        make_stack = make_stack or (lambda ident, scenario: EvalStack(
+            run_dir, scenario, protocol.executive_config, speed=speed, without=("executive",) if via == "stages" else (),
+            scenario_dirs=dirs, ident=ident))
+        trial = trial or (lambda stack, spec, snap: run_trial(stack, stack.truth, protocol, spec, via, timeout,
+                                                              snapshot_dir=snap))
+    await asyncio.gather(*(_stack_worker(i, queue, args, log, done, make_stack, trial, run_dir) for i in range(n)))
+    return results
+
+
+async def _stack_worker(ident: int, queue: "asyncio.Queue[TrialSpec]", args, log, done, make_stack, trial,
+                        run_dir: Path) -> None:
+    """One stack: started on the scenario of the first trial it takes, then the next trial from the
+    queue until it is empty (a stack whose services died or restarted is restarted first)."""
+    if queue.empty():
+        return
+    spec: TrialSpec | None = queue.get_nowait()
+    stack = make_stack(ident, spec.scenario)
     try:
         await stack.start()
-        truth = TruthLog(stack.bus)
-        for spec in specs:
+        while spec is not None:
             why = await stack.health()
-            if args.fresh_stack and spec is not specs[0]:
+            if args.fresh_stack and not stack.fresh:
                 stack.scenario = spec.scenario
                 await stack.restart()
-                truth = TruthLog(stack.bus)
             elif why:
-                print(f"  the stack is not healthy ({why}): restarting it", file=log, flush=True)
+                print(f"  stack {ident}: not healthy ({why}): restarting it", file=log, flush=True)
                 await stack.restart()
-                truth = TruthLog(stack.bus)
             snap = None if args.no_snapshots else run_dir / "snapshots" / f"trial{spec.index:02d}"
-            r = await run_trial(stack, truth, protocol, spec, via, timeout, snapshot_dir=snap)
-            results.append(r)
-            (run_dir / "results.partial.json").write_text(json.dumps([x.to_json() for x in results], default=str))
-            print(progress_line(results, len(specs), t0), file=log, flush=True)
+            done(await trial(stack, spec, snap))
+            spec = None if queue.empty() else queue.get_nowait()
     finally:
         await stack.stop()
-    return results
 
 
 def tally(results: list[TrialResult]) -> str:

@@ -130,8 +130,9 @@ class EvalStack:
 
     def __init__(self, run_dir: Path, scenario: str, executive: dict[str, Any] | None = None,
                  base: Path = REPO / "compose" / "sim.toml", speed: float | str = "max", without: tuple[str, ...] = (),
-                 scenario_dirs: tuple[str, ...] = ()) -> None:
+                 scenario_dirs: tuple[str, ...] = (), ident: int = 0) -> None:
         self.speed, self.without, self.scenario_dirs = speed, without, scenario_dirs
+        self.ident = ident                 # several stacks of one run (--parallel) each get their own files and namespace
         self.run_dir = run_dir
         self.scenario = scenario
         self.executive = executive or {}
@@ -141,15 +142,17 @@ class EvalStack:
         self.starts = 0
         self.fresh = False                 # started and no trial run on it yet
         self.restarts_seen: dict[str, int] = {}
+        self.truth: TruthLog | None = None
 
     async def start(self, timeout_s: float = 120.0) -> StackStatus:
         self.port = free_port()
-        self.ns = f"eval{os.getpid()}x{self.starts}"
+        self.ns = f"eval{os.getpid()}s{self.ident}x{self.starts}"
         self.starts += 1
-        compose = self.run_dir / "stack.toml"
+        tag = "" if self.ident == 0 else f"-{self.ident}"
+        compose = self.run_dir / f"stack{tag}.toml"
         compose.write_text(compose_for_eval(self.base, self.scenario, self.executive, self.speed, self.without,
                                             self.scenario_dirs))
-        self.log = open(self.run_dir / f"stack{self.starts}.log", "w")
+        self.log = open(self.run_dir / f"stack{tag}{'-' if tag else ''}{self.starts}.log", "w")
         env = dict(os.environ, PYTHONPATH=str(REPO), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
         self.proc = subprocess.Popen([sys.executable, "-m", "services.cli", "up", str(compose), "--no-colour",
                                       "--listen", f"tcp/127.0.0.1:{self.port}", "--stack-namespace", self.ns],
@@ -165,6 +168,7 @@ class EvalStack:
                     raise RuntimeError(f"the supervisor's router did not come up (see {self.log.name})") from None
                 await asyncio.sleep(0.3)
         self.bus = bus
+        self.truth = TruthLog(bus)         # the sim's truth over this stack's life
         st = await self.wait_alive(timeout_s)
         self.restarts_seen = {s.name: s.restarts for s in st.services}
         self.fresh = True

@@ -338,3 +338,67 @@ def test_a_next_click_never_taken_carries_the_trials_failure():
                      aims=[])
     r = finish(TrialResult(spec=spec, stages=list(stages.values())))
     assert r.failure == "perception: click" and r.paper_like
+
+
+def test_parallel_stacks_share_the_trials_each_stack_starting_on_its_first_trials_scenario(tmp_path):
+    """`elle eval ... --parallel 2`: two stacks take trials from one queue; each trial runs once, on
+    a stack started on (or reset to) its own scenario; a stack that reports itself unhealthy is
+    restarted before its next trial; every stack is stopped at the end."""
+    import argparse
+    import asyncio
+    import io
+
+    from eval.harness.run import run_trials
+
+    specs = [TrialSpec(protocol="table1", index=i, seed=i, scenario=f"s{i}.toml", case=f"c{i}", group="phone",
+                       stages=["click"], aims=[]) for i in range(7)]
+
+    class FakeStack:
+        def __init__(self, ident, scenario):
+            self.ident, self.scenario, self.fresh = ident, scenario, False
+            self.events: list[tuple] = []
+            self.unhealthy_once = ident == 1
+            stacks.append(self)
+
+        async def start(self):
+            self.events.append(("start", self.scenario))
+            self.fresh = True
+
+        async def health(self):
+            if self.unhealthy_once and len(self.events) > 2:
+                self.unhealthy_once = False
+                return "restarted: perception"
+            return ""
+
+        async def restart(self):
+            self.events.append(("restart",))
+            self.fresh = True
+
+        async def stop(self):
+            self.events.append(("stop",))
+
+    async def trial(stack, spec, snap):
+        stack.events.append(("trial", spec.index, spec.scenario, stack.fresh))
+        stack.fresh = False
+        await asyncio.sleep(0.01 * (1 + spec.index % 3))
+        return TrialResult(spec=spec, stages=[Stage("click", ok=True)], success=True)
+
+    stacks: list[FakeStack] = []
+    args = argparse.Namespace(parallel=2, speed="2", fresh_stack=False, no_snapshots=True, timeout=None)
+    out = asyncio.run(run_trials(get("table1"), specs, "executive", tmp_path, args, io.StringIO(),
+                                 make_stack=FakeStack, trial=trial))
+    assert sorted(r.spec.index for r in out) == list(range(7))              # each trial once
+    assert len(stacks) == 2 and all(s.events[-1] == ("stop",) for s in stacks)
+    ran = [e for s in stacks for e in s.events if e[0] == "trial"]
+    assert all(sum(1 for e in s.events if e[0] == "trial") >= 2 for s in stacks), [s.events for s in stacks]
+    for s in stacks:   # started on the scenario of the first trial it ran
+        first = next(e for e in s.events if e[0] == "trial")
+        assert s.events[0] == ("start", first[2]) and first[3] is True
+    assert ("restart",) in stacks[1].events and ("restart",) not in stacks[0].events
+    assert len(ran) == 7
+    # one stack: the old behaviour, in order
+    stacks.clear()
+    args.parallel = 1
+    out = asyncio.run(run_trials(get("table1"), specs, "executive", tmp_path, args, io.StringIO(),
+                                 make_stack=FakeStack, trial=trial))
+    assert [r.spec.index for r in out] == list(range(7)) and len(stacks) == 1
