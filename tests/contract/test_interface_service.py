@@ -8,7 +8,7 @@ import asyncio
 import numpy as np
 
 from schemas.click import Click, ClickStatus
-from schemas.common import Header
+from schemas.common import Header, Heartbeat
 from schemas.hw import Image
 from schemas.interface import InterfaceState, ListenCmd
 from services.common.bus import Fifo, Latest
@@ -173,3 +173,41 @@ async def test_click_requests_always_get_an_answer(router, namespace, tmp_path):
                     continue
                 st = await statuses.wait_for(lambda s: s.id == req.id, 10)
                 assert not st.accepted and "lost" in st.reason, st
+
+
+async def test_a_click_flood_loses_no_status_uncounted(router, namespace):
+    """issue 14: at ~3,300 clicks/s 0.8-6 % of the statuses never arrived and `dropped` said 0
+    (an unbounded asyncio queue behind the callback, transport drops invisible). Now the inbox is
+    the real `Fifo(64)` bound: every click sent is either answered or counted in the interface's
+    heartbeat `dropped`, exactly; the statuses are put with BLOCK, so none is lost on the way."""
+    n = 2000
+    async with router.bus(namespace) as bus, ServiceUnderTest("interface", router, namespace):
+        k = bus.keys
+        answered: set[str] = set()
+        bus.subscribe(k.click_status, ClickStatus, Fifo(100_000), lambda s: answered.add(s.id))
+        hbs = bus.subscribe(k.heartbeat("interface"), Heartbeat, Latest())
+        probe = Click(point_m=(1.0, 0.0, 0.5), source="test")  # matched both ways before the flood
+        bus.publish(k.click_in, probe)
+        t_end = asyncio.get_running_loop().time() + 10
+        while probe.id not in answered:
+            assert asyncio.get_running_loop().time() < t_end, "no status for the probe click"
+            await asyncio.sleep(0.02)
+        before = await hbs.get(timeout=5)
+        sent = []
+        for i in range(n):  # as fast as the client can put them: far beyond what the interface takes
+            c = Click(point_m=(1.0, 0.0, 0.5), source="test")
+            sent.append(c.id)
+            bus.publish(k.click_in, c)
+            if i % 250 == 0:
+                await asyncio.sleep(0)
+
+        def settled(hb: Heartbeat) -> bool:
+            return sum(i in answered for i in sent) + hb.dropped - before.dropped >= n
+
+        hb = await hbs.wait_for(settled, 30)
+        await asyncio.sleep(0.5)  # statuses still on their way would show up as over-counted below
+        got = sum(i in answered for i in sent)
+        dropped = hb.dropped - before.dropped
+        assert got + dropped == n, f"{n} clicks: {got} answered + {dropped} counted as dropped"
+        assert dropped > 0, "a flood several times faster than the interface takes clicks overflows its Fifo(64): the bound is real"
+        assert bus.counters.dropped == 0, "the client's own inbox dropped statuses"
