@@ -241,7 +241,8 @@ class InterfaceServiceConfig(BaseModel):
         "standing person's face")
     state_dir: str = Field("", description="where the pending click request survives a restart, so a restarted "
                            "interface tells its requester it was lost (default: the supervisor's run folder, "
-                           "$ELLE_RUN_DIR; neither: not persisted)")
+                           "$ELLE_RUN_DIR; neither: this stack's private folder in the temp folder, "
+                           "services.common.state_dir)")
 
 
 if __name__ == "__main__":

@@ -50,6 +50,7 @@ from services.common.bus import Fifo, Latest
 from services.common.lease import Lease
 from services.common.robot import RobotDescription
 from services.common.service import Service
+from services.common.state_dir import resolve_state_dir
 from services.interface.config import InterfaceServiceConfig
 from services.interface.faces import FaceDetector, face_near, faces_3d
 from services.interface.geometry import (
@@ -113,8 +114,9 @@ class InterfaceService(Service):
         self.last_reason = ""
         self._head_lock = asyncio.Lock()
         self._wake = asyncio.Event()
-        state_dir = cfg.state_dir or os.environ.get("ELLE_RUN_DIR", "")
-        self.pending_file = Path(state_dir) / PENDING_FILE if state_dir else None
+        opts = self.bus_options
+        state_dir = resolve_state_dir(cfg.state_dir, opts.namespace, opts.connect + opts.listen)
+        self.pending_file = state_dir / PENDING_FILE if state_dir is not None else None
         self._report_lost_request()
         if cfg.listen_at_start:
             self._start_listening(float("inf"), "", "listen_at_start")

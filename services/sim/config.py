@@ -49,7 +49,9 @@ class SimServiceConfig(BaseModel):
         "TTL is unchanged (not from the papers: 5 missed beats; a frozen owner's carriage ran on for its 2 s TTL)"))
     engine: SimConfig = SimConfig()
     state_dir: str = Field("", description="where the clock promise and the estop latch survive a restart "
-                           "(default: the supervisor's run folder, $ELLE_RUN_DIR; neither: not persisted)")
+                           "(default: the supervisor's run folder, $ELLE_RUN_DIR; neither: this stack's private folder "
+                           "in the temp folder, <tmp>/elle-<uid>/state/<namespace>-<router hash>, "
+                           "services.common.state_dir)")
     snapshot_dirs: list[str] = Field(["runs"], description=(
         "folders `sim/snapshot` may write into (relative to the repository), besides the stack's run folder "
         "($ELLE_RUN_DIR); any other out_dir is refused with a reason"))

@@ -63,6 +63,7 @@ from services.common.aio import within
 from services.common.bus import Fifo, Latest, RequestError
 from services.common.lease import LeaseTable
 from services.common.service import Service
+from services.common.state_dir import resolve_state_dir
 from services.sim.config import SimServiceConfig
 from services.sim.render import RenderThread
 from services.sim.scenario import load as load_scenario
@@ -133,8 +134,8 @@ class SimService(Service):
         if cfg.seed is not None:
             self.world.reset(seed=cfg.seed)
         # what outlives this process (a restart): the clock it promised and the estop latch
-        state_dir = cfg.state_dir or os.environ.get("ELLE_RUN_DIR", "")
-        self.state_dir = Path(state_dir) if state_dir else None
+        opts = self.bus_options
+        self.state_dir = resolve_state_dir(cfg.state_dir, opts.namespace, opts.connect + opts.listen)
         self.estop_reason = ""
         self._clock_promise_s = 0.0
         resumed = self._load_persisted()

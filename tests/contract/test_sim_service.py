@@ -226,18 +226,31 @@ async def test_estop_discards_commands_and_survives_a_reset(router, namespace):
         assert st.engaged, "a reset must not release the estop"
 
 
-async def test_restarted_sim_keeps_the_latch_and_the_clock(router, namespace, tmp_path):
+@pytest.mark.parametrize("where", ["state_dir", "no_run_folder"])
+async def test_restarted_sim_keeps_the_latch_and_the_clock(router, namespace, tmp_path, where):
     """kill -9 of the sim with the estop engaged: the next sim (same run folder) starts latched
-    and at a sim time no earlier than any the first one published; only EStopRelease frees it."""
-    cfg = {"speed": 1.0, "state_dir": str(tmp_path)}
+    and at a sim time no earlier than any the first one published; only EStopRelease frees it.
+    ``no_run_folder``: a sim started by hand (no supervisor, no $ELLE_RUN_DIR, no state_dir)
+    keeps both in its stack's default folder under the temp folder (here TMPDIR=tmp_path); it
+    used to start again at sim time 0 with the estop released (issue 14 item 4)."""
+    from services.common.state_dir import default_state_dir
+
+    cfg = {"speed": 1.0, "state_dir": str(tmp_path)} if where == "state_dir" else {"speed": 1.0}
+    env = {**SIM["env"], "ELLE_RUN_DIR": ""} if where == "state_dir" else {**SIM["env"], "ELLE_RUN_DIR": "", "TMPDIR": str(tmp_path)}
+    sim_kw = {**SIM, "env": env}
+    folder = tmp_path if where == "state_dir" else None
     async with router.bus(namespace) as bus:
         clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
         estop = bus.subscribe(bus.keys.estop_state, EStopState, Latest())
         last = 0.0
         for life in ("first", "restarted"):  # one sim, then the same service again after a kill -9
-            svc = ServiceUnderTest("sim", router, namespace, config=cfg, expect_clean_exit=life == "restarted", **SIM)
+            svc = ServiceUnderTest("sim", router, namespace, config=cfg, expect_clean_exit=life == "restarted", **sim_kw)
             async with svc:
                 if life == "first":
+                    if folder is None:
+                        import tempfile
+                        folder = default_state_dir(namespace, [router.endpoint]).relative_to(tempfile.gettempdir())
+                        folder = tmp_path / folder
                     bus.publish(bus.keys.estop, EStop(engaged=True, reason="person in the way"))
                     await estop.wait_for(lambda s: s.engaged, 5)
                     last = (await clock.wait_for(lambda c: c.sim_time_s > 1.0, 10)).sim_time_s
@@ -255,7 +268,8 @@ async def test_restarted_sim_keeps_the_latch_and_the_clock(router, namespace, tm
                 assert st.engaged and "person in the way" in st.reason, "a restart released the estop"
                 bus.publish(bus.keys.estop_release, EStopRelease(operator="test"))
                 await estop.wait_for(lambda s: not s.engaged, 5)
-        assert not (tmp_path / "estop_latched.json").exists()
+        assert (folder / "sim_clock.json").exists(), f"no clock promise in {folder}"
+        assert not (folder / "estop_latched.json").exists()
 
 
 async def test_snapshots_and_cameras_do_not_slow_the_physics(router, namespace):
