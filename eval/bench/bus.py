@@ -182,15 +182,23 @@ async def _session_growth(bus: Bus, endpoint: str, ns: str, size: int, sessions:
     try:
         await asyncio.sleep(0.3)
         r0 = _rss_mb()
+        after: list[float] = []  # this process's RSS after each session
         for _ in range(sessions):
             await asyncio.to_thread(subprocess.run, [sys.executable, "-c", _SESSION_SCRIPT, endpoint, f"{ns}/bench/mem/{size}",
                                                      str(size), "true" if shm else "false"], timeout=60, check=False)
+            await asyncio.sleep(0.2)
+            after.append(_rss_mb())
         await asyncio.sleep(0.5)
         growth = _rss_mb() - r0
     finally:
         sub.undeclare()
+    half = sessions // 2
+    # does it level off? the growth over the second half of the sessions, per session
+    late = (after[-1] - after[half - 1]) / (sessions - half) if half >= 1 else float("nan")
     return {"payload_bytes": size, "sessions": sessions, "received": got[0], "rss_growth_mb": round(growth, 2),
-            "rss_growth_mb_per_session": round(growth / sessions, 2)}
+            "rss_growth_mb_per_session": round(growth / sessions, 2),
+            "rss_growth_mb_per_session_second_half": round(late, 3),
+            "rss_mb_after_each_session": [round(x - r0, 2) for x in after]}
 
 
 async def _measure(args: argparse.Namespace) -> dict:
@@ -247,7 +255,7 @@ async def _measure(args: argparse.Namespace) -> dict:
                 raw_p50[name], raw_p99[name] = _pct(raw_t, 50), _pct(raw_t, 99)
                 thr_p50[name], thr_p99[name] = _pct(thr_t, 50), _pct(thr_t, 99)
                 sub.close()
-            n_sessions = 3 if args.quick else 6
+            n_sessions = args.sessions or (3 if args.quick else 6)
             growth = [await _session_growth(bus, endpoint, ns, size, n_sessions, shm) for size in (4096, 2048)]
     finally:
         echo.kill()
@@ -284,6 +292,8 @@ def run(argv: list[str]) -> dict:
     p = argparse.ArgumentParser(prog="elle bench bus")
     p.add_argument("--quick", action="store_true", help="a tenth of the round trips")
     p.add_argument("--shm", choices=["on", "off"], default=None, help="Zenoh shared memory (default: $ELLE_ZENOH_SHM, else off)")
+    p.add_argument("--sessions", type=int, default=0, help="client sessions per payload size for the session growth "
+                   "(default 6, --quick 3); more show whether the growth levels off")
     args = p.parse_args(argv)
     return asyncio.run(_measure(args))
 
@@ -300,7 +310,8 @@ def report(r: dict) -> str:
     lines.append(f"shared memory {'on' if r['shared_memory'] else 'off'}; this process's RSS growth per client session:")
     for g in r["session_growth"]:
         lines.append(f"  {g['payload_bytes']:>5} B payloads: {g['rss_growth_mb_per_session']:.2f} MB/session "
-                     f"({g['sessions']} sessions, {g['received']} payloads received)")
+                     f"({g['sessions']} sessions, {g['received']} payloads received; second half "
+                     f"{g['rss_growth_mb_per_session_second_half']:.3f} MB/session)")
     return "\n".join(lines)
 
 

@@ -285,14 +285,6 @@ async def _measure(args: argparse.Namespace) -> dict:
         per_q = max(1, n_q // max(1, len(queries)))
         sent = 0
         by_family = {f: 0 for f in FAMILIES}
-        t0 = time.monotonic()
-        for _svc, key, model in subs:
-            for fam, data, enc in payloads(model, key, rng, per_sub):
-                bus.publish_bytes(key, data, enc)
-                sent += 1
-                by_family[fam] += 1
-                if sent % 200 == 0:
-                    await asyncio.sleep(0.02)  # wall: let the services drain (a flood tests drops, not decoding)
         unanswered = 0
         answered = 0
         gate = asyncio.Semaphore(16)
@@ -306,13 +298,48 @@ async def _measure(args: argparse.Namespace) -> dict:
             else:
                 answered += 1
 
-        jobs = []
-        for _svc, key, model in queries:
-            for fam, data, enc in payloads(model, key, rng, per_q):
-                jobs.append(ask(key, data, enc))
-                sent += 1
-                by_family[fam] += 1
-        await asyncio.gather(*jobs)
+        rss_by_round: list[dict[str, float]] = []
+        jumps: list[tuple[float, int, str, str]] = []  # (MB, round, service, key) with --rss-by-key
+        rss_prev = dict(rss0)
+
+        async def after_key(round_: int, key: str, settle_s: float) -> None:
+            """--rss-by-key: which key's payloads grew which service (a sub's lag: settle_s)."""
+            nonlocal rss_prev
+            if not args.rss_by_key:
+                return
+            await asyncio.sleep(settle_s)
+            now = {s: _rss_mb(p) for s, p in pids0.items()}
+            for s in now:
+                if now[s] - rss_prev[s] >= 1.0:
+                    jumps.append((round(now[s] - rss_prev[s], 1), round_, s, key[len(ns) + 1:]))
+            rss_prev = now
+
+        t0 = time.monotonic()
+        for round_ in range(args.rounds):  # the same sweep again: does the memory level off?
+            for _svc, key, model in subs:
+                for fam, data, enc in payloads(model, key, rng, per_sub):
+                    bus.publish_bytes(key, data, enc)
+                    sent += 1
+                    by_family[fam] += 1
+                    if sent % 200 == 0:
+                        await asyncio.sleep(0.02)  # wall: let the services drain (a flood tests drops, not decoding)
+                await after_key(round_, key, 0.3)
+            jobs = []
+            for _svc, key, model in queries:
+                key_jobs = []
+                for fam, data, enc in payloads(model, key, rng, per_q):
+                    key_jobs.append(ask(key, data, enc))
+                    sent += 1
+                    by_family[fam] += 1
+                if args.rss_by_key:  # one key at a time, so a jump is that key's
+                    await asyncio.gather(*key_jobs)
+                    await after_key(round_, key, 0.1)
+                else:
+                    jobs += key_jobs
+            await asyncio.gather(*jobs)
+            if args.rounds > 1:
+                await asyncio.sleep(1.0)
+                rss_by_round.append({s: _rss_mb(p) for s, p in pids0.items()})
         duration = time.monotonic() - t0
         await asyncio.sleep(3.0)  # the last heartbeats
         alive = set(await bus.alive(f"{ns}/live/*", timeout=2.0))
@@ -325,6 +352,7 @@ async def _measure(args: argparse.Namespace) -> dict:
         rss1 = {s: _rss_mb(p) for s, p in pids0.items()}
         last = {s: hbs[s][-1] for s in SERVICES if hbs.get(s)}
     growth = {s: round(rss1[s] - rss0[s], 1) for s in rss0 if not math.isnan(rss1[s])}
+    by_round = [round(sum(r[s] - rss0[s] for s in rss0 if not math.isnan(r[s])), 1) for r in rss_by_round]
     return {
         "payloads": sent,
         "subscribed_keys": len(subs),
@@ -336,6 +364,11 @@ async def _measure(args: argparse.Namespace) -> dict:
         "answered_queries": answered,
         "rss_growth_mb": round(sum(growth.values()), 1),
         "rss_growth_mb_by_service": growth,
+        "rounds": args.rounds,
+        "rss_jumps": [{"mb": j[0], "round": j[1], "service": j[2], "key": j[3]} for j in sorted(jumps, reverse=True)[:20]],
+        "rss_growth_mb_after_each_round": by_round,
+        "rss_growth_mb_after_each_round_by_service": [
+            {s: round(r[s] - rss0[s], 1) for s in rss0 if not math.isnan(r[s])} for r in rss_by_round],
         "decode_errors": {s: hb.decode_errors for s, hb in last.items()},
         "errors": {s: hb.errors for s, hb in last.items()},
         "last_error": {s: hb.last_error for s, hb in last.items() if hb.last_error},
@@ -350,6 +383,10 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--payloads", type=int, default=12_000, help="malformed payloads in all (>= 10,000 for the issue's figure)")
     p.add_argument("--query-share", type=float, default=0.15, help="the share of them sent as queries")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rss-by-key", action="store_true", help="sample the services' RSS after each key's payloads "
+                   "(queries one key at a time): the keys that grew which service by 1 MB or more, in `rss_jumps`")
+    p.add_argument("--rounds", type=int, default=1, help="send the sweep this many times (each --payloads), the RSS "
+                   "after each round: does the growth level off?")
     return asyncio.run(_measure(p.parse_args(argv)))
 
 
@@ -358,7 +395,8 @@ def report(r: dict) -> str:
              f"in {r['duration_s']} s ({', '.join(f'{k} {v}' for k, v in r['by_family'].items())})",
              f"crashes: {r['crashes']} {r['crashed'] or ''}",
              f"unanswered queries: {r['unanswered_queries']} (answered {r['answered_queries']})",
-             f"RSS growth: {r['rss_growth_mb']} MB {r['rss_growth_mb_by_service']}",
+             f"RSS growth: {r['rss_growth_mb']} MB {r['rss_growth_mb_by_service']}"
+             + (f"; after each of {r['rounds']} rounds: {r['rss_growth_mb_after_each_round']} MB" if r.get("rss_growth_mb_after_each_round") else ""),
              f"decode errors: {r['decode_errors']}", f"handler errors: {r['errors']}", f"refused: {r['refused']}"]
     for s, e in r["last_error"].items():
         lines.append(f"  {s} last error: {e[:160]}")
