@@ -102,6 +102,12 @@ class ArmIO:
         e = self.estop.latest
         return bool(e is not None and e.engaged)
 
+    def estop_reason(self) -> str:
+        """Why an action is refused while the estop is latched: the latch's own reason (issue 14
+        item 3: every service refuses motion with that reason)."""
+        e = self.estop.latest
+        return f"the estop is latched: {e.reason or '(no reason given)'}" if e is not None else "the estop is latched"
+
 
 class ArmSession:
     """The leases of one action and the motions under them. Use as ``async with``."""
@@ -121,7 +127,7 @@ class ArmSession:
     async def __aenter__(self) -> "ArmSession":
         io = self.io
         if io.estopped():
-            raise Abort("estop", "the estop is latched")
+            raise Abort("estop", io.estop_reason())
         try:
             self.lease = await Lease(io.bus, io.clock, self.holder, self.actuators,
                                      ttl_s=io.cfg.motion.lease_ttl_s).acquire()
@@ -185,7 +191,7 @@ class ArmSession:
             raise Abort("collision", self.collision.reason, step)
         if self.io.estopped():
             self.hold_arm()
-            raise Abort("estop", "the estop is latched", step)
+            raise Abort("estop", self.io.estop_reason(), step)
         if self.lease is not None and self.lease.lost.is_set():
             raise Abort("failed", f"lost the lease: {self.lease.lost_reason}", step)
 

@@ -71,7 +71,7 @@ class Behaviours:
     def _preflight(self, result_cls, action: str) -> None:
         """Refusals that need no motion: estop, a stale sensor, another action running."""
         if self.svc.io.estopped():
-            self._fail(result_cls, "estop", "the estop is latched", "check_goal")
+            self._fail(result_cls, "estop", self.svc.io.estop_reason(), "check_goal")
         try:
             self.svc.io.snapshot()
         except Abort as exc:

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from schemas.common import Header, Wrench
-from schemas.hw import ArmState, FingerWrenches, ForcePlateWrench, GripperState, PalmIR, ZenitherState
+from schemas.hw import ArmState, EStopState, FingerWrenches, ForcePlateWrench, GripperState, PalmIR, ZenitherState
 from schemas.manipulation import GraspGoal, GripperStatus, PlaceGoal, StowGoal, TouchGoal
 from schemas.specs import MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
 from services.common.actions import ActionClient
@@ -110,6 +110,12 @@ async def test_bad_goals_are_refused_with_a_reason(router, namespace):
             # with no hardware driver there is no lease: a stow ends refused with the lease's reason
             res = await stow.run(StowGoal(), timeout_s=20)
             assert res.state == "failed" and res.result.outcome == "refused" and "arm" in res.reason, res
+            # a latched estop: refused before anything moves, with the estop's own reason (issue 14 item 3)
+            bus.publish(bus.keys.estop_state, EStopState(header=Header(stamp_s=time.time()), engaged=True, reason="person in the way"))
+            sensors.grip_n, sensors.aperture_m = 0.0, RD.gripper.max_aperture_m
+            await status.wait_for(lambda s: s.state == "empty", 10)
+            res = await stow.run(StowGoal(), timeout_s=20)
+            assert res.state == "failed" and res.result.outcome == "estop" and "person in the way" in res.reason, res
             report = await bad_payload_sweep(bus, svc, [bus.keys.fingers_wrench, bus.keys.arm_state])
             assert report["decode_errors"] >= report["sent"]
         finally:
