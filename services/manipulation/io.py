@@ -20,7 +20,7 @@ IO = ServiceIO(
         Port("hw/forceplate/wrench", ForcePlateWrench, "latest", 0.25, "the collision monitor's force plate (001 sec 4.6.3) "
              "and the descent's contact"),
         Port("hw/palm_ir", PalmIR, "latest", 0.25, "the descent's 'object between the fingers' (001 sec 4.4.1)"),
-        Port("hw/estop/state", EStopState, "latest", doc="a latched estop ends an action `estop`"),
+        Port("hw/estop/state", EStopState, "latest", doc="a latched estop ends an action `estop`, its reason in the result"),
     ),
     outputs=(
         Port("hw/arm/cmd", ArmCmd, doc="during an action, under its lease"),

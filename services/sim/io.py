@@ -30,7 +30,8 @@ IO = ServiceIO(
     ),
     outputs=(
         Port("sim/clock", Clock, doc="sim time and the measured real-time factor, 100 Hz; never goes back (a reset keeps "
-             "the time, a restarted sim resumes at the previous one's promise in the run folder)"),
+             "the time, a restarted sim resumes at the previous one's promise in the run folder, or without one in the "
+             "stack's folder under the temp folder)"),
         Port("hw/base/odom", Odometry, doc="wheel odometry in `odom` (drifting), 50 Hz"),
         Port("hw/zenither/state", ZenitherState, doc="50 Hz"),
         Port("hw/tilt/state", TiltState, doc="0.3 deg encoder, 50 Hz"),
