@@ -69,3 +69,29 @@ async def test_every_bad_input_gets_one_readable_line(router, namespace):
         except AssertionError as exc:
             failures.append(f"{name}: {exc}")
     assert not failures, "\n".join(failures)
+
+
+def test_up_on_a_busy_port_and_a_reader_that_leaves():
+    """The issue's last two CLI cases: a second `elle up` on a port a router already listens on
+    (here: a router of this test's own), and `elle ... | head -1` (the reader leaves before the
+    output is written: BrokenPipeError). One readable line and exit 2; nothing at all and exit 0."""
+    import socket
+
+    from services.common.local_stack import free_port
+
+    port = free_port()
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", port))
+        busy.listen()
+        proc = _run(["services.cli", "up", "compose/placeholders.toml", "--listen", f"tcp/127.0.0.1:{port}"], timeout=60)
+    _check(proc, "cannot start the stack's router")
+    assert proc.returncode == 2, proc.returncode
+    r, w = os.pipe()
+    os.close(r)  # `| head -1` gone before the first line
+    try:
+        env = dict(os.environ, PYTHONPATH=str(REPO))
+        proc = subprocess.run([sys.executable, "-m", "services.cli", "io", "sim"], stdout=w, stderr=subprocess.PIPE,
+                              text=True, cwd=REPO, env=env, timeout=60)
+    finally:
+        os.close(w)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr and "Error" not in proc.stderr, proc.stderr
