@@ -33,6 +33,12 @@ async def test_bad_requests_and_payloads(router, namespace):
         table = np.column_stack([rng.uniform(0.8, 1.2, 5000), rng.uniform(-0.2, 0.2, 5000), rng.normal(0.735, 0.003, 5000)])
         ok = await bus.query(q, FeatureRequest(click_m=(1.0, 0.0, 0.74), cloud=PointCloud(points_m=table.astype(np.float32))), SurfaceReply, timeout=5)
         assert 0.0 <= ok.height_m - 0.735 < 0.01  # the n_max/5 rule reads ~2 sigma above the mean (001 sec 4.2.1)
+        # issue 14: 48 MB inline clouds at 4/s took perception from 295 to 1,909 MB (no admission
+        # control); beyond max_request_mb (16) a request is refused at once, before decoding, with the reason
+        huge = PointCloud(points_m=np.zeros((4_000_000, 3), np.float32))  # 48 MB
+        with pytest.raises(QueryError, match=r"refused: the request is 48\.\d MB, .* at most 16\.0 MB"):
+            await bus.query(q, FeatureRequest(click_m=(1, 0, 0.7), cloud=huge), SurfaceReply, timeout=30)
+        del huge
         k = bus.keys
         report = await bad_payload_sweep(bus, svc, [k.zenither_state, k.tilt_state])
         assert report["decode_errors"] >= report["sent"]
