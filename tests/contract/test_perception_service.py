@@ -150,3 +150,89 @@ async def test_sweep2008_and_locate_2d_answer_bad_requests_with_reasons(router, 
         with pytest.raises(QueryError, match="beams"):
             await bus.ask(PERCEPTION_LOCATE_2D, Locate2DRequest(click_m=(1.0, 0.0, 0.0), line=_level_line([], n_beams=500)),
                           timeout=5)
+
+
+async def test_a_stalled_servo_fails_the_scan_and_foreign_lines_are_rejected(router, namespace):
+    """issue 14 item 1: "scans reject lines out of range and bound their duration". Played by a
+    fake driver (clock, states, leases, laser lines): the carriage and the servo obey the
+    positioning, then the servo stalls mid-sweep. The scan fails with the reason after its bound
+    in lines, not at the goal's timeout; every third line is another laser's (500 beams) or out of
+    the servo's range, and each is rejected and counted in the heartbeat's errors."""
+    import math
+    import time
+
+    from schemas.common import Heartbeat
+    from schemas.hw import LaserScan, Odometry, TiltCmd, TiltState, ZenitherCmd, ZenitherState
+    from schemas.sim import Clock
+    from schemas.specs import HW_LEASE
+    from services.common.bus import Fifo, Latest
+    from services.common.lease import LeaseTable
+    from services.common.robot import RobotDescription
+
+    las = RobotDescription.default().laser
+    async with router.bus(namespace) as hw, router.bus(namespace) as bus, ServiceUnderTest("perception", router, namespace):
+        k = hw.keys
+        hw.declare_token(k.live("sim"))  # the hardware driver a Lease watches
+        leases = LeaseTable()
+        t = 100.0
+        hw.answer(HW_LEASE, lambda req: leases.request(req, t, time.monotonic()))
+        state = {"z": 0.5, "tilt": 0.0, "tilt_cmds": 0}
+
+        def on_zen(c: ZenitherCmd) -> None:
+            state["z"] = c.height_m
+
+        def on_tilt(c: TiltCmd) -> None:
+            state["tilt_cmds"] += 1
+            if state["tilt_cmds"] == 1:  # the positioning: obeyed; the sweep's command: the servo stalls
+                state["tilt"] = c.angle_rad
+
+        hw.subscribe(k.zenither_cmd, ZenitherCmd, Fifo(64), on_zen)
+        hw.subscribe(k.tilt_cmd, TiltCmd, Fifo(64), on_tilt)
+        pubs = {name: hw.publisher(key, model) for name, key, model in (
+            ("clock", k.sim_clock, Clock), ("zen", k.zenither_state, ZenitherState), ("tilt", k.tilt_state, TiltState),
+            ("odom", k.base_odom, Odometry), ("laser", k.laser_scan, LaserScan))}
+        inc = math.radians(las.resolution_deg)
+        lines = {"good": 0, "bad": 0}
+
+        async def drive() -> None:
+            nonlocal t
+            i = 0
+            while True:
+                t += 0.05  # one laser line per 0.05 s of robot time (20 Hz), 10 ms wall
+                h = Header(stamp_s=t)
+                pubs["clock"].put(Clock(sim_time_s=t))
+                pubs["zen"].put(ZenitherState(header=h, height_m=state["z"], target_m=state["z"]))
+                stalled = state["tilt_cmds"] > 1
+                pubs["tilt"].put(TiltState(header=h, angle_rad=state["tilt"], target_rad=state["tilt"], moving=stalled))
+                pubs["odom"].put(Odometry(header=Header(stamp_s=t, frame="odom")))
+                i += 1
+                n, tilt = las.n_beams, state["tilt"]
+                if i % 3 == 0:  # another laser's line, or one beyond the servo's range
+                    n, tilt = (500, tilt) if i % 2 else (n, las.tilt_max_rad + 0.5)
+                    lines["bad"] += 1
+                else:
+                    lines["good"] += 1
+                pubs["laser"].put(LaserScan(header=Header(stamp_s=t, frame="laser"), angle_min_rad=-inc * (n // 2),
+                                            angle_increment_rad=inc, ranges_m=np.full(n, 2.0, np.float32), tilt_rad=tilt,
+                                            carriage_height_m=state["z"]))
+                await asyncio.sleep(0.01)
+
+        driver = asyncio.ensure_future(drive())
+        hbs = bus.subscribe(bus.keys.heartbeat("perception"), Heartbeat, Latest())
+        try:
+            await asyncio.sleep(0.5)
+            hb0 = await hbs.get(timeout=5)
+            client = ActionClient(bus, PERCEPTION_SCAN)
+            t0 = t
+            res = await client.run(ScanGoal(preset="edge"), timeout_s=120)
+            took_robot = t - t0
+            await client.close()
+            print(f"scan failed after {took_robot:.1f} robot s: {res.reason}")
+            assert res.state == "failed" and "did not finish the sweep within" in res.reason, res
+            assert took_robot < 60, f"failed after {took_robot:.0f} robot s: the line bound, not the 120 s goal timeout"
+            assert state["tilt_cmds"] >= 2, "the sweep was commanded"
+            hb = await hbs.wait_for(lambda h: h.errors - hb0.errors >= 20 and "laser line rejected" in h.last_error, 10)
+            print(f"errors +{hb.errors - hb0.errors} of {lines['bad']} bad lines sent; last: {hb.last_error}")
+            assert "beams" in hb.last_error or "servo's range" in hb.last_error, hb.last_error
+        finally:
+            driver.cancel()
