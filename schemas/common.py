@@ -120,6 +120,8 @@ class Heartbeat(Message):
     refused: int = Field(0, description="queries refused by admission control and puts refused as too large")
     decode_errors: int = 0
     errors: int = Field(0, description="per-message handler failures (counted, logged, never fatal)")
+    link_losses: int = Field(0, description="links to the router closed under this process (whatever was in flight "
+                             "on them is lost; Zenoh makes them again): e.g. this process not scheduled for 5 s")
     last_error: str = Field("", description="the last of them, for a person")
 
 

@@ -21,6 +21,7 @@ class ServiceStatus(Struct):
     loop_lag_ms: float | None = None
     dropped: int = 0
     decode_errors: int = 0
+    link_losses: int = 0  # links to the router closed under it (its heartbeat's): what was in flight is lost
     alive: bool = False
     reason: str = ""
     lifecycle: str = ""  # the service's own state from its heartbeat: starting, running, degraded, stopping

@@ -92,7 +92,8 @@ def _format_age(v: float | None) -> str:
 def _print_status_table(st: Any) -> None:
     rows = [("SERVICE", "STATE", "HEALTH", "PID", "UPTIME", "RESTARTS", "HANGS", "HEARTBEAT", "LAG", "DROPS", "DECODE-ERR", "NOTE")]
     for s in st.services:
-        note = "; ".join([r for r in [s.reason] if r] + list(s.lifecycle_reasons))
+        note = "; ".join([r for r in [s.reason] if r] + list(s.lifecycle_reasons)
+                         + ([f"{s.link_losses} link(s) to the router lost"] if s.link_losses else []))
         rows.append((
             s.name, s.state, s.lifecycle or "-", str(s.pid or "-"), f"{s.uptime_s:.0f}s", str(s.restarts), str(s.hangs),
             _format_age(s.last_heartbeat_age_s) + " ago" if s.last_heartbeat_age_s is not None else "-",

@@ -166,6 +166,7 @@ class BusCounters:
     refused_out: int = 0  # puts refused (too large)
     big_out: int = 0  # big puts sent with congestion control BLOCK
     refused_queries: int = 0  # queries refused by admission (too large, too many in flight)
+    link_losses: int = 0  # transports to the router (or a peer) closed under this session (see Bus._on_transport)
     decode_errors_by_key: dict[str, int] = field(default_factory=lambda: collections.defaultdict(int))
 
 
@@ -458,6 +459,7 @@ class Bus:
         self.loop: asyncio.AbstractEventLoop | None = None
         self._subs: set[Subscription] = set()
         self._declared: list[Any] = []
+        self._transport_listener: Any = None
         self._tasks: set[asyncio.Task] = set()
         self._decode_log_at: dict[str, float] = {}
         self._handler_log_at: dict[str, float] = {}
@@ -493,9 +495,37 @@ class Bus:
         conf = self.options.zenoh_config()
         # zenoh.open blocks while it connects; keep the loop responsive meanwhile
         self.session = await asyncio.to_thread(zenoh.open, conf)
+        if self.options.mode != "router":  # a router's clients come and go (every `elle status`): not losses
+            try:
+                self._transport_listener = self.session.info.declare_transport_events_listener(self._on_transport, history=False)
+            except Exception as exc:  # an older zenoh-python: the losses stay uncounted
+                log.warning("no transport events (%s): link losses will not be counted", exc)
         return self
 
+    # called on a Zenoh thread
+    def _on_transport(self, event: Any) -> None:
+        """A transport of this session closed (``DELETE``): whatever was queued on it is lost.
+        Zenoh's router closes a link whose queue a BLOCK put has waited on for
+        ``transport/link/tx/queue/congestion_control/block/wait_before_close`` (5 s): a process
+        not scheduled for 5 s (SIGSTOP, a loaded machine) then silently loses every BLOCK message
+        in flight to it — measured: 2,000 x 20 kB puts to a subscriber stopped 8 s, 10 arrived;
+        5 MB puts: 0 of 10 — and its link is made again at once. Counted here (the heartbeat's
+        ``link_losses``) and logged, so the loss is no longer invisible."""
+        if self.session is None or not str(getattr(event, "kind", "")).upper().endswith("DELETE"):
+            return
+        if str(getattr(getattr(event, "transport", None), "whatami", "")).lower() in ("router", "peer"):
+            self.counters.link_losses += 1
+            zid = str(getattr(getattr(event, "transport", None), "zid", "?"))
+            self._hand_over(log.warning, "lost the link to %s (%d so far): messages in flight on it are lost; "
+                            "Zenoh makes it again", zid[:16], self.counters.link_losses)
+
     async def close(self) -> None:
+        listener, self._transport_listener = self._transport_listener, None
+        if listener is not None:
+            try:
+                listener.undeclare()
+            except Exception:
+                pass
         for sub in list(self._subs):
             sub.close()
         for task in list(self._tasks):

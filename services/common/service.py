@@ -277,6 +277,7 @@ class Service:
                 refused=c.refused_queries + c.refused_out,
                 decode_errors=c.decode_errors,
                 errors=c.handler_errors + self.errors,
+                link_losses=c.link_losses,
                 last_error=(self.last_error or c.last_error)[:300],
             )
         )

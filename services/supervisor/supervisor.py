@@ -209,6 +209,7 @@ class Supervisor:
                     loop_lag_ms=p.heartbeat.loop_lag_ms if p.heartbeat else None,
                     dropped=p.heartbeat.dropped if p.heartbeat else 0,
                     decode_errors=p.heartbeat.decode_errors if p.heartbeat else 0,
+                    link_losses=p.heartbeat.link_losses if p.heartbeat else 0,
                     alive=p.alive,
                     reason=p.reason,
                     lifecycle=p.heartbeat.state if p.heartbeat and running else "",

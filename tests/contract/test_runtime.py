@@ -310,3 +310,41 @@ async def test_an_absurd_key_is_refused_before_zenoh(router, namespace):
         with pytest.raises(ValueError, match="key of"):
             await bus.query(long_key, Empty(), Ack, timeout=1)
         bus.publish(bus.keys.service("t", "fine"), Empty())  # the session still works
+
+
+async def test_a_link_lost_under_a_stalled_process_is_counted(router, namespace):
+    """issue 14: "transport drops invisible". Zenoh's router closes a link whose queue a BLOCK put
+    has waited on for 5 s (`block.wait_before_close`): a subscriber not scheduled that long (here
+    SIGSTOP for 7 s while 20 kB BLOCK puts flood its key) loses everything in flight to it and gets
+    a new link at once — silently, before. Its bus now counts the loss (the heartbeat's
+    ``link_losses``) and logs it; the service lives on and answers again."""
+    import os
+    import signal
+
+    import zenoh
+
+    from schemas.common import Heartbeat
+    from tests.harness import heartbeat
+
+    async with router.bus(namespace) as bus, ServiceUnderTest(ECHO, router, namespace, name="echo") as svc:
+        key = bus.keys.service("echo", "in")
+        hb0 = await heartbeat(bus, "echo", timeout=5)
+        assert hb0.link_losses == 0
+        pub = bus.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
+        try:
+            os.kill(svc.proc.pid, signal.SIGSTOP)
+            try:
+                def flood() -> None:  # blocks once the router's queue to the stopped echo is full
+                    t_end = time.monotonic() + 7.0
+                    while time.monotonic() < t_end:
+                        pub.put(bytes(20_000))
+
+                await asyncio.to_thread(flood)
+            finally:
+                os.kill(svc.proc.pid, signal.SIGCONT)
+            hbs = bus.subscribe(bus.keys.heartbeat("echo"), Heartbeat, Latest())
+            hb = await hbs.wait_for(lambda h: h.link_losses >= 1, 15)
+            assert hb.pid == hb0.pid and svc.alive
+        finally:
+            pub.undeclare()
+    assert "lost the link to" in svc.output, svc.output[-2000:]
