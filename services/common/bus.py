@@ -88,6 +88,12 @@ class BusOptions(BaseModel):
         "the certificate this session presents (mutual TLS, services.common.security); default "
         "$ELLE_SECURE_DIR / $ELLE_IDENTITY, none when unset"))
     access_control: dict | None = Field(None, description="a router's Zenoh access_control section (the secure stack)")
+    block_close_s: float | None = Field(
+        default_factory=lambda: float(os.environ["ELLE_ZENOH_BLOCK_CLOSE_S"]) if os.environ.get("ELLE_ZENOH_BLOCK_CLOSE_S") else None,
+        gt=0, description="seconds a BLOCK put may wait on a full link queue before Zenoh closes that link, losing "
+        "what is in flight on it (`transport/link/tx/queue/congestion_control/block/wait_before_close`; None: "
+        "Zenoh's 5 s; $ELLE_ZENOH_BLOCK_CLOSE_S). Longer: a stalled process loses less, but holds up its "
+        "publishers' BLOCK traffic as long (see Bus._on_transport)")
 
     def zenoh_config(self) -> zenoh.Config:
         import json
@@ -104,6 +110,9 @@ class BusOptions(BaseModel):
             conf.insert_json5("listen/endpoints", json.dumps(self.listen))
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("transport/shared_memory/enabled", "true" if self.shared_memory else "false")
+        if self.block_close_s is not None:
+            conf.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close",
+                              str(int(self.block_close_s * 1e6)))
         if self.mode != "router" and self.connect:
             conf.insert_json5("connect/timeout_ms", json.dumps(int(self.connect_timeout_s * 1000)))
             conf.insert_json5("connect/exit_on_failure", "true")

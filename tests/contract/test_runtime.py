@@ -348,3 +348,14 @@ async def test_a_link_lost_under_a_stalled_process_is_counted(router, namespace)
         finally:
             pub.undeclare()
     assert "lost the link to" in svc.output, svc.output[-2000:]
+
+
+def test_the_block_close_bound_is_a_setting(monkeypatch):
+    """`BusOptions.block_close_s` ($ELLE_ZENOH_BLOCK_CLOSE_S): Zenoh's 5 s unless set."""
+    from services.common.bus import BusOptions
+
+    key = "transport/link/tx/queue/congestion_control/block/wait_before_close"
+    monkeypatch.delenv("ELLE_ZENOH_BLOCK_CLOSE_S", raising=False)
+    assert BusOptions().zenoh_config().get_json(key) == "5000000"
+    monkeypatch.setenv("ELLE_ZENOH_BLOCK_CLOSE_S", "30")
+    assert BusOptions().zenoh_config().get_json(key) == "30000000"
