@@ -29,6 +29,16 @@ Why an allowlist and not "allow all but the protected keys": Zenoh checks a deny
 its key expression *includes* the message's, so a deny on ``ns/hw/base/cmd_vel`` does not stop a
 put or a query on ``ns/hw/**``; allow rules on exact keys (and ``*`` segments) do.
 
+**More operator consoles, and revocation.** An identity named ``operator-<device>`` (``elle secure
+init --identity operator-tablet``) has the operator's rights. ``elle secure revoke NAME`` lists
+NAME in ``<dir>/revoked.txt`` and deletes its certificate and key there: the generated access
+control then has no subject for it, so a session presenting a copy of that certificate (right CA,
+valid) gets nothing at all — like any identity the stack does not know — while the other
+operators' work. The router applies it at its next start. A revoked name cannot be issued again
+under the same CA (its old copies would get back in); ``elle secure init --force`` (a new CA:
+every old certificate stops verifying) clears the list. Zenoh's TLS has no revocation list, so
+this is the access control's doing, not the handshake's.
+
 **Confinement**: the sim writes snapshots only under its snapshot roots (the run folder, ``runs/``)
 and loads scenarios only from ``services/sim/scenarios`` and configured dirs (`confine`).
 
@@ -54,6 +64,53 @@ ROUTER = "router"
 CLIENT_IDENTITIES = (OPERATOR, EVAL)
 SERVICE_IDENTITIES = ("sim", "interface", "perception", "navigation", "manipulation", "executive")
 CA_NAME = "elle-dev-ca"
+REVOKED_FILE = "revoked.txt"
+"""In the credentials folder: one revoked identity per line (`revoke_identity`)."""
+
+
+def is_operator_identity(name: str) -> bool:
+    """``operator`` or ``operator-<device>``: an operator console's identity."""
+    return name == OPERATOR or name.startswith(OPERATOR + "-")
+
+
+def revoked_identities(directory: str | Path) -> set[str]:
+    """The identities listed in ``<directory>/revoked.txt`` (none if there is no such file)."""
+    path = Path(directory).expanduser() / REVOKED_FILE
+    if not path.is_file():
+        return set()
+    return {line.strip() for line in path.read_text().splitlines() if line.strip() and not line.startswith("#")}
+
+
+def extra_operators(directory: str | Path) -> list[str]:
+    """The ``operator-<device>`` identities with a certificate in ``directory``."""
+    return sorted(p.stem for p in Path(directory).expanduser().glob(f"{OPERATOR}-*.pem"))
+
+
+def revoke_identity(directory: str | Path, name: str) -> list[Path]:
+    """List ``name`` in ``revoked.txt`` (0600) and delete its certificate and key in
+    ``directory``; returns the files deleted. The router's own identity cannot be revoked this
+    way (a new CA: ``elle secure init --force``)."""
+    d = Path(directory).expanduser()
+    Credentials(dir=str(d), identity=name)  # validates the name
+    if name == ROUTER:
+        raise SecurityError("the router's certificate cannot be revoked by name: make a new CA (`elle secure init --force`)")
+    if not (d / "ca.pem").is_file():
+        raise SecurityError(f"no credentials in {d} (run `elle secure init`)")
+    revoked = revoked_identities(d)
+    if name not in revoked:
+        old_umask = os.umask(0o077)
+        try:
+            with open(d / REVOKED_FILE, "a") as fh:
+                fh.write(name + "\n")
+        finally:
+            os.umask(old_umask)
+        os.chmod(d / REVOKED_FILE, 0o600)
+    gone = []
+    for p in (d / f"{name}.pem", d / f"{name}.key"):
+        if p.exists():
+            p.unlink()
+            gone.append(p)
+    return gone
 
 
 def default_dir() -> Path:
@@ -160,6 +217,14 @@ def init_credentials(directory: str | Path, identities: Iterable[str] = (), host
     names = list(dict.fromkeys([ROUTER, *SERVICE_IDENTITIES, *CLIENT_IDENTITIES, *identities]))
     for n in names:
         Credentials(dir=str(d), identity=n)  # validates the name
+    if force:
+        (d / REVOKED_FILE).unlink(missing_ok=True)  # a new CA: every old certificate stops verifying
+    else:
+        again = sorted(set(identities) & revoked_identities(d))
+        if again:
+            raise SecurityError(f"{', '.join(again)} revoked under this CA (its old copies would get back in): "
+                                "pick another name, or make a new CA with --force")
+        names = [n for n in names if n not in revoked_identities(d)]  # a revoked fixed identity stays out
     written: list[Path] = []
     old_umask = os.umask(0o077)
     try:
@@ -227,10 +292,15 @@ took the base's lease would lock navigation out)."""
 ESTOP = "hw/estop"
 
 
-def access_control(namespace: str, services: Mapping[str, Any]) -> dict:
+def access_control(namespace: str, services: Mapping[str, Any], *, operators: Iterable[str] = (),
+                   revoked: Iterable[str] = ()) -> dict:
     """Zenoh's ``access_control`` section for a stack: ``services`` maps each service identity to
-    its `ServiceIO` (or None). Default deny; see the module docstring for the policy."""
+    its `ServiceIO` (or None); ``operators``: more operator consoles (``operator-<device>``);
+    ``revoked``: identities that get no subject at all. Default deny; see the module docstring."""
     ns = namespace.rstrip("/")
+    gone = set(revoked)
+    clients = [c for c in dict.fromkeys([*CLIENT_IDENTITIES, *(o for o in operators if is_operator_identity(o))])
+               if c not in gone]
 
     def q(keys: Iterable[str]) -> list[str]:
         return [f"{ns}/{k}" for k in keys]
@@ -238,7 +308,7 @@ def access_control(namespace: str, services: Mapping[str, Any]) -> dict:
     rules: list[dict] = []
     subjects: list[dict] = []
     policies: list[dict] = []
-    everyone = list(services) + list(CLIENT_IDENTITIES)
+    everyone = [s for s in services if s not in gone] + clients
     # reading, for every authenticated identity (eval-only outputs are denied below to all others)
     rules.append(_rule("read", READ, ["ingress"], q(["**"])))
     # egress declarations too: a publisher's matching status (the sim renders a camera only while
@@ -258,6 +328,8 @@ def access_control(namespace: str, services: Mapping[str, Any]) -> dict:
     for name, io in services.items():
         w = writes_of(io, name)
         all_served += w["serve"]
+        if name in gone:  # revoked: no subject, so a session with its certificate gets nothing
+            continue
         rules.append(_rule(f"{name}-put", PUT, ["ingress"], q(w["put"])))
         rules.append(_rule(f"{name}-token", ["liveliness_token"], ["ingress"], q(w["token"])))
         own = [f"{name}-put", f"{name}-token"]
@@ -273,15 +345,17 @@ def access_control(namespace: str, services: Mapping[str, Any]) -> dict:
     operator_calls = [k for k in dict.fromkeys(all_served) if k not in OPERATOR_EXCLUDED_CALLS]
     rules.append(_rule("operator-put", PUT, ["ingress"], q(OPERATOR_PUTS)))
     rules.append(_rule("operator-call", ["query"], ["ingress"], q(list(CONTROL_QUERIES) + operator_calls)))
-    for ident in CLIENT_IDENTITIES:
+    for ident in clients:
         subjects.append({"id": ident, "cert_common_names": [ident]})
-    policies.append({"id": "operator-policy", "subjects": list(CLIENT_IDENTITIES), "rules": ["operator-put", "operator-call"]})
+    if clients:
+        policies.append({"id": "operator-policy", "subjects": clients, "rules": ["operator-put", "operator-call"]})
     policies.append({"id": "everyone", "subjects": everyone,
                      "rules": ["read", "receive", "liveliness-read", "estop-engage"]})
     if secret:
         policies.append({"id": "eval-only-denied", "subjects": [i for i in everyone if i != EVAL],
                          "rules": ["not-eval-only", "not-eval-only-out"]})
-        policies.append({"id": "eval-only-allowed", "subjects": [EVAL], "rules": ["eval-only"]})
+        if EVAL in clients:
+            policies.append({"id": "eval-only-allowed", "subjects": [EVAL], "rules": ["eval-only"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
 
 

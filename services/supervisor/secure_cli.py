@@ -3,6 +3,8 @@
     elle secure init                         # ~/.config/elle/secure (or $ELLE_SECURE_DIR)
     elle secure init --dir /etc/elle/secure --host 10.0.0.2 --host robot.local
     elle secure show [--dir DIR]             # the identities there and where the router's cert is valid
+    elle secure init --identity operator-tablet   # another operator console (the operator's rights)
+    elle secure revoke operator-tablet       # its certificate gets nothing from the next router start on
 
 Nothing secret is committed: every run makes its own CA (reused on a second run, so identities
 can be added; ``--force`` makes a new one). The folder is 0700, every file 0600.
@@ -32,6 +34,21 @@ def cmd_init(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_revoke(args: argparse.Namespace) -> int:
+    from services.common.security import SecurityError, default_dir, revoke_identity
+
+    d = Path(args.dir).expanduser() if args.dir else default_dir()
+    try:
+        gone = revoke_identity(d, args.name)
+    except (SecurityError, ValueError, OSError) as exc:
+        print(f"elle secure revoke: {exc}", file=sys.stderr)
+        return 2
+    print(f"revoked {args.name} in {d}/revoked.txt" + (f"; deleted {', '.join(p.name for p in gone)}" if gone else ""))
+    print("  the router applies it when it next starts (`elle down`, then `elle up --secure`): from then on a "
+          "session with a copy of that certificate gets nothing")
+    return 0
+
+
 def cmd_show(args: argparse.Namespace) -> int:
     from services.common.security import default_dir
 
@@ -44,6 +61,10 @@ def cmd_show(args: argparse.Namespace) -> int:
                            capture_output=True, text=True)
         info = " ".join(line.strip() for line in r.stdout.splitlines() if line.strip() and "X509v3" not in line)
         print(f"{pem.stem:<14} {info}")
+    from services.common.security import revoked_identities
+
+    for name in sorted(revoked_identities(d)):
+        print(f"{name:<14} revoked")
     return 0
 
 
@@ -60,3 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     sh = ss.add_parser("show", help="the identities in a credentials folder")
     sh.add_argument("--dir")
     sh.set_defaults(fn=cmd_show)
+    r = ss.add_parser("revoke", help="revoke an identity: listed in revoked.txt, its certificate and key deleted; "
+                      "the access control gives it nothing from the router's next start")
+    r.add_argument("name")
+    r.add_argument("--dir")
+    r.set_defaults(fn=cmd_revoke)

@@ -413,12 +413,16 @@ class Supervisor:
     def _router_security(self) -> dict[str, Any]:
         """The router's credentials and access control for a secure stack (services.common.security):
         every service's certificate must be there before anything starts."""
-        from services.common.security import ROUTER, Credentials, SecurityError, access_control
+        from services.common.security import (
+            ROUTER, Credentials, SecurityError, access_control, extra_operators, revoked_identities,
+        )
 
         if not self.stack.security.enabled:
             return {"credentials": None}
         d = str(self.stack.security.resolved_dir())
-        problems = []
+        revoked = revoked_identities(d)
+        problems = [f"{n}'s identity is revoked ({d}/revoked.txt): make a new CA (`elle secure init --force`)"
+                    for n in self.procs if n in revoked]
         for ident in [ROUTER, *self.procs]:
             try:
                 Credentials(dir=d, identity=ident).check()
@@ -428,7 +432,8 @@ class Supervisor:
             raise SecurityError("the secure stack cannot start: " + "; ".join(problems))
         return {"credentials": Credentials(dir=d, identity=ROUTER),
                 "access_control": access_control(self.stack.namespace, {
-                    n: _service_io(n) for n in [*self.procs, *self.stack.security.remote]})}
+                    n: _service_io(n) for n in [*self.procs, *self.stack.security.remote]},
+                    operators=extra_operators(d), revoked=revoked)}
 
     async def _start_all(self) -> None:
         for name in self.order:

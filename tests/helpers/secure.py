@@ -22,9 +22,20 @@ REPO = Path(__file__).resolve().parents[2]
 
 def make_credentials(root: Path, hosts: tuple[str, ...] = ()) -> tuple[Path, Path]:
     """The stack's credentials (plus a ``stranger``: a certificate of the right CA for an identity
-    the stack does not know) and a second, unrelated CA's (wrong credentials)."""
+    the stack does not know; a second operator console ``operator-tablet``; and ``operator-lost``,
+    revoked after a thief copied its files to ``root/stolen``) and a second, unrelated CA's
+    (wrong credentials)."""
+    import shutil
+
+    from services.common.security import revoke_identity
+
     good, wrong = root / "creds", root / "wrong-ca"
-    init_credentials(good, ["stranger"], hosts, days=2)
+    init_credentials(good, ["stranger", "operator-tablet", "operator-lost"], hosts, days=2)
+    stolen = root / "stolen"
+    stolen.mkdir(mode=0o700)
+    for name in ("ca.pem", "operator-lost.pem", "operator-lost.key"):
+        shutil.copy2(good / name, stolen / name)
+    revoke_identity(good, "operator-lost")
     init_credentials(wrong, [], hosts, days=2)
     return good, wrong
 

@@ -164,6 +164,9 @@ async def test_control_queries_only_from_the_operator(stack, creds, namespace):
         for who in ("perception", "navigation", "stranger"):  # stranger: the right CA, an identity nobody knows
             async with identity_bus(good, who, ep, namespace) as intruder:
                 assert await _denied_queries(intruder, N) == 0, who
+        # a revoked operator console's certificate (a copy: right CA, still valid) gets nothing either
+        async with identity_bus(good.parent / "stolen", "operator-lost", ep, namespace) as thief:
+            assert await _denied_queries(thief, N) == 0, "operator-lost (revoked)"
         assert resets == []
         st = await op.query(op.keys.supervisor("status"), Empty(), StackStatus, timeout=3)
         assert [(s.name, s.pid, s.restarts) for s in st.services] == [("executive", pid, 0)], "the stack is untouched"
@@ -175,6 +178,10 @@ async def test_control_queries_only_from_the_operator(stack, creds, namespace):
         with pytest.raises(Exception):  # nor plain TCP on the TLS port
             await identity_bus(None, "operator", ep.replace("tls/", "tcp/"), namespace, timeout_s=1.5).open()
 
+        # another operator console has the operator's rights
+        async with identity_bus(good, "operator-tablet", ep, namespace) as tablet:
+            st = await tablet.query(tablet.keys.supervisor("status"), Empty(), StackStatus, timeout=3)
+            assert [s.name for s in st.services] == ["executive"]
         # the operator may: reset the sim, restart a service, stop the stack
         ack = await op.query(op.keys.sim_reset, ResetRequest(scenario="empty_chair"), Ack, timeout=5)
         assert ack.ok and [r.scenario for r in resets] == ["empty_chair"]

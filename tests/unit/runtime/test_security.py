@@ -17,7 +17,8 @@ import pytest
 
 from services.common.io import service_io
 from services.common.security import (
-    Credentials, SecurityError, access_control, check_listen, confine, init_credentials,
+    Credentials, SecurityError, access_control, check_listen, confine, extra_operators, init_credentials,
+    revoke_identity, revoked_identities,
 )
 
 NS = "elle"
@@ -193,6 +194,49 @@ def test_secure_init_writes_a_ca_and_private_certificates(tmp_path):
         Credentials(dir=str(d), identity="sim").check()
     with pytest.raises(SecurityError, match="missing"):
         Credentials(dir=str(d), identity="nobody").check()
+
+
+def test_another_operator_console_and_revocation():
+    """`operator-<device>` has the operator's rights; a revoked identity has no subject, so a
+    session with (a copy of) its certificate gets nothing, the other operators keep theirs."""
+    ios = {n: service_io(n) for n in SERVICES}
+    acl = access_control(NS, ios, operators=["operator-tablet", "operator-lost", "opera"])
+    for who in ("operator", "operator-tablet", "operator-lost"):
+        assert can_put(acl, who, "hw/estop/release") and decide(acl, who, "ingress", "query", f"{NS}/supervisor/restart"), who
+    assert not can_put(acl, "opera", "hw/estop/release"), "only operator-<device> names are operators"
+    acl = access_control(NS, ios, operators=["operator-tablet", "operator-lost"], revoked=["operator-lost", "navigation"])
+    assert can_put(acl, "operator-tablet", "hw/estop/release") and can_put(acl, "operator", "hw/estop/release")
+    for who in ("operator-lost", "navigation"):
+        for flow, msg, key in [("ingress", "put", "hw/estop"), ("ingress", "put", "hw/base/cmd_vel"),
+                               ("ingress", "declare_subscriber", f"**"), ("ingress", "query", "supervisor/status"),
+                               ("ingress", "liveliness_token", "live/navigation"), ("egress", "put", "hw/base/odom")]:
+            assert not decide(acl, who, flow, msg, f"{NS}/{key}"), (who, flow, msg, key)
+    ids = {s["id"] for s in acl["subjects"]}
+    assert "operator-lost" not in ids and "navigation" not in ids
+    assert all(set(p["subjects"]) <= ids for p in acl["policies"]), "a policy names a subject that is not there"
+    acl = access_control(NS, ios, revoked=["eval"])
+    assert not decide(acl, "eval", "ingress", "declare_subscriber", f"{NS}/sim/truth/state")
+    assert all(set(p["subjects"]) <= {s["id"] for s in acl["subjects"]} for p in acl["policies"])
+
+
+def test_revoke_lists_the_name_deletes_its_files_and_is_not_reissued(tmp_path):
+    d = tmp_path / "secure"
+    init_credentials(d, ["operator-tablet", "operator-lost"], [], days=2)
+    assert extra_operators(d) == ["operator-lost", "operator-tablet"]
+    gone = revoke_identity(d, "operator-lost")
+    assert {p.name for p in gone} == {"operator-lost.pem", "operator-lost.key"}
+    assert revoked_identities(d) == {"operator-lost"} and extra_operators(d) == ["operator-tablet"]
+    assert stat.S_IMODE((d / "revoked.txt").stat().st_mode) == 0o600
+    revoke_identity(d, "operator-lost")  # twice: listed once
+    assert (d / "revoked.txt").read_text().split() == ["operator-lost"]
+    with pytest.raises(SecurityError, match="revoked under this CA"):
+        init_credentials(d, ["operator-lost"], [])
+    init_credentials(d, [], [])  # the others are remade; the revoked one stays out
+    assert not (d / "operator-lost.pem").exists()
+    with pytest.raises(SecurityError, match="router"):
+        revoke_identity(d, "router")
+    init_credentials(d, ["operator-lost"], [], force=True)  # a new CA: the list is cleared
+    assert revoked_identities(d) == set() and (d / "operator-lost.pem").exists()
 
 
 def test_compose_secure_is_the_sim_stack_secured():
