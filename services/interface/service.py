@@ -25,7 +25,6 @@ import asyncio
 import json
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 
