@@ -315,7 +315,7 @@ async def test_an_absurd_key_is_refused_before_zenoh(router, namespace):
 async def test_a_link_lost_under_a_stalled_process_is_counted(router, namespace):
     """issue 14: "transport drops invisible". Zenoh's router closes a link whose queue a BLOCK put
     has waited on for 5 s (`block.wait_before_close`): a subscriber not scheduled that long (here
-    SIGSTOP for 7 s while 20 kB BLOCK puts flood its key) loses everything in flight to it and gets
+    SIGSTOP for 8 s while 20 kB BLOCK puts flood its key) loses everything in flight to it and gets
     a new link at once — silently, before. Its bus now counts the loss (the heartbeat's
     ``link_losses``) and logs it; the service lives on and answers again."""
     import os
@@ -335,7 +335,7 @@ async def test_a_link_lost_under_a_stalled_process_is_counted(router, namespace)
             os.kill(svc.proc.pid, signal.SIGSTOP)
             try:
                 def flood() -> None:  # blocks once the router's queue to the stopped echo is full
-                    t_end = time.monotonic() + 7.0
+                    t_end = time.monotonic() + 8.0
                     while time.monotonic() < t_end:
                         pub.put(bytes(20_000))
 
