@@ -45,7 +45,9 @@ def markdown(protocol, results: list[TrialResult], js: dict[str, Any], meta: dic
              f"`elle eval {protocol.name}` via the {meta['via']} driver, {meta.get('scenarios', 'seed ' + str(meta['seed']))}, sim speed {meta['speed']}, "
              f"{len(results)} trial(s), "
              f"commit {meta['commit']}, {meta['when']}; wall {meta['wall_s'] / 60:.1f} min "
-             f"({js['time_per_trial_s'] or 0:.0f} s per trial)"
+             + (f"({js['time_per_trial_s'] or 0:.0f} s per trial)" if meta.get("stacks", 1) <= 1 else
+                f"on {meta['stacks']} stacks at once: {meta['wall_s'] / max(len(results), 1):.0f} s of the run per trial, "
+                f"each trial {js['time_per_trial_s'] or 0:.0f} s")
              + (f"; failure classes re-read from the stored timelines ({meta['reclassified']})" if meta.get("reclassified") else "")
              + "".join(f"; {n}" for n in meta.get("reruns", []))
              + ".", "",

@@ -114,8 +114,10 @@ def main(args: argparse.Namespace) -> int:
         return 1
     from eval.harness.report import write_report
 
+    stacks = max(1, min(int(getattr(args, "parallel", 1) or 1), len(specs)))
     summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots,
-                           speed=str(args.speed), commit=commit, scenarios=scenario_source(args))
+                           speed=str(args.speed), commit=commit, scenarios=scenario_source(args),
+                           extra_meta={"stacks": stacks} if stacks > 1 else None)
     if parent is not None:
         summary = merge_rerun(protocol, parent, results, run_dir, commit, plots=not args.no_plots)
     if args.json:
