@@ -281,6 +281,15 @@ class GraspConfig(_Frozen):
         "holding at least this many returns; = grasp.min_obstacle_returns() (half the returns a 2 x 2 cm "
         "face at 60 deg incidence gives at the cuboid's far corner), so isolated stray returns never veto")
     place_behind_edge_m: float = Field(0.10, gt=0, description="4.5: 10 cm behind the edge")
+    overhead_ignore_shadow: bool = Field(
+        True, description="not in the paper: the overhead check also ignores the returns in the target's laser shadow "
+        "(on a beam that passed the object before it ended: nothing else is visible there, so they are the mixed pixels "
+        "of its silhouette, whose blended ranges lie behind it at heights up to its top); False: only its segmented "
+        "points and its footprint (the check before: 10 of 12 tall objects on a sim table vetoed by their own veil)")
+    shadow_angle_rad: float = Field(
+        0.0105, gt=0, description="a beam passes the object when it comes this close in angle to one of its returns: "
+        "two of the scan's coarser steps (the 0.3 deg servo encoder), which covers the grazing beam's footprint "
+        "(the UTM-30LX's ~0.25 deg divergence) and the neighbouring return's offset")
 
 
 class SafetyConfig(_Frozen):

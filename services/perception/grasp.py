@@ -274,6 +274,39 @@ def footprint_mask(points_base: np.ndarray, feature: GraspFeature, config: Grasp
     return out
 
 
+def shadow_mask(points_base: np.ndarray, origins_base: np.ndarray, object_points_base: np.ndarray,
+                angle_rad: float, candidates: np.ndarray | None = None) -> np.ndarray:
+    """bool[M]: returns in the laser shadow of an object: the beam from its origin to the point passed
+    within ``angle_rad`` of one of the object's returns before it ended (at least 1 cm beyond it).
+
+    Nothing else can be seen there, the object occluding it, so such a return is the object's own:
+    a mixed pixel of its silhouette, whose range blends the object's and the background's and so lies
+    along the beam behind it (the UTM-30LX's main error, Kneip et al. 2009). A real obstacle behind
+    the object shows returns outside its shadow (its visible faces), which stay obstacles.
+    ``origins_base``: the laser's position for each point (M x 3) or one for all (3,); ``candidates``:
+    the indices to test (default all).
+    """
+    pts = np.asarray(points_base, np.float64)
+    out = np.zeros(len(pts), dtype=bool)
+    obj = np.asarray(object_points_base, np.float64).reshape(-1, 3)
+    idx = np.arange(len(pts)) if candidates is None else np.asarray(candidates, np.int64)
+    if len(obj) == 0 or len(idx) == 0:
+        return out
+    org = np.asarray(origins_base, np.float64)
+    org = np.broadcast_to(org, pts.shape) if org.ndim == 1 else org
+    for chunk in np.array_split(idx, max(1, len(idx) // 256)):
+        o = org[chunk][:, None, :]                        # (n, 1, 3)
+        d = pts[chunk][:, None, :] - o                    # beam to the point
+        r = np.linalg.norm(d, axis=2)                     # (n, 1)
+        u = d / np.maximum(r, 1e-9)[..., None]
+        v = obj[None, :, :] - o                           # (n, k, 3) origin to each object return
+        along = np.einsum("nkc,nkc->nk", v, np.broadcast_to(u, v.shape))
+        off = np.linalg.norm(v - along[..., None] * u, axis=2)
+        passed = (along > 0.0) & (along < r - 0.01) & (off <= angle_rad * np.maximum(along, 1e-9))
+        out[chunk] = passed.any(axis=1)
+    return out
+
+
 def placement_target(click_xy: np.ndarray, front_edge_xy: np.ndarray,
                      config: GraspConfig = GraspConfig()) -> tuple[np.ndarray, bool]:
     """Move a placement location less than 10 cm behind the front edge to 10 cm (001 sec 4.5).

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.perception.config import PerceptionConfig
+from services.perception import grasp
 from services.perception.grasp import (FlatSurfaceResult, GraspFeature, OverheadResult, flat_surface_check,
                                        footprint_mask, grasp_feature, overhead_collision_check, placement_target)
 from services.perception.navigation_features import ApproachResult, FineResult, approach_direction, fine_navigation_target
@@ -83,12 +84,14 @@ class GraspPlan:
 
 
 def plan_grasp(points_base: np.ndarray, click_base: np.ndarray, manipulator_xy,
-               cfg: PerceptionConfig = PerceptionConfig(), overhead_points_base: np.ndarray | None = None) -> GraspPlan:
+               cfg: PerceptionConfig = PerceptionConfig(), overhead_points_base: np.ndarray | None = None,
+               origins_base: np.ndarray | None = None) -> GraspPlan:
     """Flat-surface check, grasp feature of the closest object and the overhead check (001 4.4).
 
     The overhead check uses `overhead_points_base` (the scan "of the region above and around the
     user-selected location", 4.4.3) when given, else the same cloud; the target's own points
-    are not obstacles.
+    are not obstacles, nor (`origins_base`: the laser's position per point of the overhead
+    cloud, or one for all; `grasp.overhead_ignore_shadow`) the returns in its laser shadow.
     """
     sc = scene(points_base, click_base, cfg)
     flat = flat_surface_check(points_base, click_base, sc.surface.z_top_m, cfg.voi, cfg.grasp)
@@ -101,6 +104,13 @@ def plan_grasp(points_base: np.ndarray, click_base: np.ndarray, manipulator_xy,
         ignore = footprint_mask(pts, feat, cfg.grasp)
         if overhead_points_base is None:
             ignore |= sc.target_mask()
+        if cfg.grasp.overhead_ignore_shadow and origins_base is not None and obj is not None:
+            b, u, length, z0, z1 = grasp.sweep_cuboid(feat.position_base[:2], np.asarray(manipulator_xy, float),
+                                                      sc.surface.z_top_m, cfg.grasp)
+            rel = np.asarray(pts, np.float64)[:, :2] - b
+            near = (np.abs(rel @ np.array([-u[1], u[0]])) <= cfg.grasp.sweep_width_m / 2) & (rel @ u >= 0) \
+                & (rel @ u <= length) & (pts[:, 2] > z0) & (pts[:, 2] <= z1) & ~ignore
+            ignore |= grasp.shadow_mask(pts, origins_base, obj, cfg.grasp.shadow_angle_rad, np.nonzero(near)[0])
         over = overhead_collision_check(pts, feat.position_base[:2], np.asarray(manipulator_xy, dtype=np.float64),
                                         sc.surface.z_top_m, ignore, cfg.grasp)
     return GraspPlan(sc, flat, feat, over)

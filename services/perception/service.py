@@ -367,6 +367,15 @@ class PerceptionService(Service):
         c = self._cached(req)
         return c.scan_id, c.scan.points_base
 
+    def _origins(self, scan_id: str) -> np.ndarray | None:
+        """The laser's position in base for each point of a cached scan (its row's transform); None for
+        an inline cloud (where it was taken from is not known: the overhead check then ignores no shadow)."""
+        c = self.scans.get(scan_id)
+        if c is None:
+            return None
+        sc = c.scan
+        return sc.row_transforms[sc.point_row][:, :3, 3]
+
     def _manipulator_xy(self, req: FeatureRequest) -> np.ndarray:
         if req.manipulator_xy_m is not None:
             return np.asarray(req.manipulator_xy_m, float)
@@ -410,7 +419,7 @@ class PerceptionService(Service):
                             target=-1 if sc.target is None else int(sc.target))
 
     def _grasp(self, scan_id, points, click, req) -> GraspReply:
-        plan = pipeline.plan_grasp(points, click, self._manipulator_xy(req), self.algo)
+        plan = pipeline.plan_grasp(points, click, self._manipulator_xy(req), self.algo, origins_base=self._origins(scan_id))
         f, sc = plan.feature, plan.scene
         reasons = []
         if not plan.flat.is_flat:

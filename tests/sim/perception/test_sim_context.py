@@ -138,3 +138,29 @@ def test_safety_screen_in_the_sim():
     clear, blocked = results
     assert not clear.stop, (clear.obstacle_index.size, clear.drop_off_index.size, clear.pitch_back_rad)
     assert blocked.obstacle and blocked.closest_obstacle_m < 1.0
+
+
+@pytest.mark.parametrize("kind", ["vitamin_bottle", "cup"])
+def test_a_tall_object_on_a_table_does_not_veto_its_own_grasp(tmp_path, kind):
+    """001 sec 4.4.3 on the sourced laser: the blended ranges of a tall object's silhouette (mixed
+    pixels) lie behind it in the swept cuboid; they are its own returns (the beam passed the object),
+    so the overhead check is clear (it was not for 10 of 12 tall objects before the laser shadow was
+    ignored), and without the laser's positions the same scan is vetoed."""
+    from eval.bench.manipulation import EDGE_X, RD, TABLE_H, _scenario
+    from services.perception.config import PerceptionConfig
+    from services.perception.pipeline import plan_grasp
+
+    xy = (EDGE_X + 0.08, 0.0)
+    path = tmp_path / "s.toml"
+    path.write_text(_scenario(kind, "table", xy, 0.0, seed=0))
+    w = SimWorld(load(str(path)))
+    try:
+        scan = sim_tilt_scan(w, GRASP_SCAN, carriage_height_m=TABLE_H + 0.20)
+    finally:
+        w.close()
+    click = np.array([xy[0], xy[1], TABLE_H + 0.03])
+    man = RD.arm_base_in_base(TABLE_H + 0.20)[:2, 3]
+    origins = scan.row_transforms[scan.point_row][:, :3, 3]
+    plan = plan_grasp(scan.points_base, click, man, PerceptionConfig(), origins_base=origins)
+    assert plan.ok, plan.summary()
+    assert not plan_grasp(scan.points_base, click, man, PerceptionConfig()).overhead.is_clear

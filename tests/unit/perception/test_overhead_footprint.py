@@ -30,3 +30,45 @@ def test_strays_over_the_object_are_not_obstacles_but_a_cube_is():
     assert clear.overhead.is_clear, "returns over the object's own footprint are the object"
     blocked = pipeline.plan_grasp(_scene(rng, True), click, (0.0, 0.0), PerceptionConfig())
     assert blocked.overhead is not None and not blocked.overhead.is_clear
+
+
+def _tall_object_scene(rng, laser: np.ndarray, with_obstacle: bool) -> np.ndarray:
+    """A table, a 4 x 4 x 9 cm box on it, the mixed pixels of its far top edge (each on a beam from
+    the laser that grazes the edge, at a range blended between the edge's and the table's behind
+    it), and optionally a real obstacle: a 6 cm cube standing 6 cm behind the box, in the cuboid."""
+    h, top = 0.735, 0.735 + 0.09
+    table = np.column_stack([rng.uniform(0.2, 0.9, 40000), rng.uniform(-0.3, 0.3, 40000), rng.normal(h, 0.002, 40000)])
+    table = table[~((table[:, 0] > 0.499) & (table[:, 0] < 0.541) & (np.abs(table[:, 1]) < 0.021))]  # hidden under the box
+    gx, gy = np.meshgrid(np.arange(0.50, 0.541, 0.004), np.arange(-0.02, 0.021, 0.004))
+    box_top = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, top)])
+    fy, fz = np.meshgrid(np.arange(-0.02, 0.021, 0.004), np.arange(h + 0.01, top, 0.002))
+    box_front = np.column_stack([np.full(fy.size, 0.50), fy.ravel(), fz.ravel()])
+    edge = np.column_stack([np.full(41, 0.54), np.linspace(-0.02, 0.02, 41), np.full(41, top)])
+    beams = edge - laser
+    t_table = (h - laser[2]) / beams[:, 2]                        # where each grazing beam meets the table
+    blend = rng.uniform(1.05, 0.9 * t_table)                      # mixed pixels: anywhere between the two
+    veil = laser + beams * blend[:, None]
+    parts = [table, box_top, box_front, veil]
+    if with_obstacle:
+        ox, oy, oz = np.meshgrid(np.arange(0.60, 0.66, 0.005), np.arange(-0.03, 0.031, 0.005), np.arange(h + 0.10, h + 0.16, 0.005))
+        parts.append(np.column_stack([ox.ravel(), oy.ravel(), oz.ravel()]))
+    return np.concatenate(parts).astype(np.float32)
+
+
+def test_the_mixed_pixels_behind_a_tall_object_are_its_own_but_an_obstacle_behind_it_is_not():
+    """The veil of blended ranges behind a tall object's silhouette lies in the cuboid at heights up
+    to its top; with the laser's position they are recognised as the object's (the beam passed it),
+    without it they veto the grasp (the check before); a cube behind the object, seen above it, still does."""
+    rng = np.random.default_rng(3)
+    laser = np.array([0.10, 0.0, 1.05])
+    click = np.array([0.52, 0.0, 0.80])
+    pts = _tall_object_scene(rng, laser, False)
+    veil_only = pipeline.plan_grasp(pts, click, (0.0, 0.0), PerceptionConfig(), origins_base=laser)
+    assert veil_only.feature is not None and veil_only.overhead.is_clear, veil_only.overhead.occupied_cells
+    old = pipeline.plan_grasp(pts, click, (0.0, 0.0), PerceptionConfig())          # no laser origin given
+    assert not old.overhead.is_clear, "the veil alone must be a blocking cluster, else this test shows nothing"
+    off = PerceptionConfig().model_copy(update={"grasp": PerceptionConfig().grasp.model_copy(update={"overhead_ignore_shadow": False})})
+    assert not pipeline.plan_grasp(pts, click, (0.0, 0.0), off, origins_base=laser).overhead.is_clear
+    with_cube = pipeline.plan_grasp(_tall_object_scene(rng, laser, True), click, (0.0, 0.0), PerceptionConfig(),
+                                    origins_base=laser)
+    assert with_cube.feature is not None and not with_cube.overhead.is_clear
