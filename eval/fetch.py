@@ -30,23 +30,7 @@ from eval.finger_plot import plot_finger_forces, record_fingers
 from services.executive.cli import format_state
 
 
-def person_frame(person: Any) -> tuple[np.ndarray, float]:
-    return np.array([person.x_m, person.y_m]), math.radians(person.yaw_deg)
-
-
-def person_point_world(person: Any, local_xyz: tuple[float, float, float]) -> np.ndarray:
-    """A point in the seated person's frame (x forward from the chair, z up) in world."""
-    c, yaw = person_frame(person)
-    lx, ly, lz = local_xyz
-    return np.array([c[0] + math.cos(yaw) * lx - math.sin(yaw) * ly, c[1] + math.sin(yaw) * lx + math.cos(yaw) * ly, lz])
-
-
-SELF_LOCAL_M = (0.55, 0.0, 0.0)
-"""Where the user points to call the robot to themself: the floor just in front of their feet,
-inside the cylinder of radius t_f around their face (003 sec IV-D: the human button). Not their
-own body: the sim casts the pointer's ray past the user's whole body (so that their own hand and
-arm never block it), so a spot aimed at their lap lands on the floor behind it — measured 73 cm
-off, 1.5 cm from the true spot — and sometimes outside t_f."""
+from eval.harness.core import SELF_LOCAL_M, person_frame, person_point_world  # noqa: E402,F401 (the user's geometry)
 
 
 def in_hand_zone(person: Any, p_world: np.ndarray) -> bool:

@@ -18,6 +18,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parents[2]
 PAPER_FILE_CANDIDATES = (REPO.parent / "shared" / "eval" / "paper_results.yaml", Path("/work/shared/eval/paper_results.yaml"))
 
@@ -369,3 +371,28 @@ def compose_for_eval(base: Path, scenario: str, executive: dict[str, Any] | None
             raise ValueError("the base compose file already configures the executive")
         text = text.rstrip() + "\n[services.executive.config]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in executive.items())
     return text
+
+
+# -- the simulated user's geometry (the harness and `elle demo` aim the same way) ------------------
+def person_frame(person: object) -> tuple[np.ndarray, float]:
+    return np.array([person.x_m, person.y_m]), math.radians(person.yaw_deg)
+
+
+def person_point_world(person: object, local_xyz: tuple[float, float, float]) -> np.ndarray:
+    """A point in the seated person's frame (x forward from the chair, z up) in world."""
+    c, yaw = person_frame(person)
+    lx, ly, lz = local_xyz
+    return np.array([c[0] + math.cos(yaw) * lx - math.sin(yaw) * ly, c[1] + math.sin(yaw) * lx + math.cos(yaw) * ly, lz])
+
+
+SELF_LOCAL_M = (0.55, 0.0, 0.0)
+"""Where the user points to call the robot to themself: the floor just in front of their feet,
+inside the cylinder of radius t_f around their face (003 sec IV-D: the human button). Not their
+own body: the sim casts the pointer's ray past the user's whole body (so that their own hand and
+arm never block it), so a spot aimed at their lap lands on the floor behind it — measured 73 cm
+off, 1.5 cm from the true spot — and sometimes outside t_f."""
+
+
+def human_button_world(person: object) -> np.ndarray:
+    """Where the user points to have the robot come to them (a trial's ``Aim("face")``)."""
+    return person_point_world(person, SELF_LOCAL_M)

@@ -126,6 +126,7 @@ async def run_executive(ctx: TrialContext, timeout_s: float) -> dict[str, Any] |
     t_end = time.monotonic() + timeout_s
     last: dict[str, Any] | None = None
     all_outcomes: list[dict[str, Any]] = []
+    ctx.outcomes = all_outcomes   # the referee judges every behaviour that ran, whatever ends the trial
     try:
         try:
             st = await state.wait_for(lambda s: s.mode in ("waiting", "fault", "estop"), 60)
@@ -182,7 +183,6 @@ async def run_executive(ctx: TrialContext, timeout_s: float) -> dict[str, Any] |
                     continue
             if last and last["outcome"] != "succeeded":
                 break
-        ctx.outcomes = all_outcomes
         return last
     finally:
         for sub in (outcomes, statuses, requests, state, *nav):

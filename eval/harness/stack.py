@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval
+from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval, human_button_world
 from schemas.click import Click, ClickRequest
 from schemas.common import Empty
 from schemas.sim import LaserPointerCmd, ResetRequest, Truth
@@ -90,9 +90,11 @@ class User:
                 raise KeyError(f"no object {aim.name!r} in the sim's truth")
             return np.asarray(o.pose.position_m) + (0.0, 0.0, self.heights.get(aim.name, 0.0) / 2)
         if aim.kind == "face":
-            p = scenario.person
-            yaw = math.radians(p.yaw_deg)
-            return np.array([p.x_m + 0.05 * math.cos(yaw), p.y_m + 0.05 * math.sin(yaw), 1.15])
+            # the human button (003 sec IV: a cylinder of radius t_f around the face): the user points at
+            # the floor at their feet, as `elle demo` does (eval.fetch.SELF_LOCAL_M). Not at their own face:
+            # the sim's pointer ray passes through the user's body (so their hand and arm never block
+            # it), so a spot aimed at their face lands behind them, out of the button, or nowhere
+            return human_button_world(scenario.person)
         if aim.kind == "postit":
             w = scenario.walls[aim.wall]
             s, zt = w.targets_m[aim.index]

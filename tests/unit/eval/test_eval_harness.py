@@ -5,6 +5,8 @@ numbers are read from paper_results.yaml."""
 from __future__ import annotations
 
 import math
+
+import numpy as np
 import tomllib
 
 import pytest
@@ -402,3 +404,22 @@ def test_parallel_stacks_share_the_trials_each_stack_starting_on_its_first_trial
     out = asyncio.run(run_trials(get("table1"), specs, "executive", tmp_path, args, io.StringIO(),
                                  make_stack=FakeStack, trial=trial))
     assert [r.spec.index for r in out] == list(range(7)) and len(stacks) == 1
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 90.0, -141.9, 200.0])
+def test_the_users_face_aim_is_the_human_button_on_the_floor_within_t_f_of_the_face(yaw_deg):
+    """A trial's Aim("face") (deliver to the person) is where `elle demo` points: the floor at the
+    user's feet, inside the cylinder of radius t_f around their face (003 sec IV), not the face
+    itself (the sim's pointer ray passes through the user's own body: a spot aimed at the face
+    landed behind them; 6 of 10 fetch trials and the clickable deliveries never got the click)."""
+    from eval.harness.core import human_button_world
+    from services.interface.config import InterfaceConfig
+    from services.sim.scenario import Person
+
+    p = Person(x_m=3.0, y_m=-3.2, yaw_deg=yaw_deg)
+    b = human_button_world(p)
+    face_xy = np.array([p.x_m, p.y_m]) + 0.05 * np.array([math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))])
+    t_f = InterfaceConfig().face.radius_t_f_m
+    assert b[2] == 0.0 and np.hypot(*(b[:2] - face_xy)) < t_f
+    ahead = (b[:2] - np.array([p.x_m, p.y_m])) @ np.array([math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))])
+    assert ahead > 0.3   # in front of the chair, where the robot can come
