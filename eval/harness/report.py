@@ -200,12 +200,18 @@ def run_key(meta: dict[str, Any]) -> tuple[str, str, str]:
 def latest_runs(runs: list[Path] | None = None) -> dict[tuple[str, str, str], Path]:
     """The newest complete run of each protocol, driver and scene set (by the time it was written;
     a folder's name need not be a time), among ``runs`` (run folders) or every one under runs/eval."""
-    found = [Path(r) / "results.json" for r in runs] if runs else list(RUNS.glob("*/results.json"))
+    found = [_results_file(Path(r)) for r in runs] if runs else list(RUNS.glob("*/results.json"))
     out: dict[tuple[str, str, str], Path] = {}
     for p in sorted(found, key=lambda p: p.stat().st_mtime):
         meta = json.loads(p.read_text())["meta"]
-        out[run_key(meta)] = p.parent
+        out[run_key(meta)] = p
     return out
+
+
+def _results_file(path: Path) -> Path:
+    """A run folder's results.json, or a stored copy of one (docs/data/eval/*.json: its meta and
+    summary, with or without the trials)."""
+    return path if path.is_file() else path / "results.json"
 
 
 def readme_section(runs_given: list[Path] | None = None) -> str:
@@ -230,10 +236,14 @@ def readme_section(runs_given: list[Path] | None = None) -> str:
 
 def _run_table(proto, run: Path) -> list[str]:
     lines: list[str] = []
-    data = json.loads((run / "results.json").read_text())
+    data = json.loads(_results_file(run).read_text())
     meta, js = data["meta"], data["summary"]
+    if "trials" in data:
+        which = (f"{len(data['trials'])} trial(s) (trials {', '.join(str(t['spec']['index']) for t in data['trials'])})")
+    else:   # a stored summary: the trials' count from its groups
+        which = f"{sum(js[g]['run'] for g in proto.groups if g in js)} trial(s) (a stored summary: {run.name})"
     lines += [f"**{proto.title}** — via the {meta['via']} driver, {run_key(meta)[2]}, sim speed {meta.get('speed', '1.0')}, "
-              f"{len(data['trials'])} trial(s) (trials {', '.join(str(t['spec']['index']) for t in data['trials'])}), "
+              f"{which}, "
               f"commit {meta['commit']}, {meta['when']}, {js['time_per_trial_s'] or 0:.0f} s per trial"
               + (f" (failure classes re-read: {meta['reclassified']})" if meta.get("reclassified") else "")
               + "".join(f"; {n}" for n in meta.get("reruns", [])) + ":", ""]

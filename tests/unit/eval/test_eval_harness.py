@@ -210,8 +210,20 @@ def test_the_readme_keeps_one_table_per_scene_set_the_newest_run_of_each(tmp_pat
     c = run("unseen", 4242, 1500)
     d = run("lab", 0, 1200, scenarios="the scenarios in my_home/")
     got = latest_runs([a, b, c, d])
-    assert got == {("table1", "executive", "generated (seed 0)"): b, ("table1", "executive", "generated (seed 4242)"): c,
-                   ("table1", "executive", "the scenarios in my_home/"): d}
+    r = "results.json"
+    assert got == {("table1", "executive", "generated (seed 0)"): b / r, ("table1", "executive", "generated (seed 4242)"): c / r,
+                   ("table1", "executive", "the scenarios in my_home/"): d / r}
+    # a stored copy (docs/data/eval/*.json) stands for its run; without the trials, the table counts its groups
+    stored = tmp_path / "table1-seed7.summary.json"
+    stored.write_text(json.dumps({"meta": {"protocol": "table1", "via": "executive", "seed": 7, "speed": "2", "commit": "abc",
+                                           "when": "then", "paper": {}},
+                                  "summary": {g: {"run": 12, "trials": 12, "successes": 6, "software_faults": 0, "stages": {}}
+                                              for g in ("phone", "pill")} | {"failures": {}, "time_per_trial_s": 60.0}}))
+    assert latest_runs([stored]) == {("table1", "executive", "generated (seed 7)"): stored}
+    from eval.harness.report import _run_table
+
+    table = "\n".join(_run_table(get("table1"), stored))
+    assert "24 trial(s) (a stored summary: table1-seed7.summary.json)" in table and "| phone |" in table
     assert run_key({"protocol": "fetch", "via": "stages", "seed": 3}) == ("fetch", "stages", "generated (seed 3)")
 
 
