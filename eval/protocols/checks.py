@@ -79,7 +79,10 @@ def grasp(ctx, outcomes):
             return False, "the executive found no object near the click and drove to the point instead (003 Fig. 2)", \
                 "perception: segmentation", {}
         return None, "grasp not in the timeline", "", {}
-    held, how = ctx.held(ctx.start_z[ctx.spec.target])
+    # judged when the behaviour that grasped ended: a later one (the delivery) lets go of it
+    ended = next((o for o in outcomes if any(st is s for st in o.get("steps", []))), {})
+    at = (ended.get("header") or {}).get("stamp_s") or None
+    held, how = ctx.held(ctx.start_z[ctx.spec.target], at)
     if s.get("outcome") == "cancelled":    # the executive stopped it (a monitor's fault, a stop): not the grasp's verdict
         return None, f"the grasp step was cancelled (truth: {how})", "", {}
     said = s.get("outcome") == "done"

@@ -435,3 +435,26 @@ def test_the_users_face_aim_is_the_human_button_on_the_floor_within_t_f_of_the_f
     assert b[2] == 0.0 and np.hypot(*(b[:2] - face_xy)) < t_f
     ahead = (b[:2] - np.array([p.x_m, p.y_m])) @ np.array([math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))])
     assert ahead > 0.3   # in front of the chair, where the robot can come
+
+
+def test_a_grasp_is_judged_when_its_behaviour_ended_not_after_the_delivery_let_go():
+    """003's fetch: Grasp_On_Floor, then Deliver_To_Person releases the object. The grasp stage
+    asks truth at the grasp behaviour's end (its outcome's stamp), not at the trial's end."""
+    from types import SimpleNamespace
+
+    from eval.protocols import checks
+
+    asked = []
+
+    class Ctx(SimpleNamespace):
+        def held(self, start_z, at_s=None):
+            asked.append(at_s)
+            return (at_s == 120.0), f"at {at_s}"
+
+    ctx = Ctx(spec=SimpleNamespace(target="phone"), start_z={"phone": 0.0})
+    grasp_out = {"behaviour": "Grasp_On_Floor", "outcome": "succeeded", "header": {"stamp_s": 120.0},
+                 "steps": [{"name": "grasp", "outcome": "done"}]}
+    deliver_out = {"behaviour": "Deliver_To_Person", "outcome": "succeeded", "header": {"stamp_s": 260.0},
+                   "steps": [{"name": "hand over", "outcome": "done"}]}
+    ok, detail, failure, _ = checks.grasp(ctx, [grasp_out, deliver_out])
+    assert asked == [120.0] and ok is True, (asked, detail, failure)
