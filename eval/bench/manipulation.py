@@ -24,6 +24,7 @@ retract; the contact-point error is the truth contacts' distance from the click.
     elle bench manipulation --json
     elle bench manipulation --objects cellphone,tv_remote --surfaces table --trials 2 --collisions 3
     elle bench manipulation --objects "" --collisions 0 --touches 20 --json     # touch trials only
+    elle bench manipulation --objects straw,plastic_fork --set perception.algorithms.segmentation.noise_filter=none
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from services.common.actions import ActionClient  # noqa: E402
 from services.common.bus import Fifo, Latest  # noqa: E402
 from services.common.clock import Clock  # noqa: E402
 from services.common.local_stack import local_stack  # noqa: E402
+from services.common.service import apply_overrides  # noqa: E402
 from services.common.robot import RobotDescription  # noqa: E402
 from services.sim.objects import OBJECTS  # noqa: E402
 
@@ -329,8 +331,8 @@ async def _main(args) -> dict:
         first = tmp / "start.toml"
         first.write_text(_scenario("", "floor", (0, 0), 0, args.seed))
         # the trials' scenario files are written here: the sim loads them from this folder only (scenario_dirs)
-        async with local_stack({"sim": {"speed": "max", "scenario": str(first), "scenario_dirs": [str(tmp)]},
-                                "perception": {}, "manipulation": {}},
+        async with local_stack(apply_overrides({"sim": {"speed": "max", "scenario": str(first), "scenario_dirs": [str(tmp)]},
+                                                "perception": {}, "manipulation": {}}, args.set),
                                namespace=f"benchmanip{os.getpid()}") as bus:
             bus.clock = Clock(bus)
             truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
@@ -439,6 +441,7 @@ def _summary(trials, collisions, wall_s, args, touches=()) -> dict:
         "seed": args.seed,
         "method": args.method,
         "near": not args.far,
+        "overrides": list(args.set),
         "trials": len(trials),
         "attempted": len(att),
         "grasp_success_rate": (sum(t["truth"] for t in att) / len(att)) if att else 0.0,
@@ -500,6 +503,8 @@ def run(argv: list[str]) -> dict:
                     help="the grasp: 001 sec 4.4.1's overhead grasp or 002 sec 4.4's eye-in-hand grasp")
     ap.add_argument("--far", action="store_true", help="floor objects 20-30 cm from the manipulator (the bench before "
                     "2026-12-15) instead of 17-20 cm, where Fine Navigation leaves them (001 sec 4.3.3)")
+    ap.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE",
+                    help="a config override of the grasp trials' stack, e.g. perception.algorithms.segmentation.noise_filter=none")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", action="store_true", help="(handled by the cli; accepted here too)")
     args = ap.parse_args(argv)

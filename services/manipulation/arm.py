@@ -117,6 +117,8 @@ class ArmSession:
         self.watch = False          # the monitor runs (a motion is under way)
         self.watch_plate = True     # ... and the force plate too (not during carriage moves)
         self.peak_finger_n = 0.0
+        self.step = ""                # the step of the last control tick (for the collision's log line)
+        self.motion_tick_max_s = 0.0  # the longest control tick (robot time) since the motion started
 
     async def __aenter__(self) -> "ArmSession":
         io = self.io
@@ -159,9 +161,12 @@ class ArmSession:
         self.hold_arm()
         a = self.io.arm.latest
         plate = self.monitor.plate if self.monitor is not None else None
-        self.io.log.warning("collision: %s (q %s, deviation %s)", c.reason,
+        self.io.log.warning("collision in %s: %s (q %s, deviation %s, tare %s; longest control tick of the motion %.3f s, "
+                            "robot time)", self.step, c.reason,
                             None if a is None else np.round(np.asarray(a.positions_rad), 3).tolist(),
-                            None if plate is None else np.round(plate.last, 2).tolist())
+                            None if plate is None else np.round(plate.last, 2).tolist(),
+                            None if plate is None or plate.offset is None else np.round(plate.offset, 2).tolist(),
+                            self.motion_tick_max_s)
         if self.publish_event is not None:
             self.publish_event(ArmMonitorEvent(header=self.header(), kind=c.kind, value=c.value, threshold=c.threshold,
                                                reason=c.reason))
@@ -172,6 +177,7 @@ class ArmSession:
             self.monitor.rebase()
             self.monitor.expect_contact = expect_contact
         self.watch, self.watch_plate = True, plate
+        self.motion_tick_max_s = 0.0
 
     def expect(self, contact: bool) -> None:
         if self.monitor is not None:
@@ -227,6 +233,8 @@ class ArmSession:
         dt = self.io.clock.now() - t0
         self.io.tick_s = 0.8 * self.io.tick_s + 0.2 * min(dt, 1.0)
         self.io.tick_max_s = max(self.io.tick_max_s, dt)
+        self.motion_tick_max_s = max(self.motion_tick_max_s, dt)
+        self.step = step
         self.check(step)
         try:
             return self.io.snapshot()

@@ -8,10 +8,28 @@ top of its reach down to 1 cm below the carriage's surface height):
     elle manip calibrate                        # on a running stack (the manipulation service idle)
     elle manip calibrate --radii 6 --bearings 7 --out services/manipulation/data/forceplate_table.json
 
-For each bearing of the workspace (-45..45 deg) and each radius (10-35 cm) it moves from the
-stowed pose (joint space, as the actions do) above the point, descends the grasp's 21 cm at the
-grasp's 5 cm/s, rises half way (where a grasp's lift ends) and goes back to the stowed pose; each recorded wrench is the median
-of the last 5 samples (100 Hz), stored when a joint moved 0.005 rad since the last one.
+For each bearing of the workspace (-45..45 deg) and each radius (10-35 cm) it runs the actions'
+own collision-free motions there (001 sec 4.6.3: "a large number of collision-free overhead
+grasps covering the workspace"):
+
+- **001's overhead grasp**: from the stowed pose (joint space, as the actions move) above the
+  point, descend the grasp's 21 cm at the grasp's 5 cm/s, rise half way (where a grasp's lift
+  ends), up to the top at the clearing speed (`_clear_above`: twice the lift's);
+- **002's eye-in-hand grasp** (``eye_in_hand``, default on): from there to the look pose (the
+  hand camera 30 cm above the surface over the point, `solve_camera_over`), at rest for the
+  settle time, over to the overhead pose above the point at the camera's fingertip height (the
+  align), descend to the bottom, rise by 002's 4 cm lift, up to the top at the clearing speed.
+  The fingers' yaw alternates between across and along the bearing from one point to the next,
+  so the camera's offset from the fingertips (which side the wrist sits on) is sampled both ways;
+- back to the stowed pose.
+
+Each recorded wrench is the median of the last 5 ticks' samples (50 Hz), stored when a joint
+moved 0.005 rad since the last one. A control tick longer than ``late_tick_factor`` periods
+(robot time: a loaded machine, or the sim faster than real time) lets the streamed set-point run
+out, and the servos stop and start again: that jolt is not the motion's wrench, so the samples
+around it are dropped (the window restarts) and counted in the table's ``meta``. Run it with the
+sim at a speed the controller keeps up with (``--set sim.speed=2`` or less on a shared machine):
+every dropped tick is a gap in the table.
 """
 
 from __future__ import annotations
@@ -23,67 +41,127 @@ import time
 import numpy as np
 
 from services.common.robot import RobotDescription
-from services.manipulation.arm import Abort, ArmIO, ArmSession, Snapshot
+from services.manipulation.arm import Abort, ArmIO, ArmSession
 from services.manipulation.config import ManipulationConfig
-from services.manipulation.kinematics import OutsideWorkspace, solve_overhead
-from services.manipulation.monitor import ForcePlateTable, workspace_grid
+from services.manipulation.kinematics import OutsideWorkspace, fingertips_in_base, solve_camera_over, solve_overhead
+from services.manipulation.monitor import CalibrationRecorder, ForcePlateTable, workspace_grid
 
 log = logging.getLogger("elle.manip.calibrate")
 
 
 async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: int = 6, n_bearings: int = 7,
-                    speed_mps: float = 0.05, holder: str = "manip_calibrate", progress=print) -> ForcePlateTable:
+                    speed_mps: float = 0.05, eye_in_hand: bool = True, late_tick_factor: float = 2.5,
+                    holder: str = "manip_calibrate", progress=print) -> ForcePlateTable:
     rd = RobotDescription.default()
     io = ArmIO(bus, clock, cfg, rd, log)
     await io.arm.wait_fresh(10.0)
     await io.plate.wait_fresh(10.0)
     await io.gripper.wait_fresh(10.0)
     await io.zen.wait_fresh(10.0)
-    qs: list[np.ndarray] = []
-    ws: list[np.ndarray] = []
-
-    recent: list[np.ndarray] = []
-
-    def record(s: Snapshot) -> None:
-        recent.append(s.plate.copy())
-        del recent[:-5]  # the median of the last 5 samples: the sensor's noise and servo jolts out
-        if qs and np.max(np.abs(qs[-1][:4] - s.q_rad[:4])) < 0.005:
-            return
-        qs.append(s.q_rad.copy())
-        ws.append(np.median(np.array(recent), axis=0))
-
-    g, w = cfg.grasp, cfg.workspace
+    rec = CalibrationRecorder(late_tick_factor / cfg.motion.rate_hz)
+    g, w, e = cfg.grasp, cfg.workspace, cfg.eye_in_hand
+    clear_mps = 2 * g.lift_speed_mps   # behaviours._clear_above's speed
     skipped: list[str] = []
     t0 = time.monotonic()
     async with ArmSession(io, holder, ["arm", "gripper"], None) as sess:
         s = io.snapshot()
         carriage = s.carriage_m
-        top = carriage + g.start_above_surface_m - w.laser_above_surface_m
-        bottom = carriage - w.laser_above_surface_m - g.descend_below_surface_m
+        surface = carriage - w.laser_above_surface_m
+        top = surface + g.start_above_surface_m
+        bottom = surface - g.descend_below_surface_m
         ab = rd.arm_base_in_base(carriage)[:3, 3]
         sess.gripper_to(rd.gripper.max_aperture_m, g.close_effort_n)
+
+        async def stow() -> None:
+            rec.restart()
+            await sess.move_joints(cfg.motion.stow_q_rad, "calibrate", record=rec)
+
         grid = workspace_grid(w.radius_min_m, w.radius_max_m, w.half_angle_deg, n_radii, n_bearings)
         for i, (r, a) in enumerate(grid):
             xy = (ab[0] + r * math.cos(a), ab[1] + r * math.sin(a))
             yaw = (a + math.pi / 2) % math.pi
+            where = f"r={r:.2f} m, {math.degrees(a):+.0f} deg"
             try:
                 start = solve_overhead(xy, top, yaw, carriage, rd)
             except OutsideWorkspace as exc:
-                progress(f"  skip r={r:.2f} m, {math.degrees(a):+.0f} deg: {exc.reason}")
+                progress(f"  skip {where}: {exc.reason}")
                 continue
-            try:
-                await sess.move_joints(start.q_rad, "calibrate", record=record)
-                await sess.line(xy, bottom, yaw, speed_mps, "calibrate", record=record)
-                await sess.line(xy, (top + bottom) / 2, yaw, speed_mps, "calibrate", record=record)
+            try:   # 001 sec 4.4.1: approach, descend, lift, clear
+                rec.restart()
+                await sess.move_joints(start.q_rad, "calibrate", record=rec)
+                await sess.line(xy, bottom, yaw, speed_mps, "calibrate", record=rec)
+                await sess.line(xy, (top + bottom) / 2, yaw, speed_mps, "calibrate", record=rec)
+                await sess.line(xy, top, yaw, clear_mps, "calibrate", record=rec)
             except Abort as exc:  # a point the arm did not reach is left out (and said so)
-                skipped.append(f"r={r:.2f} m, {math.degrees(a):+.0f} deg: {exc.reason}")
+                skipped.append(f"{where}: {exc.reason}")
                 progress(f"  skipped {skipped[-1]}")
-            await sess.move_joints(cfg.motion.stow_q_rad, "calibrate", record=record)
-            progress(f"  {i + 1}/{len(grid)}: r={r:.2f} m, {math.degrees(a):+.0f} deg, {len(qs)} configurations")
-        await sess.move_joints(cfg.motion.stow_q_rad, "calibrate", record=record)
+                await stow()
+            if eye_in_hand:
+                eyaw = yaw if i % 2 == 0 else a % math.pi
+                try:   # 002 sec 4.4: the look pose, the align, descend, lift 4 cm, clear
+                    look = solve_camera_over(xy, surface + e.camera_above_surface_m, eyaw, carriage, rd)
+                    tips_z = float(fingertips_in_base(look.q_rad, carriage, rd)[2])
+                    above = solve_overhead(xy, tips_z, eyaw, carriage, rd)
+                    rec.restart()
+                    await sess.move_joints(look.q_rad, "calibrate", record=rec)
+                    await sess.wait(e.settle_s, "calibrate")
+                    rec.restart()
+                    await sess.move_joints(above.q_rad, "calibrate", record=rec)
+                    await sess.line(xy, bottom, eyaw, speed_mps, "calibrate", record=rec)
+                    await sess.line(xy, surface + e.lift_m, eyaw, g.lift_speed_mps, "calibrate", record=rec)
+                    await sess.line(xy, top, eyaw, clear_mps, "calibrate", record=rec)
+                except (OutsideWorkspace, Abort) as exc:
+                    skipped.append(f"{where} (eye-in-hand): {getattr(exc, 'reason', exc)}")
+                    progress(f"  skipped {skipped[-1]}")
+            await stow()
+            progress(f"  {i + 1}/{len(grid)}: {where}, {len(rec.qs)} configurations, {rec.late_ticks} late ticks "
+                     f"of {rec.ticks}")
+        await stow()
+    qs, ws = rec.qs, rec.ws
     table = ForcePlateTable(np.array(qs), np.array(ws), {
         "what": "collision-free force-plate wrenches over arm configurations (001 sec 4.6.3)",
         "carriage_m": round(carriage, 3), "n_radii": n_radii, "n_bearings": n_bearings, "speed_mps": speed_mps,
+        "eye_in_hand": eye_in_hand, "late_tick_s": round(rec.late_s, 4), "late_ticks": rec.late_ticks, "ticks": rec.ticks,
         "robot_time_s": round(clock.now(), 1), "skipped": skipped, "wall_s": round(time.monotonic() - t0, 1)})
     table.save(out_path)
     return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m services.manipulation.calibrate``: the calibration on a private stack of its own
+    (the sim alone, scenario ``manip_calibrate``, at ``--sim-speed``), written to ``--out``
+    (default: config ``monitor.table_path``). This is how the committed table was recorded."""
+    import argparse
+    import asyncio
+    import os
+
+    from services.common.clock import Clock
+    from services.common.local_stack import local_stack
+    from services.manipulation.service import table_path
+
+    ap = argparse.ArgumentParser(prog="python -m services.manipulation.calibrate", description=main.__doc__.splitlines()[0])
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--radii", type=int, default=6)
+    ap.add_argument("--bearings", type=int, default=7)
+    ap.add_argument("--sim-speed", default="2", help="the sim's speed (a number or max); the controller must keep up")
+    ap.add_argument("--no-eye-in-hand", action="store_true", help="001's motions only (the table before 2026-12-21)")
+    args = ap.parse_args(argv)
+    cfg = ManipulationConfig()
+    out = args.out or table_path(cfg)
+    speed = args.sim_speed if args.sim_speed == "max" else float(args.sim_speed)
+
+    async def run() -> int:
+        async with local_stack({"sim": {"scenario": "manip_calibrate", "speed": speed}},
+                               namespace=f"calibrate{os.getpid()}") as bus:
+            bus.clock = Clock(bus)
+            table = await calibrate(bus, bus.clock, cfg, out, n_radii=args.radii, n_bearings=args.bearings,
+                                    eye_in_hand=not args.no_eye_in_hand)
+        print(f"wrote {len(table)} collision-free configurations to {out} ({table.meta['late_ticks']} late ticks of "
+              f"{table.meta['ticks']} dropped)")
+        return 0
+
+    return asyncio.run(run())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

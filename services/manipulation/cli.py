@@ -59,6 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", default=None, help="the table's path (default: config monitor.table_path)")
     c.add_argument("--radii", type=int, default=6)
     c.add_argument("--bearings", type=int, default=7)
+    c.add_argument("--no-eye-in-hand", action="store_true", help="001's motions only, not 002's look poses")
     c.set_defaults(fn=_calibrate)
 
 
@@ -149,8 +150,10 @@ def _calibrate(args) -> int:
 
     async def run(bus) -> int:
         bus.clock = Clock(bus)
-        table = await calibrate(bus, bus.clock, cfg, out, n_radii=args.radii, n_bearings=args.bearings)
-        print(f"wrote {len(table)} collision-free configurations to {out}")
+        table = await calibrate(bus, bus.clock, cfg, out, n_radii=args.radii, n_bearings=args.bearings,
+                                eye_in_hand=not args.no_eye_in_hand)
+        print(f"wrote {len(table)} collision-free configurations to {out} ({table.meta['late_ticks']} late control "
+              f"ticks of {table.meta['ticks']} not recorded)")
         return 0
 
     return asyncio.run(with_bus(args, run))

@@ -173,6 +173,44 @@ class CollisionMonitor:
         return self.plate.update(q_rad, wrench, self.expect_contact)
 
 
+class CalibrationRecorder:
+    """(q, wrench) pairs of the calibration: per control tick, the median of the last ``window``
+    ticks' plate samples, stored when a joint (of the table's four) moved ``step_rad``; a tick
+    longer than ``late_s`` (robot time) restarts the window and is counted, not recorded."""
+
+    def __init__(self, late_s: float, window: int = 5, step_rad: float = 0.005):
+        self.late_s, self.window, self.step_rad = late_s, window, step_rad
+        self.qs: list[np.ndarray] = []
+        self.ws: list[np.ndarray] = []
+        self.recent: list[np.ndarray] = []
+        self.last_t: float | None = None
+        self.late_ticks = 0
+        self.ticks = 0
+
+    def restart(self) -> None:
+        """A pause between motions (the window must not span it)."""
+        self.recent.clear()
+        self.last_t = None
+
+    def __call__(self, s) -> None:
+        """One control tick's snapshot (``t_s`` robot time, ``q_rad``, ``plate`` wrench)."""
+        self.ticks += 1
+        late = self.last_t is not None and s.t_s - self.last_t > self.late_s
+        self.last_t = s.t_s
+        if late:
+            self.late_ticks += 1
+            self.recent.clear()
+            return
+        self.recent.append(np.asarray(s.plate, float).copy())
+        del self.recent[:-self.window]  # the median of the last 5: the sensor's noise out
+        if len(self.recent) < self.window:
+            return
+        if self.qs and np.max(np.abs(self.qs[-1][:4] - s.q_rad[:4])) < self.step_rad:
+            return
+        self.qs.append(np.asarray(s.q_rad, float).copy())
+        self.ws.append(np.median(np.array(self.recent), axis=0))
+
+
 def workspace_grid(radius_min_m: float, radius_max_m: float, half_angle_deg: float, n_r: int, n_a: int) -> list[tuple[float, float]]:
     """(radius, bearing_rad) points covering the overhead workspace, for the calibration run."""
     rs = np.linspace(radius_min_m, radius_max_m, n_r)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from services.manipulation.monitor import (
-    CollisionMonitor, FingerJumpMonitor, ForcePlateMonitor, ForcePlateTable, workspace_grid,
+    CalibrationRecorder, CollisionMonitor, FingerJumpMonitor, ForcePlateMonitor, ForcePlateTable, workspace_grid,
 )
 
 RNG = np.random.default_rng(3)
@@ -111,3 +111,49 @@ def test_the_calibration_grid_covers_the_workspace():
     assert len(g) == 42
     rs, As = zip(*g)
     assert min(rs) == 0.10 and max(rs) == 0.35 and min(As) == pytest.approx(-np.pi / 4) and max(As) == pytest.approx(np.pi / 4)
+
+
+class _Tick:
+    def __init__(self, t_s, q, plate):
+        self.t_s, self.q_rad, self.plate = t_s, np.asarray(q, float), np.asarray(plate, float)
+
+
+def _calm(fz=32.0):
+    return np.array([0.0, 0.0, fz, 0.0, -3.0, 0.0])
+
+
+def test_the_calibration_records_the_median_of_a_full_window_once_a_joint_moved():
+    rec = CalibrationRecorder(late_s=0.05, window=5, step_rad=0.005)
+    for k in range(4):                                  # the window not yet full: nothing stored
+        rec(_Tick(0.02 * k, [0.001 * k, 1, -2, 0.5, 0], _calm()))
+    assert rec.qs == []
+    spike = _calm() + [6.0, 0, 0, 0, 0, 0]
+    rec(_Tick(0.08, [0.004, 1, -2, 0.5, 0], spike))     # one spike in five: the median drops it
+    assert len(rec.qs) == 1 and rec.ws[0][0] == pytest.approx(0.0)
+    rec(_Tick(0.10, [0.006, 1, -2, 0.5, 0], _calm()))   # moved 0.002 rad: not a new configuration
+    rec(_Tick(0.12, [0.010, 1, -2, 0.5, 0], _calm()))   # 0.006 rad: stored
+    assert len(rec.qs) == 2
+
+
+def test_the_calibration_drops_the_wrenches_around_a_late_control_tick():
+    """A tick longer than late_s lets the streamed set-point run out: the servos stop and start,
+    and that jolt is not the motion's wrench. Without the rule, the jolt went into the table."""
+    rec = CalibrationRecorder(late_s=0.05, window=3, step_rad=0.005)
+    t, a = 0.0, 0.0
+    for _ in range(5):
+        t, a = t + 0.02, a + 0.01
+        rec(_Tick(t, [a, 1, -2, 0.5, 0], _calm()))
+    n = len(rec.qs)
+    jolt = _calm() + [3.0, 0, 2.5, 0, 0, 0]
+    t, a = t + 0.30, a + 0.10                           # a 0.3 s tick (robot time): the set-point ran out
+    rec(_Tick(t, [a, 1, -2, 0.5, 0], jolt))
+    t, a = t + 0.02, a + 0.01                            # ... and rings one more tick
+    rec(_Tick(t, [a, 1, -2, 0.5, 0], jolt))
+    assert len(rec.qs) == n and rec.late_ticks == 1
+    for _ in range(3):
+        t, a = t + 0.02, a + 0.01
+        rec(_Tick(t, [a, 1, -2, 0.5, 0], _calm()))
+    assert len(rec.qs) > n and all(abs(w[0]) < 1e-9 for w in rec.ws)
+    rec.restart()                                        # a pause between motions is not a late tick
+    rec(_Tick(t + 5.0, [a + 0.02, 1, -2, 0.5, 0], _calm()))
+    assert rec.late_ticks == 1
