@@ -136,8 +136,9 @@ def test_the_calibration_records_the_median_of_a_full_window_once_a_joint_moved(
 
 
 def test_the_calibration_drops_the_wrenches_around_a_late_control_tick():
-    """A tick longer than late_s lets the streamed set-point run out: the servos stop and start,
-    and that jolt is not the motion's wrench. Without the rule, the jolt went into the table."""
+    """A tick longer than late_s (the controller was late: the set-point's speed steps, or it runs
+    out and the servos stop and start) jolts the plate, and that is not the motion's wrench.
+    Without the rule, the jolt went into the table."""
     rec = CalibrationRecorder(late_s=0.05, window=3, step_rad=0.005)
     t, a = 0.0, 0.0
     for _ in range(5):
