@@ -23,8 +23,8 @@ from services.manipulation.arm import (
 )
 from services.manipulation.grasp import OverheadGrasp, Readings
 from services.manipulation.kinematics import (
-    OutsideWorkspace, fingertips_in_base, line_speed_within_joint_speed, plan_overhead, solve_camera_over, solve_overhead,
-    tips_z_in_base, workspace_check,
+    OutsideWorkspace, fingertips_in_base, plan_overhead, solve_camera_over, solve_overhead, tips_z_in_base,
+    workspace_check,
 )
 from services.manipulation.touch import TouchContact, TouchHold, joint_path_lead_m, plan_touch
 
@@ -243,8 +243,7 @@ class Behaviours:
     async def _clear_above(self, sess: ArmSession, step: str) -> None:
         """Before a carriage move: an overhead arm is raised straight up to the top of its range
         above where it is (the fingertips 10 cm above the carriage), so moving sideways next does
-        not sweep through what is below. At twice the lift's speed unless that turns a joint faster
-        than ``motion.joint_speed_radps`` (then slower: ~2.5 cm/s in the workspace)."""
+        not sweep through what is below."""
         s = self.svc.io.snapshot()
         rd = self.rd
         tips = s.tips_m(rd)
@@ -256,13 +255,9 @@ class Behaviours:
         try:
             yaw = finger_yaw_of(s.q_rad)
             solve_overhead(tips[:2], top, yaw, s.carriage_m, rd)
-            # twice the lift's speed, but no joint faster than a joint move's peak: the plate's
-            # speed-dependent force (motion.joint_speed_radps) is what the monitor watches here
-            speed = line_speed_within_joint_speed(tips[:2], float(tips[2]), top, yaw, s.carriage_m, rd,
-                                                  self.cfg.grasp.lift_speed_mps * 2, self.cfg.motion.joint_speed_radps)
         except OutsideWorkspace:
             return
-        await sess.line(tips[:2], top, yaw, speed, step)
+        await sess.line(tips[:2], top, yaw, self.cfg.grasp.lift_speed_mps * 2, step)
 
     # -- place (001 sec 4.5) -------------------------------------------------------------------------
     async def place(self, goal: PlaceGoal, ctx: GoalContext[ManipFeedback]) -> PlaceResult:

@@ -14,8 +14,7 @@ grasps covering the workspace"):
 
 - **001's overhead grasp**: from the stowed pose (joint space, as the actions move) above the
   point, descend the grasp's 21 cm at the grasp's 5 cm/s, rise half way (where a grasp's lift
-  ends), up to the top at the clearing speed (`_clear_above`'s: twice the lift's, slower where
-  that turns a joint faster than a joint move's peak);
+  ends), up to the top at the clearing speed (`_clear_above`: twice the lift's);
 - **002's eye-in-hand grasp** (``eye_in_hand``, default on): from there to the look pose (the
   hand camera 30 cm above the surface over the point, `solve_camera_over`), at rest for the
   settle time, over to the overhead pose above the point at the camera's fingertip height (the
@@ -45,9 +44,7 @@ import numpy as np
 from services.common.robot import RobotDescription
 from services.manipulation.arm import Abort, ArmIO, ArmSession
 from services.manipulation.config import ManipulationConfig
-from services.manipulation.kinematics import (
-    OutsideWorkspace, fingertips_in_base, line_speed_within_joint_speed, solve_camera_over, solve_overhead,
-)
+from services.manipulation.kinematics import OutsideWorkspace, fingertips_in_base, solve_camera_over, solve_overhead
 from services.manipulation.monitor import CalibrationRecorder, ForcePlateTable, workspace_grid
 
 log = logging.getLogger("elle.manip.calibrate")
@@ -64,10 +61,7 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
     await io.zen.wait_fresh(10.0)
     rec = CalibrationRecorder(late_tick_factor / cfg.motion.rate_hz)
     g, w, e = cfg.grasp, cfg.workspace, cfg.eye_in_hand
-
-    def clear_mps(xy, z0, yaw) -> float:   # behaviours._clear_above's speed
-        return line_speed_within_joint_speed(xy, z0, top, yaw, carriage, rd, 2 * g.lift_speed_mps,
-                                             cfg.motion.joint_speed_radps)
+    clear_mps = 2 * g.lift_speed_mps   # behaviours._clear_above's speed
     skipped: list[str] = []
     t0 = time.monotonic()
     async with ArmSession(io, holder, ["arm", "gripper"], None) as sess:
@@ -98,7 +92,7 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
                 await sess.move_joints(start.q_rad, "calibrate", record=rec)
                 await sess.line(xy, bottom, yaw, speed_mps, "calibrate", record=rec)
                 await sess.line(xy, (top + bottom) / 2, yaw, speed_mps, "calibrate", record=rec)
-                await sess.line(xy, top, yaw, clear_mps(xy, (top + bottom) / 2, yaw), "calibrate", record=rec)
+                await sess.line(xy, top, yaw, clear_mps, "calibrate", record=rec)
             except Abort as exc:  # a point the arm did not reach is left out (and said so)
                 skipped.append(f"{where}: {exc.reason}")
                 progress(f"  skipped {skipped[-1]}")
@@ -116,7 +110,7 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
                     await sess.move_joints(above.q_rad, "calibrate", record=rec)
                     await sess.line(xy, bottom, eyaw, speed_mps, "calibrate", record=rec)
                     await sess.line(xy, surface + e.lift_m, eyaw, g.lift_speed_mps, "calibrate", record=rec)
-                    await sess.line(xy, top, eyaw, clear_mps(xy, surface + e.lift_m, eyaw), "calibrate", record=rec)
+                    await sess.line(xy, top, eyaw, clear_mps, "calibrate", record=rec)
                 except (OutsideWorkspace, Abort) as exc:
                     skipped.append(f"{where} (eye-in-hand): {getattr(exc, 'reason', exc)}")
                     progress(f"  skipped {skipped[-1]}")

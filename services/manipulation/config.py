@@ -178,6 +178,10 @@ class MonitorConfig(_Frozen):
     table_path: str = Field("services/manipulation/data/forceplate_table.json",
                             description="the nearest-neighbour table of collision-free force-plate wrenches over arm "
                                         "configurations, written by `elle manip calibrate` (relative to the repository)")
+    neighbours: int = Field(1, ge=1, description="001 sec 4.6.3: the wrench of the nearest recorded configuration (1). "
+                                                 "More (not in the paper): the per-component median of the k nearest, "
+                                                 "so a calibration sample taken in a motion's start or stop (the sim's "
+                                                 "plate reads 2-3 N there) is outvoted by its neighbours")
     tare: bool = Field(True, description="not in the papers: subtract (measured - table) at each motion's start, so a held "
                                          "object's weight and the plate's drift are not a deviation")
     sensor_max_age_s: float = Field(0.25, gt=0, description="finger and force-plate wrenches older than this (robot time) "

@@ -88,25 +88,6 @@ def solve_overhead(xy_base_m, tips_z_m: float, finger_yaw_base_rad: float, carri
     return ArmPose(float(carriage_m), q)
 
 
-def line_speed_within_joint_speed(xy_base_m, z0_m: float, z1_m: float, finger_yaw_base_rad: float, carriage_m: float,
-                                  rd: RobotDescription, speed_mps: float, joint_speed_radps: float,
-                                  samples: int = 9) -> float:
-    """The speed (m/s, at most ``speed_mps``) of a vertical line of the fingertips from ``z0_m`` to
-    ``z1_m`` above ``xy_base_m`` at which no joint turns faster than ``joint_speed_radps``
-    anywhere along it (the joints' rates per metre from the overhead IK at ``samples`` heights).
-    The sim's force plate reads a force that grows with the joints' speed (motion.joint_speed_radps):
-    a line fast enough to turn the joints at 0.5 rad/s reads the 4-5 N a collision does.
-    Raises `OutsideWorkspace` where the line leaves the arm's reach."""
-    lo, hi = sorted((float(z0_m), float(z1_m)))
-    dz = 1e-3
-    rate = 0.0
-    for z in np.linspace(lo, max(lo, hi - dz), max(2, samples)):
-        qa = solve_overhead(xy_base_m, float(z), finger_yaw_base_rad, carriage_m, rd).q_rad
-        qb = solve_overhead(xy_base_m, float(z) + dz, finger_yaw_base_rad, carriage_m, rd).q_rad
-        rate = max(rate, float(np.max(np.abs(qb[:4] - qa[:4]))) / dz)   # the wrist roll stays put on a vertical line
-    return float(speed_mps) if rate <= 0.0 else float(min(speed_mps, joint_speed_radps / rate))
-
-
 def reach_carriage(tips_z_m: float, rd: RobotDescription) -> float:
     """The carriage height for a horizontal reach at ``tips_z_m``: the shoulder at that height
     (the two links then reach farthest), clamped to the zenither's travel."""

@@ -85,10 +85,15 @@ class ForcePlateTable:
     def __len__(self) -> int:
         return len(self.q)
 
-    def lookup(self, q_rad) -> tuple[np.ndarray, float]:
-        """(the wrench of the nearest recorded configuration, its distance in rad)."""
-        d, i = self._tree.query(np.asarray(q_rad, float)[:TABLE_JOINTS])
-        return self.w[int(i)], float(d)
+    def lookup(self, q_rad, k: int = 1) -> tuple[np.ndarray, float]:
+        """(the wrench of the nearest recorded configuration, its distance in rad); with ``k`` > 1
+        the per-component median of the k nearest (not in the paper), the nearest's distance."""
+        q = np.asarray(q_rad, float)[:TABLE_JOINTS]
+        if k <= 1:
+            d, i = self._tree.query(q)
+            return self.w[int(i)], float(d)
+        d, i = self._tree.query(q, k=min(int(k), len(self.q)))
+        return np.median(self.w[np.atleast_1d(i)], axis=0), float(np.min(d))
 
     def save(self, path: str | Path) -> None:
         p = Path(path)
@@ -105,8 +110,10 @@ class ForcePlateTable:
 class ForcePlateMonitor:
     """001 sec 4.6.3: |F - F_nn| > 4 N or |T - T_nn| > 2 Nm = a collision."""
 
-    def __init__(self, table: ForcePlateTable, force_n: float, torque_nm: float, tare: bool = True, window: int = 3):
+    def __init__(self, table: ForcePlateTable, force_n: float, torque_nm: float, tare: bool = True, window: int = 3,
+                 neighbours: int = 1):
         self.table, self.force_n, self.torque_nm, self.tare = table, force_n, torque_nm, tare
+        self.neighbours = neighbours
         self.window = window
         self._hist: deque[np.ndarray] = deque(maxlen=window)
         self.offset: np.ndarray | None = None
@@ -120,7 +127,7 @@ class ForcePlateMonitor:
         self._hist.clear()
 
     def deviation(self, q_rad, wrench) -> np.ndarray:
-        ref, self.last_nn_rad = self.table.lookup(q_rad)
+        ref, self.last_nn_rad = self.table.lookup(q_rad, self.neighbours)
         return np.asarray(wrench, float)[:6] - ref
 
     def update(self, q_rad, wrench, expect_contact: bool = False) -> Collision | None:

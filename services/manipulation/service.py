@@ -83,7 +83,7 @@ class ManipulationService(Service):
     def make_monitor(self) -> CollisionMonitor:
         m = self.config.monitor
         plate = None if self.table is None else ForcePlateMonitor(self.table, m.forceplate_force_n, m.forceplate_torque_nm,
-                                                                  m.tare, m.smoothing)
+                                                                  m.tare, m.smoothing, m.neighbours)
         return CollisionMonitor(FingerJumpMonitor(m.finger_jump_n, m.smoothing), plate)
 
     def publish_monitor_event(self, ev: ArmMonitorEvent) -> None:

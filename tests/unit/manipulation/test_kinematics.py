@@ -14,8 +14,7 @@ from services.common.kinematics import fk_tcp_in_arm_base, finger_yaw_rad
 from services.common.robot import RobotDescription
 from services.manipulation.config import ManipulationConfig
 from services.manipulation.kinematics import (
-    OutsideWorkspace, carriage_for_surface, fingertips_in_base, line_speed_within_joint_speed, plan_overhead,
-    solve_overhead, tip_offset_m,
+    OutsideWorkspace, carriage_for_surface, fingertips_in_base, plan_overhead, solve_overhead, tip_offset_m,
 )
 
 RD = RobotDescription.default()
@@ -119,26 +118,3 @@ def test_the_hand_camera_refuses_a_point_out_of_reach():
         solve_camera_over((1.5, 0.0), 0.30, 0.0, 0.10, rd)
     with pytest.raises(OutsideWorkspace, match="not a number"):
         solve_camera_over((float("nan"), 0.0), 0.30, 0.0, 0.10, rd)
-
-
-@pytest.mark.parametrize("surface", (0.0, 0.715))
-@pytest.mark.parametrize("r, bearing_deg", [(0.18, 0.0), (0.25, 30.0), (0.32, -35.0)])
-def test_the_clearing_line_turns_no_joint_faster_than_a_joint_move(surface, r, bearing_deg):
-    """The clearing line (behaviours._clear_above, from a 002 lift 4 cm above the surface to the
-    top) at twice the lift's 5 cm/s turned the joints at 0.42-0.61 rad/s, where the sim's plate
-    reads the 4-5 N a collision does (motion.joint_speed_radps keeps joint moves at 0.15): every
-    false alarm of the 2026-12-21 bench was in that line. Its speed keeps every joint at or below
-    the joint moves' peak along the whole line."""
-    carriage = carriage_for_surface(surface, WS.laser_above_surface_m, RD)
-    ab = RD.arm_base_in_base(carriage)[:3, 3]
-    a = math.radians(bearing_deg)
-    xy = (ab[0] + r * math.cos(a), ab[1] + r * math.sin(a))
-    z0, z1, yaw = surface + 0.04, surface + G.start_above_surface_m, a + math.pi / 2
-    fast = 2 * G.lift_speed_mps
-    v = line_speed_within_joint_speed(xy, z0, z1, yaw, carriage, RD, fast, CFG.motion.joint_speed_radps)
-    zs = np.linspace(z0, z1, 60)
-    qs = np.array([solve_overhead(xy, float(z), yaw, carriage, RD).q_rad for z in zs])
-    rate = np.max(np.abs(np.diff(qs[:, :4], axis=0)), axis=0) / (zs[1] - zs[0])   # rad per metre
-    assert float(np.max(rate)) * fast > 2.5 * CFG.motion.joint_speed_radps      # 10 cm/s: well above
-    assert float(np.max(rate)) * v <= 1.05 * CFG.motion.joint_speed_radps        # within the joint moves' peak
-    assert 0.015 < v < fast

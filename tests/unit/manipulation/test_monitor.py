@@ -158,3 +158,21 @@ def test_the_calibration_drops_the_wrenches_around_a_late_control_tick():
     rec.restart()                                        # a pause between motions is not a late tick
     rec(_Tick(t + 5.0, [a + 0.02, 1, -2, 0.5, 0], _calm()))
     assert rec.late_ticks == 1
+
+
+def test_the_median_of_k_neighbours_outvotes_a_calibration_sample_taken_in_a_transient():
+    """A calibration sample recorded while the arm started or stopped (2-3 N on the sim's plate)
+    is the nearest entry where an action later starts from rest: with the paper's single nearest
+    neighbour the steady motion past it deviates by > 4 N; the median of the 7 nearest does not."""
+    t = _table()
+    q = np.array([0.1, 1.0, -2.0, 0.5, 0.0])
+    q_rec = np.array([[0.1, 1.0, -2.0, 0.5]])
+    w_rec = np.array([[-2.5, 0.0, 34.5, 0.0, -3.0 * np.cos(1.0), 0.0]])   # the transient sample, right there
+    noisy = ForcePlateTable(np.vstack([t.q, q_rec]), np.vstack([t.w, w_rec]))
+    w = np.array([1.2, 0.0, 32.0 - 2.0, 0.0, -3.0 * np.cos(1.0), 0.0])    # the live motion's own 2.3 N
+    assert ForcePlateMonitor(noisy, 4.0, 2.0, tare=False, window=1).update(q, w) is not None
+    assert ForcePlateMonitor(noisy, 4.0, 2.0, tare=False, window=1, neighbours=7).update(q, w) is None
+    hit = ForcePlateMonitor(noisy, 4.0, 2.0, tare=False, window=1, neighbours=7).update(q, w + [4.5, 0, 0, 0, 0, 0])
+    assert hit is not None and hit.kind == "forceplate_force"        # a real push still stops the arm
+    ref, d = noisy.lookup(q, 7)
+    assert d == pytest.approx(0.0) and ref[0] == pytest.approx(0.0)
