@@ -85,10 +85,15 @@ class ForcePlateTable:
     def __len__(self) -> int:
         return len(self.q)
 
-    def lookup(self, q_rad) -> tuple[np.ndarray, float]:
-        """(the wrench of the nearest recorded configuration, its distance in rad)."""
-        d, i = self._tree.query(np.asarray(q_rad, float)[:TABLE_JOINTS])
-        return self.w[int(i)], float(d)
+    def lookup(self, q_rad, k: int = 1) -> tuple[np.ndarray, float]:
+        """(the wrench of the nearest recorded configuration, its distance in rad); with ``k`` > 1
+        the per-component median of the k nearest (not in the paper), the nearest's distance."""
+        q = np.asarray(q_rad, float)[:TABLE_JOINTS]
+        if k <= 1:
+            d, i = self._tree.query(q)
+            return self.w[int(i)], float(d)
+        d, i = self._tree.query(q, k=min(int(k), len(self.q)))
+        return np.median(self.w[np.atleast_1d(i)], axis=0), float(np.min(d))
 
     def save(self, path: str | Path) -> None:
         p = Path(path)
@@ -105,8 +110,10 @@ class ForcePlateTable:
 class ForcePlateMonitor:
     """001 sec 4.6.3: |F - F_nn| > 4 N or |T - T_nn| > 2 Nm = a collision."""
 
-    def __init__(self, table: ForcePlateTable, force_n: float, torque_nm: float, tare: bool = True, window: int = 3):
+    def __init__(self, table: ForcePlateTable, force_n: float, torque_nm: float, tare: bool = True, window: int = 3,
+                 neighbours: int = 1):
         self.table, self.force_n, self.torque_nm, self.tare = table, force_n, torque_nm, tare
+        self.neighbours = neighbours
         self.window = window
         self._hist: deque[np.ndarray] = deque(maxlen=window)
         self.offset: np.ndarray | None = None
@@ -120,7 +127,7 @@ class ForcePlateMonitor:
         self._hist.clear()
 
     def deviation(self, q_rad, wrench) -> np.ndarray:
-        ref, self.last_nn_rad = self.table.lookup(q_rad)
+        ref, self.last_nn_rad = self.table.lookup(q_rad, self.neighbours)
         return np.asarray(wrench, float)[:6] - ref
 
     def update(self, q_rad, wrench, expect_contact: bool = False) -> Collision | None:
@@ -171,6 +178,44 @@ class CollisionMonitor:
         if self.plate is None:
             return None
         return self.plate.update(q_rad, wrench, self.expect_contact)
+
+
+class CalibrationRecorder:
+    """(q, wrench) pairs of the calibration: per control tick, the median of the last ``window``
+    ticks' plate samples, stored when a joint (of the table's four) moved ``step_rad``; a tick
+    longer than ``late_s`` (robot time) restarts the window and is counted, not recorded."""
+
+    def __init__(self, late_s: float, window: int = 5, step_rad: float = 0.005):
+        self.late_s, self.window, self.step_rad = late_s, window, step_rad
+        self.qs: list[np.ndarray] = []
+        self.ws: list[np.ndarray] = []
+        self.recent: list[np.ndarray] = []
+        self.last_t: float | None = None
+        self.late_ticks = 0
+        self.ticks = 0
+
+    def restart(self) -> None:
+        """A pause between motions (the window must not span it)."""
+        self.recent.clear()
+        self.last_t = None
+
+    def __call__(self, s) -> None:
+        """One control tick's snapshot (``t_s`` robot time, ``q_rad``, ``plate`` wrench)."""
+        self.ticks += 1
+        late = self.last_t is not None and s.t_s - self.last_t > self.late_s
+        self.last_t = s.t_s
+        if late:
+            self.late_ticks += 1
+            self.recent.clear()
+            return
+        self.recent.append(np.asarray(s.plate, float).copy())
+        del self.recent[:-self.window]  # the median of the last 5: the sensor's noise out
+        if len(self.recent) < self.window:
+            return
+        if self.qs and np.max(np.abs(self.qs[-1][:4] - s.q_rad[:4])) < self.step_rad:
+            return
+        self.qs.append(np.asarray(s.q_rad, float).copy())
+        self.ws.append(np.median(np.array(self.recent), axis=0))
 
 
 def workspace_grid(radius_min_m: float, radius_max_m: float, half_angle_deg: float, n_r: int, n_a: int) -> list[tuple[float, float]]:
