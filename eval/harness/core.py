@@ -28,7 +28,7 @@ PERCEPTION = ("perception: click", "perception: surface", "perception: segmentat
               "perception: overhead check")
 NAVIGATION = ("navigation: blocked", "navigation: timeout", "navigation: off target")
 GRASP = ("grasp: miss", "grasp: slip", "grasp: false verdict")
-MANIPULATION = ("manipulation: place", "manipulation: delivery", "manipulation: touch")
+MANIPULATION = ("manipulation: place", "manipulation: delivery", "manipulation: touch", "manipulation: collision stop")
 SOFTWARE_PREFIX = "software: "
 
 
@@ -200,6 +200,8 @@ def classify_text(text: str, step: str = "") -> str:
     if "timed_out" in t or "timed out" in t or "timeout" in t or "no result within" in t:
         svc = _SERVICE_OF_STEP.get(step, "")
         return "navigation: timeout" if svc == "navigation" else f"{SOFTWARE_PREFIX}timeout"
+    if "unexpected collision" in t:   # 001 sec 4.6.3: the arm's collision monitor stopped it (a contact or a false alarm)
+        return "manipulation: collision stop"
     if "blocked" in t or "obstacle" in t or "outside the grasp workspace" in t:
         return "navigation: blocked"
     if "overhead check" in t or "in the way above the grasp" in t:

@@ -120,6 +120,10 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
       "steps": [{"name": "grasp", "outcome": "cancelled", "detail": ""}]}, "software: service restart"),
     ({"outcome": "failed", "reason": "blocked by an obstacle",
       "steps": [{"name": "Coarse Navigation", "outcome": "failed", "detail": "blocked by an obstacle"}]}, "navigation: blocked"),
+    ({"outcome": "failed", "reason": "I could not hand the object over: the arm felt an unexpected collision and stopped (the "
+      "force plate deviates by 4.05 N from the collision-free model (> 4.0 N, 001 sec 4.6.3))",
+      "steps": [{"name": "hand over", "outcome": "failed", "detail": "the arm felt an unexpected collision and stopped"}]},
+     "manipulation: collision stop"),
 ])
 def test_failure_classes_from_the_timeline(outcome, cls):
     assert classify_outcome(outcome) == cls
