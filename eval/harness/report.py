@@ -251,7 +251,7 @@ def _run_table(proto, run: Path) -> list[str]:
     lines.append("|---|" + "---|" * (len(proto.stages) + 2))
     for g in proto.groups:
         s = js[g]
-        pg = meta["paper"].get(g, {})
+        pg = (meta.get("paper") or proto.paper_table()).get(g, {})
         cells = [f"{s['stages'].get(st, '-')} / {pg.get('stages', {}).get(st, '-')}" for st in proto.stages]
         lines.append(f"| {g} | " + " | ".join(cells) + f" | {s['successes']}/{s['trials']} / {pg.get('success', '-')} | "
                      f"{s['software_faults']} of {s['run']} |")
@@ -259,7 +259,8 @@ def _run_table(proto, run: Path) -> list[str]:
     lines += ["", f"Failures: {fails}."]
     if "height_mae_mm" in js:
         mae = js["height_mae_mm"]
-        lines.append(f"Surface height MAE: {'-' if mae is None else f'{mae:.1f}'} mm (paper: {meta['paper'].get('height_mae_mm', '-')} mm).")
+        paper_mae = (meta.get("paper") or proto.paper_table()).get("height_mae_mm", "-")
+        lines.append(f"Surface height MAE: {'-' if mae is None else f'{mae:.1f}'} mm (paper: {paper_mae} mm).")
     lines.append("")
     return lines
 

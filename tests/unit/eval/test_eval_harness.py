@@ -220,7 +220,7 @@ def test_the_readme_keeps_one_table_per_scene_set_the_newest_run_of_each(tmp_pat
     # a stored copy (docs/data/eval/*.json) stands for its run; without the trials, the table counts its groups
     stored = tmp_path / "table1-seed7.summary.json"
     stored.write_text(json.dumps({"meta": {"protocol": "table1", "via": "executive", "seed": 7, "speed": "2", "commit": "abc",
-                                           "when": "then", "paper": {}},
+                                           "when": "then"},
                                   "summary": {g: {"run": 12, "trials": 12, "successes": 6, "software_faults": 0, "stages": {}}
                                               for g in ("phone", "pill")} | {"failures": {}, "time_per_trial_s": 60.0}}))
     assert latest_runs([stored]) == {("table1", "executive", "generated (seed 7)"): stored}
