@@ -205,6 +205,18 @@ def sweep_cuboid(grasp_xy: np.ndarray, manipulator_base_xy: np.ndarray, surface_
     return b, u, length, z0, z1
 
 
+def in_sweep(points_base: np.ndarray, grasp_xy: np.ndarray, manipulator_base_xy: np.ndarray, surface_z_m: float,
+             config: GraspConfig = GraspConfig()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(bool[M] inside the swept cuboid, distance along it, offset across it) for each point."""
+    b, u, length, z0, z1 = sweep_cuboid(grasp_xy, manipulator_base_xy, surface_z_m, config)
+    rel = np.asarray(points_base)[:, :2].astype(np.float64) - b
+    along = rel @ u
+    across = rel @ np.array([-u[1], u[0]])
+    z = np.asarray(points_base)[:, 2]
+    inside = (along >= 0) & (along <= length) & (np.abs(across) <= config.sweep_width_m / 2) & (z > z0) & (z <= z1)
+    return inside, along, across
+
+
 def overhead_collision_check(points_base: np.ndarray, grasp_xy: np.ndarray, manipulator_base_xy: np.ndarray,
                              surface_z_m: float, ignore_mask: np.ndarray | None = None,
                              config: GraspConfig = GraspConfig()) -> OverheadResult:
@@ -223,12 +235,9 @@ def overhead_collision_check(points_base: np.ndarray, grasp_xy: np.ndarray, mani
 
     pts = check_points(points_base)
     b, u, length, z0, z1 = sweep_cuboid(grasp_xy, manipulator_base_xy, surface_z_m, config)
+    inside, along, across = in_sweep(pts, grasp_xy, manipulator_base_xy, surface_z_m, config)
     w = np.array([-u[1], u[0]])
-    rel = pts[:, :2].astype(np.float64) - b
-    along = rel @ u
-    across = rel @ w
     z = pts[:, 2]
-    inside = (along >= 0) & (along <= length) & (np.abs(across) <= config.sweep_width_m / 2) & (z > z0) & (z <= z1)
     if ignore_mask is not None:
         inside &= ~np.asarray(ignore_mask, dtype=bool)
     idx = np.nonzero(inside)[0]

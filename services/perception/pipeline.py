@@ -105,11 +105,9 @@ def plan_grasp(points_base: np.ndarray, click_base: np.ndarray, manipulator_xy,
         if overhead_points_base is None:
             ignore |= sc.target_mask()
         if cfg.grasp.overhead_ignore_shadow and origins_base is not None and obj is not None:
-            b, u, length, z0, z1 = grasp.sweep_cuboid(feat.position_base[:2], np.asarray(manipulator_xy, float),
-                                                      sc.surface.z_top_m, cfg.grasp)
-            rel = np.asarray(pts, np.float64)[:, :2] - b
-            near = (np.abs(rel @ np.array([-u[1], u[0]])) <= cfg.grasp.sweep_width_m / 2) & (rel @ u >= 0) \
-                & (rel @ u <= length) & (pts[:, 2] > z0) & (pts[:, 2] <= z1) & ~ignore
+            inside, _, _ = grasp.in_sweep(pts, feat.position_base[:2], np.asarray(manipulator_xy, float),
+                                          sc.surface.z_top_m, cfg.grasp)
+            near = inside & ~ignore
             ignore |= grasp.shadow_mask(pts, origins_base, obj, cfg.grasp.shadow_angle_rad, np.nonzero(near)[0])
         over = overhead_collision_check(pts, feat.position_base[:2], np.asarray(manipulator_xy, dtype=np.float64),
                                         sc.surface.z_top_m, ignore, cfg.grasp)
