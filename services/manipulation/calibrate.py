@@ -128,6 +128,19 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
     return table
 
 
+async def calibrate_and_report(bus, cfg: ManipulationConfig, out_path, args) -> int:
+    """Both entry points' run (`elle manip calibrate` on a running stack, ``main`` on a private one):
+    the robot clock, the calibration with the command line's grid, and one line saying what it wrote."""
+    from services.common.clock import Clock
+
+    bus.clock = Clock(bus)
+    table = await calibrate(bus, bus.clock, cfg, out_path, n_radii=args.radii, n_bearings=args.bearings,
+                            eye_in_hand=not args.no_eye_in_hand)
+    print(f"wrote {len(table)} collision-free configurations to {out_path} ({table.meta['late_ticks']} late control "
+          f"ticks of {table.meta['ticks']} not recorded)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m services.manipulation.calibrate``: the calibration on a private stack of its own
     (the sim alone, scenario ``manip_calibrate``, at ``--sim-speed``), written to ``--out``
@@ -136,7 +149,6 @@ def main(argv: list[str] | None = None) -> int:
     import asyncio
     import os
 
-    from services.common.clock import Clock
     from services.common.local_stack import local_stack
     from services.manipulation.service import table_path
 
@@ -154,12 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     async def run() -> int:
         async with local_stack({"sim": {"scenario": "manip_calibrate", "speed": speed}},
                                namespace=f"calibrate{os.getpid()}") as bus:
-            bus.clock = Clock(bus)
-            table = await calibrate(bus, bus.clock, cfg, out, n_radii=args.radii, n_bearings=args.bearings,
-                                    eye_in_hand=not args.no_eye_in_hand)
-        print(f"wrote {len(table)} collision-free configurations to {out} ({table.meta['late_ticks']} late ticks of "
-              f"{table.meta['ticks']} dropped)")
-        return 0
+            return await calibrate_and_report(bus, cfg, out, args)
 
     return asyncio.run(run())
 

@@ -139,21 +139,12 @@ def _state(args) -> int:
 
 
 def _calibrate(args) -> int:
-    from services.common.clock import Clock
     from services.common.client import with_bus
-    from services.manipulation.calibrate import calibrate
+    from services.manipulation.calibrate import calibrate_and_report
     from services.manipulation.config import ManipulationConfig
     from services.manipulation.service import table_path
 
     cfg = ManipulationConfig()
     out = args.out or table_path(cfg)
 
-    async def run(bus) -> int:
-        bus.clock = Clock(bus)
-        table = await calibrate(bus, bus.clock, cfg, out, n_radii=args.radii, n_bearings=args.bearings,
-                                eye_in_hand=not args.no_eye_in_hand)
-        print(f"wrote {len(table)} collision-free configurations to {out} ({table.meta['late_ticks']} late control "
-              f"ticks of {table.meta['ticks']} not recorded)")
-        return 0
-
-    return asyncio.run(with_bus(args, run))
+    return asyncio.run(with_bus(args, lambda bus: calibrate_and_report(bus, cfg, out, args)))
