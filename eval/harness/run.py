@@ -114,7 +114,7 @@ def main(args: argparse.Namespace) -> int:
         return 1
     from eval.harness.report import write_report
 
-    stacks = max(1, min(int(getattr(args, "parallel", 1) or 1), len(specs)))
+    stacks = stack_count(args, len(specs))
     summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots,
                            speed=str(args.speed), commit=commit, scenarios=scenario_source(args),
                            extra_meta={"stacks": stacks} if stacks > 1 else None)
@@ -210,6 +210,11 @@ def progress_line(done: list[TrialResult], total: int, t0: float) -> str:
             f"{el / 60:.1f} min, ~{eta / 60:.1f} min left | trial {last.spec.index} {last.spec.case}: {verdict} ({last.wall_s:.0f} s)")
 
 
+def stack_count(args, n_trials: int) -> int:
+    """How many stacks a run uses: ``--parallel``, at least 1, at most one per trial."""
+    return max(1, min(int(getattr(args, "parallel", 1) or 1), n_trials))
+
+
 async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, args, log,
                      results: list[TrialResult] | None = None, *, make_stack=None, trial=None) -> list[TrialResult]:
     """Run the trials on ``args.parallel`` stacks (default 1), each on its own port and namespace,
@@ -222,7 +227,7 @@ async def run_trials(protocol, specs: list[TrialSpec], via: str, run_dir: Path, 
     for spec in specs:
         queue.put_nowait(spec)
     t0 = time.monotonic()
-    n = max(1, min(int(getattr(args, "parallel", 1) or 1), len(specs)))
+    n = stack_count(args, len(specs))
 
     def done(r: TrialResult) -> None:
         results.append(r)
