@@ -10,7 +10,12 @@ names its target. The rules (001 sec 5.1, 002 sec 5, 003 sec V):
 - the object lies 5-15 cm behind the front edge, anywhere along it but 10 cm from its ends,
   at a uniform random yaw;
 - the user stands beside and behind the robot (0.5-0.9 m to a side, 0.2-0.6 m back) with the
-  pointer at 1.1-1.5 m, the scenario's default aim tremor (0.3 deg) and no bias.
+  pointer at 1.1-1.5 m, the scenario's default aim tremor (0.3 deg) and no bias;
+- the user sees what they are asked to point at: given a ``sees`` check (``eval.harness.sight.user_sees``,
+  which ``elle eval`` passes), a scene whose first target is hidden from the user's hand at the
+  robot's start (the robot's own arm or mast, a chair in the way) gets the user's place drawn
+  again, under the same rules, from ``default_rng([seed, trial, 1])``, up to ``USER_REDRAWS`` times;
+  the scenes the check passes at once are the same with or without it.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -31,6 +36,10 @@ START_ARC_DEG = 25.0
 START_YAW_SPREAD_DEG = 45.0
 BEHIND_EDGE_M = (0.05, 0.15)
 EDGE_END_MARGIN_M = 0.10
+USER_REDRAWS = 20
+PLACE_TABLE_DISTANCE_M = (1.6, 2.2)   # clickable place trials: the robot's start to the place table's front edge
+PLACE_TABLES = {"short": ("rect_table_2", "rect_table_3", "rect_table_5"),
+                "tall": ("rect_table_1", "rect_table_4", "kitchen_counter")}
 
 
 def to_toml(d: dict[str, Any]) -> str:
@@ -110,6 +119,53 @@ def _place_on_surface(rng: np.random.Generator, kind: str, obj: str, floor: str,
     return d
 
 
+def _target_xy(d: dict[str, Any]) -> np.ndarray:
+    """The first target's floor position in a generated dict: the object (from its surface's pose and
+    its place behind the edge), the floor point, or the wall's middle."""
+    if d.get("target"):
+        o = next(o for o in d["objects"] if o["name"] == d["target"])
+        surf = next(x for x in d["surfaces"] if x["name"] == o["on"])
+        spec = SURFACES[surf["kind"]]
+        return np.array([surf["x_m"], surf["y_m"]]) + _rot(math.radians(surf["yaw_deg"]),
+                                                          (-spec.front_offset_m + o["behind_edge_m"], o["lateral_m"]))
+    if d.get("target_point_m") is not None:
+        return np.asarray(d["target_point_m"][:2], float)
+    w = d["walls"][0]
+    return (np.asarray(w["start_m"], float) + np.asarray(w["end_m"], float)) / 2
+
+
+def _redraw_user(rng: np.random.Generator, d: dict[str, Any]) -> None:
+    """The user's place drawn again under the same rules: the seated person around the robot, else
+    the standing user beside and behind it (toward the target)."""
+    if "person" in d:
+        _person_near(rng, d)
+        return
+    r = np.array([d["robot"]["x_m"], d["robot"]["y_m"]])
+    to = _target_xy(d) - r
+    face = math.atan2(to[1], to[0])
+    side = rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 0.9)
+    back = rng.uniform(0.2, 0.6)
+    hand = r + _rot(face, (-back, side))
+    d["user_hand_m"] = [float(hand[0]), float(hand[1]), float(rng.uniform(1.1, 1.5))]
+
+
+def _seen(d: dict[str, Any], sees: Callable[[dict[str, Any]], bool] | None, seed: int, trial: int) -> dict[str, Any]:
+    """The scene with the user where they see its first target (see the module's rules)."""
+    if sees is None or sees(d):
+        return d
+    rng = np.random.default_rng([seed, trial, 1])
+    note = ""
+    for k in range(USER_REDRAWS):
+        _redraw_user(rng, d)
+        if sees(d):
+            note = f"The user's place drawn {k + 2} times: from the first, their laser could not reach the target."
+            break
+    else:
+        note = f"No place of the user in {USER_REDRAWS + 1} draws sees the target: the last draw is kept."
+    d["_comment"] = (d["_comment"] + "\n" if d.get("_comment") else "") + note
+    return d
+
+
 def _floor_for(kind: str, rng: np.random.Generator) -> str:
     if kind == "carpet_floor":
         return "tile"
@@ -118,16 +174,17 @@ def _floor_for(kind: str, rng: np.random.Generator) -> str:
     return str(rng.choice(["tile", "carpet"]))
 
 
-def table1(seed: int) -> list[dict[str, Any]]:
+def table1(seed: int, sees: Callable[[dict[str, Any]], bool] | None = None) -> list[dict[str, Any]]:
     """001 Table 1: the cordless phone on each of the 12 surfaces, then the pill (24 trials)."""
     out = []
     for i, (obj, kind) in enumerate([(o, s) for o in ("cordless_phone", "pill") for s in TABLE1_SURFACES]):
         rng = np.random.default_rng([seed, i])
-        out.append(_place_on_surface(rng, kind, obj, _floor_for(kind, rng), f"table1_{i:02d}_{obj}_{kind}", seed * 1000 + i))
+        out.append(_seen(_place_on_surface(rng, kind, obj, _floor_for(kind, rng), f"table1_{i:02d}_{obj}_{kind}", seed * 1000 + i),
+                         sees, seed, i))
     return out
 
 
-def table3(seed: int) -> list[dict[str, Any]]:
+def table3(seed: int, sees: Callable[[dict[str, Any]], bool] | None = None) -> list[dict[str, Any]]:
     """001 Table 3: the 25 categories on the floor (30 trials: the 25 and the first 5 again) and
     on a table (18 trials), each on a random surface of its kind."""
     out = []
@@ -137,7 +194,8 @@ def table3(seed: int) -> list[dict[str, Any]]:
     for i, (where, obj) in enumerate(plan):
         rng = np.random.default_rng([seed, i])
         kind = str(rng.choice(floors if where == "floor" else tables))
-        out.append(_place_on_surface(rng, kind, obj, _floor_for(kind, rng), f"table3_{i:02d}_{where}_{obj}", seed * 1000 + i))
+        out.append(_seen(_place_on_surface(rng, kind, obj, _floor_for(kind, rng), f"table3_{i:02d}_{where}_{obj}", seed * 1000 + i),
+                         sees, seed, i))
     return out
 
 
@@ -152,7 +210,7 @@ def _person_near(rng: np.random.Generator, d: dict[str, Any], dist=(2.0, 3.0)) -
     return d
 
 
-def retrieval2008(seed: int) -> list[dict[str, Any]]:
+def retrieval2008(seed: int, sees: Callable[[dict[str, Any]], bool] | None = None) -> list[dict[str, Any]]:
     """002 Table 1: 7 trials (3 on the floor, 2 on a low table, 2 on a high table) with the 2008
     objects; deliver to a seated person."""
     plan = ["tiled_floor", "carpet_floor", "tiled_floor", "rect_table_2", "rect_table_3", "rect_table_1", "kitchen_counter"]
@@ -161,11 +219,32 @@ def retrieval2008(seed: int) -> list[dict[str, Any]]:
         rng = np.random.default_rng([seed, i])
         obj = EXPERIMENT_2008[i % len(EXPERIMENT_2008)]
         d = _place_on_surface(rng, kind, obj, _floor_for(kind, rng), f"retrieval2008_{i:02d}_{obj}_{kind}", seed * 1000 + i)
-        out.append(_person_near(rng, d))
+        out.append(_seen(_person_near(rng, d), sees, seed, i))
     return out
 
 
-def clickable(seed: int) -> list[dict[str, Any]]:
+def _add_place_table(rng: np.random.Generator, d: dict[str, Any], height: str) -> None:
+    """003 sec V's place trial: "the subject was asked to click on either a short or a tall table",
+    the robot and the subject facing it. Our place trial first grasps its object from a table (the
+    sim has no "start with the object in the gripper"), and Grasp_On_Table ends turned away from
+    that table, back toward where it started: so the table to place on, ``place_table``, stands
+    beyond the robot's start on that side (1.6-2.2 m from the start to its front edge, which faces
+    the robot, +-0.3 m to the side), where the robot faces after the grasp. The protocol aims the
+    place click at it."""
+    r = np.array([d["robot"]["x_m"], d["robot"]["y_m"]])
+    away = r - _target_xy(d)
+    away /= float(np.linalg.norm(away))
+    kind = str(rng.choice(PLACE_TABLES[height]))
+    spec = SURFACES[kind]
+    k = rng.uniform(*PLACE_TABLE_DISTANCE_M) + spec.front_offset_m
+    side = rng.uniform(-0.3, 0.3)
+    c = r + away * k + np.array([-away[1], away[0]]) * side
+    d["surfaces"].append({"name": "place_table", "kind": kind, "x_m": float(c[0]), "y_m": float(c[1]),
+                          "yaw_deg": math.degrees(math.atan2(away[1], away[0]))})
+    d["description"] += f", placed on a {height} table ({kind})"
+
+
+def clickable(seed: int, sees: Callable[[dict[str, Any]], bool] | None = None) -> list[dict[str, Any]]:
     """003 Fig. 10/11: drive to (15), place (15), deliver (15), touch (15)."""
     out = []
     tables = [s for s in TABLE1_SURFACES if SURFACES[s].kind != "floor"]
@@ -199,11 +278,13 @@ def clickable(seed: int) -> list[dict[str, Any]]:
             d = _place_on_surface(rng, kind, obj, "tile", name, seed * 1000 + i)
             if task == "deliver":
                 d = _person_near(rng, d)
-        out.append(d)
+            else:
+                _add_place_table(rng, d, "short" if i % 2 == 0 else "tall")
+        out.append(_seen(d, sees, seed, i))
     return out
 
 
-def fetch(seed: int) -> list[dict[str, Any]]:
+def fetch(seed: int, sees: Callable[[dict[str, Any]], bool] | None = None) -> list[dict[str, Any]]:
     """003 sec V: grasp and deliver, 5 from the floor and 5 from a table, to a seated person."""
     out = []
     for i in range(10):
@@ -211,18 +292,19 @@ def fetch(seed: int) -> list[dict[str, Any]]:
         kind = str(rng.choice(["tiled_floor", "carpet_floor"])) if i < 5 else str(rng.choice(["rect_table_1", "rect_table_4", "round_table_1"]))
         obj = str(rng.choice(["cordless_phone", "toothbrush", "medicine_box", "pill_bottle", "tv_remote"]))
         d = _place_on_surface(rng, kind, obj, _floor_for(kind, rng), f"fetch_{i:02d}_{obj}_{kind}", seed * 1000 + i)
-        out.append(_person_near(rng, d))
+        out.append(_seen(_person_near(rng, d), sees, seed, i))
     return out
 
 
 GENERATORS = {"table1": table1, "table3": table3, "retrieval2008": retrieval2008, "clickable": clickable, "fetch": fetch}
 
 
-def write(protocol: str, seed: int, out_dir: Path) -> list[Path]:
-    """Write the protocol's trial scenarios; each is validated by loading it."""
+def write(protocol: str, seed: int, out_dir: Path, sees: Callable[[dict[str, Any]], bool] | None = None) -> list[Path]:
+    """Write the protocol's trial scenarios; each is validated by loading it. ``sees``: the user's
+    line-of-sight check (``eval.harness.sight.user_sees``; None: none, the scenes as first drawn)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for d in GENERATORS[protocol](seed):
+    for d in GENERATORS[protocol](seed, sees):
         text = to_toml(d)
         p = out_dir / f"{d['name']}.toml"
         p.write_text(text)

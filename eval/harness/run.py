@@ -133,8 +133,10 @@ def _generate(args: argparse.Namespace) -> int:
     if not args.rest or args.rest[0] not in GENERATORS:
         print(f"usage: elle eval generate {{{','.join(GENERATORS)}}} --seed N --out DIR", file=sys.stderr)
         return 2
+    from eval.harness.sight import user_sees
+
     out = Path(args.out or f"runs/eval/scenarios-{args.rest[0]}-{args.seed}")
-    paths = write(args.rest[0], args.seed, out)
+    paths = write(args.rest[0], args.seed, out, sees=user_sees)
     print(f"{len(paths)} scenario files -> {out}")
     return 0
 
@@ -184,8 +186,9 @@ def trial_specs(protocol, args, run_dir: Path) -> list[TrialSpec]:
         specs = [protocol.spec(i, f.resolve()) for i, f in enumerate(files)]
     else:
         from eval.harness.generate import write
+        from eval.harness.sight import user_sees
 
-        files = write(protocol.name, args.seed, run_dir / "scenarios")
+        files = write(protocol.name, args.seed, run_dir / "scenarios", sees=user_sees)
         specs = [protocol.spec(i, f) for i, f in enumerate(files)]
     if args.trial:
         specs = [s for s in specs if s.index in set(args.trial)]

@@ -129,12 +129,28 @@ def placed(ctx, outcomes):
         return None, f"Deliver_To_Table {o.get('outcome')}: {o.get('reason', '')}", "", {}
     tr = ctx.truth.latest
     obj = ctx.object_truth(ctx.spec.target, tr)
-    z = obj.pose.position_m[2]
-    tops = [s.spec().top_z_m for s in ctx.scenario.surfaces if s.spec().kind != "floor"]
-    on = any(abs(z - t) < 0.03 for t in tops)
+    x, y, z = obj.pose.position_m
+    # the selected table (003 sec V: "placed the object stably on the selected surface"): the scene's
+    # place table when it has one, else any table top
+    chosen = [s for s in ctx.scenario.surfaces if s.name == "place_table"] or \
+        [s for s in ctx.scenario.surfaces if s.spec().kind != "floor"]
+    on = any(abs(z - s.spec().top_z_m) < 0.03 and _over_top(s, x, y) for s in chosen)
     free = not any(c.body == ctx.spec.target for c in tr.gripper_contacts)
-    return on and free, f"truth: the object at z {z:.3f} m ({'on a table' if on else 'not on a table'}), " \
+    where = "on the selected table" if on else "not on the selected table"
+    return on and free, f"truth: the object at ({x:.2f}, {y:.2f}, {z:.3f}) m ({where}), " \
         f"{'released' if free else 'still held'}", "manipulation: place", {}
+
+
+def _over_top(surf, x: float, y: float) -> bool:
+    """Whether a world point lies over a surface's top (its bounding box in its own frame, 2 cm margin)."""
+    spec = surf.spec()
+    c, s = math.cos(math.radians(surf.yaw_deg)), math.sin(math.radians(surf.yaw_deg))
+    lx, ly = c * (x - surf.x_m) + s * (y - surf.y_m), -s * (x - surf.x_m) + c * (y - surf.y_m)
+    if spec.kind == "circular_table":
+        return math.hypot(lx, ly) <= spec.radius_m + 0.02
+    back = spec.depth_m / 2
+    half_w = spec.width_m / 2
+    return -spec.front_offset_m - 0.02 <= lx <= back + 0.02 and abs(ly) <= half_w + 0.02
 
 
 def drove(ctx, outcomes):

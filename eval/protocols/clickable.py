@@ -1,15 +1,27 @@
 """003 Fig. 10/11 (sec V): 5 subjects x 3 trials of each behaviour: ``drive`` (Follow_Laserpoint to a
-floor point), ``place`` (grasp an object, then Deliver_To_Table on a clicked table), ``deliver``
+floor point), ``place`` (grasp an object, then Deliver_To_Table on a clicked second table, the
+generator's ``place_table`` where the robot faces after the grasp), ``deliver``
 (grasp, then Deliver_To_Person on a click on the face), ``touch`` (Reachout_And_Touch on a Post-it).
 A task's trial succeeds when its last stage does; a place or deliver trial also needs the grasp."""
 
 from __future__ import annotations
 
+import math
+
 from eval.harness.core import Aim, paper
 from eval.protocols import checks
 from eval.protocols.base import Protocol, judge_sequence
 
+PLACE_SURFACE = "place_table"      # the generator's table to place on (eval.harness.generate._add_place_table)
 PAPER_KEY = {"drive": "driving", "place": "placing", "deliver": "delivery", "touch": "touching"}
+
+
+def surface_point(surf, behind_edge_m: float, lateral_m: float) -> tuple[float, float, float]:
+    """A point on a surface's top, ``behind_edge_m`` behind its front edge and ``lateral_m`` along
+    it (the surface frame's +y), in the world."""
+    c, s = math.cos(math.radians(surf.yaw_deg)), math.sin(math.radians(surf.yaw_deg))
+    lx = -surf.spec().front_offset_m + behind_edge_m
+    return (surf.x_m + c * lx - s * lateral_m, surf.y_m + s * lx + c * lateral_m, surf.spec().top_z_m)
 
 
 def _task(sc) -> str:
@@ -48,14 +60,16 @@ class Clickable(Protocol):
             return [Aim("postit", wall=0, index=0)]
         if t == "deliver":
             return [Aim("object", sc.target), Aim("face")]
+        place = next((x for x in sc.surfaces if x.name == PLACE_SURFACE), None)
+        if place is not None:
+            # the table the generator put where the robot faces after its grasp: the user clicks its
+            # top 15 cm behind the middle of its front edge (the edge that faces the robot)
+            return [Aim("object", sc.target), Aim("point", point_m=surface_point(place, 0.15, 0.0))]
+        # a scene with no place table (scenario files written before it): back on the object's own table,
+        # 25 cm to the side of where it was; after Grasp_On_Table's turn that table is behind the robot,
+        # out of the omni camera's view, and the click seldom comes (session 6: 0 of 10)
         surf = sc.surface(next(o.on for o in sc.objects if (o.name or o.kind) == sc.target))
-        top = surf.spec().top_z_m
-        # place it back on its table, 25 cm to the side of where it was (the user clicks the table top)
-        import math
-
-        c, s = math.cos(math.radians(surf.yaw_deg)), math.sin(math.radians(surf.yaw_deg))
-        off = -surf.spec().front_offset_m + 0.12
-        return [Aim("object", sc.target), Aim("point", point_m=(surf.x_m + c * off + s * 0.25, surf.y_m + s * off - c * 0.25, top))]
+        return [Aim("object", sc.target), Aim("point", point_m=surface_point(surf, 0.12, -0.25))]
 
     def judge(self, ctx, outcomes) -> None:
         judge_sequence(ctx, outcomes, [("drive", checks.drove), ("touch", checks.touched), ("grasp", checks.grasp),

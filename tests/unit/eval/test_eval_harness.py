@@ -462,3 +462,63 @@ def test_a_grasp_is_judged_when_its_behaviour_ended_not_after_the_delivery_let_g
                    "steps": [{"name": "hand over", "outcome": "done"}]}
     ok, detail, failure, _ = checks.grasp(ctx, [grasp_out, deliver_out])
     assert asked == [120.0] and ok is True, (asked, detail, failure)
+
+
+def test_a_user_who_cannot_see_the_target_is_placed_again_and_the_others_are_unchanged():
+    """The generator redraws the user's place (same rules, its own stream) when the ``sees`` check
+    says their laser cannot reach the first target; a scene the check passes is the first draw."""
+    asked: dict[str, int] = {}
+
+    def sees(d):   # a stand-in for eval.harness.sight.user_sees: trial 2's first two places are blocked
+        asked[d["name"]] = asked.get(d["name"], 0) + 1
+        return not (d["name"].startswith("fetch_02") and asked[d["name"]] <= 2)
+
+    plain, checked = generate.fetch(0), generate.fetch(0, sees)
+    for i, (a, b) in enumerate(zip(plain, checked)):
+        if i == 2:
+            assert asked[a["name"]] == 3 and b["person"] != a["person"] and "drawn 3 times" in b["_comment"]
+            rx, ry = b["robot"]["x_m"], b["robot"]["y_m"]
+            assert 2.0 - 1e-6 <= math.hypot(b["person"]["x_m"] - rx, b["person"]["y_m"] - ry) <= 3.0 + 1e-6
+        else:
+            assert generate.to_toml(a) == generate.to_toml(b)
+    # a standing user (no seated person) is drawn beside and behind the robot again
+    blocked_once: set[str] = set()
+
+    def sees_t1(d):
+        if d["name"].startswith("table1_03") and d["name"] not in blocked_once:
+            blocked_once.add(d["name"])
+            return False
+        return True
+
+    a, b = generate.table1(4)[3], generate.table1(4, sees_t1)[3]
+    assert a["user_hand_m"] != b["user_hand_m"]
+    r = np.array([b["robot"]["x_m"], b["robot"]["y_m"]])
+    assert 0.5 <= np.linalg.norm(np.subtract(b["user_hand_m"][:2], r)) <= math.hypot(0.9, 0.6) + 1e-6
+    assert 1.1 <= b["user_hand_m"][2] <= 1.5
+
+
+def test_a_place_trial_clicks_a_table_where_the_robot_faces_after_its_grasp():
+    """003 sec V: the subject clicks a short or a tall table in front of the robot. Our place trial
+    grasps from a table first and Grasp_On_Table ends turned back toward the start: the place table
+    stands beyond the start, away from the first table, and the second click aims at its top."""
+    from eval.protocols import checks
+    from eval.protocols.clickable import PROTOCOL
+
+    heights = []
+    for d in generate.clickable(0)[15:30]:
+        sc = _sc(d)
+        place = sc.surface("place_table")
+        first = sc.surfaces[0]
+        start = np.array([sc.robot.x_m, sc.robot.y_m])
+        away = start - np.array([first.x_m, first.y_m])
+        to_place = np.array([place.x_m, place.y_m]) - start
+        cos = away @ to_place / np.linalg.norm(away) / np.linalg.norm(to_place)
+        assert cos > math.cos(math.radians(25)), d["name"]        # beyond the start, on the side away from the object
+        assert 1.6 <= np.linalg.norm(to_place) - place.spec().front_offset_m <= 2.2 + 0.1
+        heights.append(place.spec().height_m)
+        aims = PROTOCOL.aims(sc)
+        assert aims[0].kind == "object" and aims[1].kind == "point"
+        p = np.asarray(aims[1].point_m)
+        assert abs(p[2] - place.spec().top_z_m) < 1e-9 and checks._over_top(place, p[0], p[1])
+        assert not checks._over_top(first, p[0], p[1])
+    assert min(heights) < 0.6 < max(heights)                       # short and tall tables both
