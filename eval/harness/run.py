@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import signal
 import sys
 import time
 from datetime import datetime, timezone
@@ -104,10 +105,15 @@ def main(args: argparse.Namespace) -> int:
     commit = _commit()   # the code the trials run (a commit made while they run is not theirs)
     t0 = time.monotonic()
     results: list[TrialResult] = []
+    interrupted = ""
+    old_term = signal.signal(signal.SIGTERM, _interrupt)   # `kill PID` as Ctrl-C: a run in the background ignores SIGINT
     try:
         asyncio.run(run_trials(protocol, specs, via, run_dir, args, log, results))
-    except KeyboardInterrupt:   # Ctrl-C: the report of the trials done so far
+    except KeyboardInterrupt:   # Ctrl-C or SIGTERM: the stacks are stopped, the report of the trials done so far
+        interrupted = f"interrupted after {len(results)} of the {len(specs)} selected trials"
         print(f"interrupted: reporting the {len(results)} trial(s) done", file=log, flush=True)
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
     results.sort(key=lambda r: r.spec.index)   # with --parallel they end out of order
     wall = time.monotonic() - t0
     if not results:
@@ -117,7 +123,7 @@ def main(args: argparse.Namespace) -> int:
     stacks = stack_count(args, len(specs))
     summary = write_report(protocol, results, run_dir, via=via, seed=args.seed, wall_s=wall, plots=not args.no_plots,
                            speed=str(args.speed), commit=commit, scenarios=scenario_source(args),
-                           extra_meta={"stacks": stacks} if stacks > 1 else None)
+                           extra_meta=({"stacks": stacks} if stacks > 1 else {}) | ({"reruns": [interrupted]} if interrupted else {}))
     if parent is not None:
         summary = merge_rerun(protocol, parent, results, run_dir, commit, plots=not args.no_plots)
     if args.json:
@@ -125,6 +131,10 @@ def main(args: argparse.Namespace) -> int:
     else:
         print((run_dir / "report.md").read_text())
     return 0
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _generate(args: argparse.Namespace) -> int:

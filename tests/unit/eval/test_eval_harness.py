@@ -4,6 +4,7 @@ numbers are read from paper_results.yaml."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -522,3 +523,37 @@ def test_a_place_trial_clicks_a_table_where_the_robot_faces_after_its_grasp():
         assert abs(p[2] - place.spec().top_z_m) < 1e-9 and checks._over_top(place, p[0], p[1])
         assert not checks._over_top(first, p[0], p[1])
     assert min(heights) < 0.6 < max(heights)                       # short and tall tables both
+
+
+def test_a_sigterm_stops_the_run_and_reports_the_trials_done(tmp_path, monkeypatch):
+    """`kill PID` of a run (a background run ignores Ctrl-C): the report of the trials done so far,
+    saying it was interrupted, as Ctrl-C gives."""
+    import argparse
+    import asyncio
+    import os
+    import signal
+
+    from eval.harness import run
+
+    names = list(get("table1").stages)
+    specs = [TrialSpec(protocol="table1", index=i, seed=i, scenario=f"s{i}.toml", case=f"c{i}", group="phone",
+                       stages=names, aims=[]) for i in range(3)]
+
+    async def fake_run_trials(protocol, specs_, via, run_dir, args, log, results):
+        results.append(TrialResult(spec=specs_[0], stages=[Stage(n, ok=True) for n in names], success=True))
+        os.kill(os.getpid(), signal.SIGTERM)
+        await asyncio.sleep(30)                          # the signal ends the run long before
+        results.append(TrialResult(spec=specs_[1], stages=[Stage(n, ok=True) for n in names], success=True))
+
+    monkeypatch.setattr(run, "trial_specs", lambda protocol, args, run_dir: specs)
+    monkeypatch.setattr(run, "run_trials", fake_run_trials)
+    before = signal.getsignal(signal.SIGTERM)
+    args = argparse.Namespace(protocol="table1", rest=[], rerun_faults=None, out=str(tmp_path / "run"), via=None,
+                              json=False, speed="2", seed=0, no_plots=True, parallel=1, scenario_file=None,
+                              scenario_dir=None)
+    assert run.main(args) == 0
+    report = (tmp_path / "run" / "report.md").read_text()
+    assert "interrupted after 1 of the 3 selected trials" in report
+    data = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert [t["spec"]["index"] for t in data["trials"]] == [0]
+    assert signal.getsignal(signal.SIGTERM) == before    # the caller's handler is back
