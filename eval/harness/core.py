@@ -204,6 +204,8 @@ def classify_text(text: str, step: str = "") -> str:
         return "manipulation: collision stop"
     if "blocked" in t or "obstacle" in t or "outside the grasp workspace" in t:
         return "navigation: blocked"
+    if "table or a wall" in t:    # 003 sec IV-A: the zenither sweep's classifier found no table and no wall at the click
+        return "perception: surface"
     if "overhead check" in t or "in the way above the grasp" in t:
         return "perception: overhead check"    # 001 sec 4.4.3: the grasp's sweep not clear (a feature, not the segment)
     if "surface" in t and ("no " in t or "not find" in t or "could not" in t):

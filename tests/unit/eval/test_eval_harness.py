@@ -119,6 +119,8 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
      "software: lease lost"),
     ({"outcome": "failed", "reason": "the manipulation service stopped responding (no heartbeat for 5.0 s)",
       "steps": [{"name": "grasp", "outcome": "cancelled", "detail": ""}]}, "software: service restart"),
+    ({"outcome": "failed", "reason": "I could not tell whether you pointed at a table or a wall (no valid pair of adjacent "
+      "segments)", "steps": [{"name": "zenither sweep", "outcome": "done"}]}, "perception: surface"),
     ({"outcome": "failed", "reason": "blocked by an obstacle",
       "steps": [{"name": "Coarse Navigation", "outcome": "failed", "detail": "blocked by an obstacle"}]}, "navigation: blocked"),
     ({"outcome": "failed", "reason": "I could not hand the object over: the arm felt an unexpected collision and stopped (the "
