@@ -107,6 +107,21 @@ class TrialResult:
         return cls(spec=TrialSpec(**spec), stages=[Stage(**s) for s in d["stages"]], **fields)
 
 
+LINE_OF_SIGHT_MISS_M = 0.10    # a spot this far from the aimed point (an object's centre, a point) landed on something else
+
+
+def spot_note(spot_world_m, aimed_world_m) -> str:
+    """Where the laser landed against the aim, for a click the robot never took: a spot far from
+    the aimed point means something (the robot itself, after a drive) stood in the user's line of
+    sight."""
+    if spot_world_m is None:
+        return " (the laser hit nothing)"
+    miss = math.dist(tuple(spot_world_m), tuple(aimed_world_m))
+    if miss <= LINE_OF_SIGHT_MISS_M:
+        return f" (the laser landed {miss * 100:.1f} cm from the aimed point)"
+    return f" (the laser landed {miss * 100:.0f} cm from the aimed point: something was in the user's line of sight)"
+
+
 def reclassify(result: TrialResult) -> bool:
     """Re-read a finished trial's failure class from its stored timeline with today's rules (the
     classes only: no truth-judged verdict changes). A stage failed *by* the outcome (its detail

@@ -211,11 +211,14 @@ async def _second_click(ctx: TrialContext, aim_i: int) -> None:
     """002 sec 4.2: the robot stopped 1 m short and asks again; the user points at the same target."""
     aim = ctx.spec.aims[aim_i]
     click, aimed, why = await ctx.user.click(aim, ctx.scenario, ask=False)
-    if click is not None:
-        ok, err, detail = referee_click(ctx, click, aimed)
-        st = ctx.stages.setdefault("second_click", Stage("second_click"))
-        st.ok, st.detail, st.failure = ok, detail, ("" if ok else "perception: click")   # judged like the first
-        st.values.update(error_m=err)
+    name = "second_click" if aim_i == 0 else f"second_click{aim_i + 1}"    # each aim's own (the place table's, ...)
+    st = ctx.stages.setdefault(name, Stage(name))
+    if click is None:
+        st.ok, st.detail, st.failure = False, why, "perception: click"
+        return
+    ok, err, detail = referee_click(ctx, click, aimed)
+    st.ok, st.detail, st.failure = ok, detail, ("" if ok else "perception: click")   # judged like the first
+    st.values.update(error_m=err)
 
 
 def judge_executive(ctx: TrialContext, protocol) -> None:

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval, human_button_world
+from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval, human_button_world, spot_note
 from schemas.click import Click, ClickRequest
 from schemas.common import Empty
 from schemas.sim import LaserPointerCmd, ResetRequest, Truth
@@ -122,7 +122,7 @@ class User:
             click = await self.clicks.get(timeout=timeout_s)
             return click, target, ""
         except asyncio.TimeoutError:
-            return None, target, f"no click within {timeout_s:.0f} s of the laser on"
+            return None, target, f"no click within {timeout_s:.0f} s of the laser on" + spot_note(None if self.truth.latest is None else self.truth.latest.laser_spot_world_m, target)
         finally:
             self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=False))
 

@@ -162,9 +162,13 @@ def mark_second_click_failed(stages: dict, detail: str) -> None:
     (the protocol's later stages stay unreached)."""
     from eval.harness.core import Stage
 
-    st = stages.setdefault("second_click", Stage("second_click"))
+    # the second click of the aim the robot asked about: the newest one the user gave (second_click for
+    # the first aim, second_click2 for the place table, ...), else a new one
+    seconds = [n for n in stages if n.startswith("second_click")]
+    name = next((n for n in seconds if stages[n].ok is False), seconds[-1] if seconds else "second_click")
+    st = stages.setdefault(name, Stage(name))
+    st.detail = f"{st.detail}; {detail}".strip("; ") if st.detail else detail
     st.ok, st.failure = False, "perception: click"
-    st.detail = f"{st.detail}; {detail}".strip("; ") if st.ok is not None and st.detail else detail
 
 
 def mean_abs(xs: list[float]) -> float | None:

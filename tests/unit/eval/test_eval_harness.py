@@ -559,3 +559,23 @@ def test_a_sigterm_stops_the_run_and_reports_the_trials_done(tmp_path, monkeypat
     data = json.loads((tmp_path / "run" / "results.json").read_text())
     assert [t["spec"]["index"] for t in data["trials"]] == [0]
     assert signal.getsignal(signal.SIGTERM) == before    # the caller's handler is back
+
+
+def test_a_missing_second_click_of_the_place_table_is_charged_to_that_click_not_the_grasps():
+    from eval.protocols.base import mark_second_click_failed
+
+    stages = {n: Stage(n) for n in ("click", "grasp", "place", "second_click", "click2", "second_click2")}
+    stages["second_click"].ok, stages["second_click"].detail = True, "0.9 cm from the true spot"
+    stages["second_click2"].ok, stages["second_click2"].detail = False, "no click within 90 s of the laser on"
+    mark_second_click_failed(stages, "failed: I did not see a second click within 60 s")
+    assert stages["second_click"].ok is True
+    assert stages["second_click2"].ok is False and stages["second_click2"].failure == "perception: click"
+    assert "no click within 90 s" in stages["second_click2"].detail and "60 s" in stages["second_click2"].detail
+
+
+@pytest.mark.parametrize("spot,words", [(None, "hit nothing"), ((1.0, 0.0, 0.72), "1.0 cm"),
+                                        ((0.6, 0.0, 0.95), "in the user's line of sight")])
+def test_a_click_that_never_came_says_where_the_laser_landed(spot, words):
+    from eval.harness.core import spot_note
+
+    assert words in spot_note(spot, (1.0, 0.01, 0.72))
