@@ -46,6 +46,9 @@ class Aim:
     point_m: tuple[float, float, float] | None = None
     wall: int = 0
     index: int = 0
+    # other points of the same target (a table top's), where the user points instead when they
+    # see the spot land on something else (the robot in the line of sight after it drove closer)
+    alternatives_m: tuple[tuple[float, float, float], ...] = ()
 
 
 @dataclass

@@ -36,6 +36,9 @@ from services.common.local_stack import free_port
 
 
 
+SPOT_ON_POINT_M = 0.05    # a spot this close to an aimed point (the pointer's tremor is a few cm) landed on it
+
+
 class TruthLog:
     """Every Truth sample (sim time) of the run, to look up the world at a robot timestamp."""
 
@@ -78,6 +81,30 @@ class User:
         self.heights = object_heights_m or {}
         self.clicks = bus.subscribe(bus.keys.click, Click, Fifo(16))
 
+    async def _spot_now(self, settle_s: float = 0.1, timeout_s: float = 2.0):
+        """The true laser spot in a Truth sample at least ``settle_s`` of robot time after now."""
+        now = self.truth.latest
+        t0 = -math.inf if now is None else now.header.stamp_s
+        try:
+            tr = await self.truth.wait(lambda t: t.header.stamp_s >= t0 + settle_s, timeout_s, "the laser's spot")
+        except asyncio.TimeoutError:
+            return None
+        return tr.laser_spot_world_m
+
+    async def _visible(self, target: np.ndarray, alternatives_m) -> np.ndarray:
+        """A user who sees their spot land on something else (the robot, after it drove closer)
+        points at another spot of the same thing they mean (another place on the table top), as
+        a person would: the first of target, *alternatives whose spot lands on it; else target."""
+        for cand in (target, *(np.asarray(a, float) for a in alternatives_m)):
+            if cand is not target:
+                self.bus.publish(self.bus.keys.sim_laser_pointer,
+                                 LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in cand)))
+            spot = await self._spot_now()
+            if spot is not None and math.dist(spot, cand) <= SPOT_ON_POINT_M:
+                return cand
+        self.bus.publish(self.bus.keys.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target)))
+        return target
+
     def target_world(self, aim: Aim, scenario) -> np.ndarray:
         """Where the user aims: an object's centre (its bottom centre + half its height), a point,
         the seated person's face, a Post-it."""
@@ -118,6 +145,8 @@ class User:
             self.bus.publish(k.click_request, ClickRequest(reason="the evaluation's user points", timeout_s=timeout_s))
             await asyncio.sleep(0.1)
         self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target)))
+        if aim.alternatives_m:
+            target = await self._visible(target, aim.alternatives_m)
         try:
             click = await self.clicks.get(timeout=timeout_s)
             return click, target, ""

@@ -24,6 +24,17 @@ def surface_point(surf, behind_edge_m: float, lateral_m: float) -> tuple[float, 
     return (surf.x_m + c * lx - s * lateral_m, surf.y_m + s * lx + c * lateral_m, surf.spec().top_z_m)
 
 
+def place_alternatives(surf) -> tuple[tuple[float, float, float], ...]:
+    """Other points of the place table's top the user may click when the robot hides the first
+    (15 and 25 cm behind the front edge, at the middle and up to 25 cm to either side, 10 cm
+    inside the top's side edges and its back edge)."""
+    spec = surf.spec()
+    half = max(0.0, min(0.25, (spec.width_m or 2 * spec.radius_m) / 2 - 0.1))
+    deep = [d for d in (0.15, 0.25) if d <= max(0.15, (spec.depth_m or 2 * spec.radius_m) - 0.1)]
+    pts = [surface_point(surf, d, lat) for d in deep for lat in (0.0, half, -half)]
+    return tuple(dict.fromkeys(pts))[1:]
+
+
 def _task(sc) -> str:
     for t in ("drive", "place", "deliver", "touch"):
         if f"_{t}" in sc.name:
@@ -64,7 +75,8 @@ class Clickable(Protocol):
         if place is not None:
             # the table the generator put where the robot faces after its grasp: the user clicks its
             # top 15 cm behind the middle of its front edge (the edge that faces the robot)
-            return [Aim("object", sc.target), Aim("point", point_m=surface_point(place, 0.15, 0.0))]
+            return [Aim("object", sc.target), Aim("point", point_m=surface_point(place, 0.15, 0.0),
+                                                  alternatives_m=place_alternatives(place))]
         # a scene with no place table (scenario files written before it): back on the object's own table,
         # 25 cm to the side of where it was; after Grasp_On_Table's turn that table is behind the robot,
         # out of the omni camera's view, and the click seldom comes (session 6: 0 of 10)

@@ -524,6 +524,11 @@ def test_a_place_trial_clicks_a_table_where_the_robot_faces_after_its_grasp():
         p = np.asarray(aims[1].point_m)
         assert abs(p[2] - place.spec().top_z_m) < 1e-9 and checks._over_top(place, p[0], p[1])
         assert not checks._over_top(first, p[0], p[1])
+        # the other points the user may click when the robot hides this one: on the same top, distinct
+        alts = [np.asarray(a) for a in aims[1].alternatives_m]
+        assert len(alts) >= 2 and len({tuple(a) for a in alts} | {tuple(p)}) == len(alts) + 1
+        for a in alts:
+            assert abs(a[2] - place.spec().top_z_m) < 1e-9 and checks._over_top(place, a[0], a[1]), d["name"]
     assert min(heights) < 0.6 < max(heights)                       # short and tall tables both
 
 

@@ -1,0 +1,75 @@
+"""The evaluation's simulated user on a loopback bus, against a stand-in for the sim's pointer:
+a user who sees their spot land on something else (the robot, after it drove closer) points at
+another point of the same table top, as a person would; a spot that lands where they aim is kept."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+
+import numpy as np
+
+from eval.harness.core import Aim
+from eval.harness.stack import TruthLog, User
+from schemas.common import Header, Pose2D
+from schemas.sim import LaserPointerCmd, Truth
+from services.common.bus import Latest
+
+AIM = (2.0, 0.0, 0.72)
+ALTERNATIVES = ((2.0, 0.25, 0.72), (2.1, -0.25, 0.72))
+ROBOT_CHEST = (1.2, 0.0, 0.95)       # where a blocked ray ends
+
+
+async def _pointer(bus, blocked: set, stop: asyncio.Event) -> list:
+    """A pointer at 100 Hz of robot time: the spot is the aim unless the aim is blocked."""
+    cmds = bus.subscribe(bus.keys.sim_laser_pointer, LaserPointerCmd, Latest())
+    seen, t = [], 0.0
+    while not stop.is_set():
+        cmd = cmds.latest
+        spot = None
+        if cmd is not None and cmd.on:
+            aim = tuple(round(v, 6) for v in cmd.target_world_m)
+            if not seen or seen[-1] != aim:
+                seen.append(aim)
+            spot = ROBOT_CHEST if aim in blocked else aim
+        t += 0.01
+        bus.publish(bus.keys.sim_truth("state"), Truth(header=Header(stamp_s=t, frame="world"),
+                                                       robot=Pose2D(x_m=0.0, y_m=0.0, theta_rad=0.0),
+                                                       laser_spot_world_m=spot))
+        await asyncio.sleep(0.005)
+    cmds.close()
+    return seen
+
+
+async def _aim_once(router, namespace, blocked: set) -> tuple[np.ndarray, str, list]:
+    async with router.bus(namespace) as bus:
+        stop = asyncio.Event()
+        pointer = asyncio.create_task(_pointer(bus, blocked, stop))
+        truth = TruthLog(bus)
+        await truth.wait(lambda t: True, 10, "a first truth sample")
+        user = User(bus, truth)
+        click, aimed, why = await user.click(Aim("point", point_m=AIM, alternatives_m=ALTERNATIVES), None,
+                                             ask=False, timeout_s=1.0)
+        stop.set()
+        seen = await pointer
+        truth.sub.close()
+        assert click is None     # no interface on this bus: the user gives up after its timeout
+        return aimed, why, seen
+
+
+async def test_a_user_whose_spot_lands_on_the_robot_points_at_another_place_on_the_table(router, namespace):
+    aimed, why, seen = await _aim_once(router, namespace, blocked={AIM})
+    assert math.dist(aimed, ALTERNATIVES[0]) < 1e-6
+    assert seen[:2] == [AIM, ALTERNATIVES[0]]
+    assert "0.0 cm from the aimed point" in why
+
+
+async def test_a_user_whose_spot_lands_where_they_aim_keeps_the_aim(router, namespace):
+    aimed, why, seen = await _aim_once(router, namespace, blocked=set())
+    assert math.dist(aimed, AIM) < 1e-6 and seen == [AIM]
+
+
+async def test_a_user_who_sees_every_spot_hidden_keeps_the_first_and_says_why(router, namespace):
+    aimed, why, seen = await _aim_once(router, namespace, blocked={AIM, *ALTERNATIVES})
+    assert math.dist(aimed, AIM) < 1e-6 and seen[-1] == AIM and len(seen) == 4
+    assert "line of sight" in why
