@@ -178,7 +178,7 @@ async def run_executive(ctx: TrialContext, timeout_s: float) -> dict[str, Any] |
                     req = got_req.result()
                     if req.reason == "the evaluation's user points":
                         continue  # our own request
-                    await _second_click(ctx, aim_i)
+                    await _second_click(ctx, aim_i, req.timeout_s)
                     continue
                 if all(f.done() and f.exception() for f in (got_out, got_req)):
                     continue
@@ -207,10 +207,12 @@ def watch_nav_results(ctx: TrialContext) -> list:
     return subs
 
 
-async def _second_click(ctx: TrialContext, aim_i: int) -> None:
-    """002 sec 4.2: the robot stopped 1 m short and asks again; the user points at the same target."""
+async def _second_click(ctx: TrialContext, aim_i: int, timeout_s: float | None = None) -> None:
+    """002 sec 4.2: the robot stopped 1 m short and asks again; the user points at the same target,
+    for as long as the robot's request waits (a click after it would start the next behaviour)."""
     aim = ctx.spec.aims[aim_i]
-    click, aimed, why = await ctx.user.click(aim, ctx.scenario, ask=False)
+    kw = {"timeout_s": timeout_s} if timeout_s else {}
+    click, aimed, why = await ctx.user.click(aim, ctx.scenario, ask=False, **kw)
     name = "second_click" if aim_i == 0 else f"second_click{aim_i + 1}"    # each aim's own (the place table's, ...)
     st = ctx.stages.setdefault(name, Stage(name))
     if click is None:
@@ -412,6 +414,8 @@ async def run_trial(stack: EvalStack, truth: TruthLog, protocol, spec: TrialSpec
         else:
             # a reset keeps the sim's clock (time never goes back): the new world is known by the first
             # sample that follows the reset's reply, not by a time near zero
+            if via != "stages":
+                await stack.settle_executive()
             await stack.reset(spec.scenario, spec.seed)
             truth.clear()
             await truth.wait(lambda s: s.scenario == scenario.name, 60, what=f"the reset world {scenario.name}")

@@ -31,7 +31,7 @@ from schemas.click import Click, ClickRequest
 from schemas.common import Empty
 from schemas.sim import LaserPointerCmd, ResetRequest, Truth
 from schemas.supervisor import StackStatus
-from services.common.bus import Bus, BusOptions, Fifo, QueryError
+from services.common.bus import Bus, BusOptions, Fifo, Latest, QueryError
 from services.common.local_stack import free_port
 
 
@@ -238,6 +238,26 @@ class EvalStack:
         if restarted:
             return "restarted: " + ", ".join(restarted)
         return ""
+
+    async def settle_executive(self, timeout_s: float = 30.0) -> bool:
+        """Stop what the executive still runs before the next trial (a late click of the last one
+        started a behaviour, or it still waits for a second click): the next trial starts with it
+        waiting. False when it never came back to waiting."""
+        from schemas.executive import ExecutiveState, StopRequest
+
+        k = self.bus.keys
+        sub = self.bus.subscribe(k.service("executive", "state"), ExecutiveState, Latest())
+        try:
+            st = await sub.wait_for(lambda s: True, 5)
+            if st.mode == "waiting" and not st.waiting_for_click:
+                return True
+            self.bus.publish(k.service("executive", "stop"), StopRequest(reason="the evaluation's next trial"))
+            await sub.wait_for(lambda s: s.mode == "waiting" and not s.waiting_for_click, timeout_s)
+            return True
+        except asyncio.TimeoutError:
+            return False
+        finally:
+            sub.close()
 
     async def reset(self, scenario: str, seed: int) -> str:
         from schemas.common import Ack

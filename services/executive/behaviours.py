@@ -204,8 +204,19 @@ class ClickRun:
                 raise BehaviourFailed(f"internal: unknown need {d.need}")
         raise BehaviourFailed("I could not decide what to do with the point you selected")
 
+    async def fold_with_object(self, progress: float) -> None:
+        """Holding an object with the arm out (where the grasp left it: lifted over the table, then
+        backed away), fold the arm with the object; the object must still be held after."""
+        if self.robot_state == "Object_In_Gripper" and self.svc.arm_out():
+            await self.stow("fold the arm", progress, "fold the arm with the object")
+            if not await self.svc.confirm_robot_state("Object_In_Gripper"):
+                raise BehaviourFailed("I dropped the object while folding my arm")
+
     async def two_step(self) -> None:
-        """002 sec 4.2: drive toward the click, stop 1.0 m short facing it, ask for a second click."""
+        """002 sec 4.2: drive toward the click, stop 1.0 m short facing it, ask for a second click.
+        Holding an object, the arm is folded first: held out, the arm and the object hide a low
+        table's top from the omni camera at 1.0 m, and the second click never comes."""
+        await self.fold_with_object(0.03)
         stop_m = self.svc.selection.two_step_distance_m
         cb = self.click_base()
         d = math.hypot(cb[0], cb[1])
@@ -265,10 +276,7 @@ class ClickRun:
         an object, the arm is folded first: the sweep moves the laser with the carriage, and an arm
         held out puts the object in the laser's plane at every height (the classifier then saw a
         'wall' in front of a table)."""
-        if self.robot_state == "Object_In_Gripper" and self.svc.arm_out():
-            await self.stow("fold the arm", 0.05, "fold the arm with the object")
-            if not await self.svc.confirm_robot_state("Object_In_Gripper"):
-                raise BehaviourFailed("I dropped the object while folding my arm")
+        await self.fold_with_object(0.05)
         await self.coarse(0.1)
         sweep = await self.step("zenither sweep", 0.15, self.scan("zenither_sweep", 0.0, "scan the surface"))
         rep = await self.ask(PERCEPTION_FEATURES["classify"], FeatureRequest(click_m=self.click_base(), scan_id=sweep.scan_id),

@@ -13,7 +13,7 @@ from eval.harness.core import Aim
 from eval.harness.stack import TruthLog, User
 from schemas.common import Header, Pose2D
 from schemas.sim import LaserPointerCmd, Truth
-from services.common.bus import Latest
+from services.common.bus import Fifo, Latest
 
 AIM = (2.0, 0.0, 0.72)
 ALTERNATIVES = ((2.0, 0.25, 0.72), (2.1, -0.25, 0.72))
@@ -73,3 +73,34 @@ async def test_a_user_who_sees_every_spot_hidden_keeps_the_first_and_says_why(ro
     aimed, why, seen = await _aim_once(router, namespace, blocked={AIM, *ALTERNATIVES})
     assert math.dist(aimed, AIM) < 1e-6 and seen[-1] == AIM and len(seen) == 4
     assert "line of sight" in why
+
+
+async def test_the_next_trial_stops_a_behaviour_the_last_one_left_running(router, namespace, tmp_path):
+    """A click that came after the robot stopped waiting for it started a behaviour; the next trial
+    stops it (a StopRequest) and starts with the executive waiting, not busy for 60 s."""
+    from eval.harness.stack import EvalStack
+    from schemas.executive import ExecutiveState, StopRequest
+
+    async with router.bus(namespace) as bus:
+        k = bus.keys
+        stops = bus.subscribe(k.service("executive", "stop"), StopRequest, Latest())
+        mode = {"m": "busy"}
+        done = asyncio.Event()
+
+        async def executive():
+            while not done.is_set():
+                if stops.latest is not None:
+                    mode["m"] = "waiting"
+                bus.publish(k.service("executive", "state"), ExecutiveState(mode=mode["m"], waiting_for_click=mode["m"] == "busy"))
+                await asyncio.sleep(0.02)
+
+        task = asyncio.create_task(executive())
+        stack = EvalStack(tmp_path, "x.toml")
+        stack.bus = bus
+        assert await stack.settle_executive(timeout_s=5)
+        assert stops.latest is not None and "next trial" in stops.latest.reason and mode["m"] == "waiting"
+        # an executive already waiting is left alone
+        stops2 = bus.subscribe(k.service("executive", "stop"), StopRequest, Fifo(4))
+        assert await stack.settle_executive(timeout_s=5) and stops2.get_nowait() is None
+        done.set()
+        await task

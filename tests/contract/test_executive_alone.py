@@ -212,6 +212,28 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         assert robot.calls[1] == "navigation/coarse"
 
 
+async def test_holding_an_object_with_the_arm_out_a_far_click_folds_the_arm_before_the_drive(router, namespace):
+    """Held out where the grasp left it, the arm and the object hide a low table's top from the
+    omni camera at the two-step's 1.0 m, and the second click never came (clickable place trials)."""
+    from schemas.click import ClickRequest
+
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        requests = bus.subscribe(bus.keys.click_request, ClickRequest, Fifo(4))
+        grip = bus.subscribe(bus.keys.service("manipulation", "gripper"), GripperStatus, Latest())
+        robot.gripper, robot.arm_stowed = "holding", False
+        await grip.wait_for(lambda g: g.state == "holding" and g.arm_stowed is False, 5)
+        await w.state.wait_for(lambda s: s.mode == "waiting" and s.robot_state == "Object_In_Gripper", 20)
+        await grip.wait_for(lambda g: g.arm_stowed is False, 5)   # a second one: the executive has seen one too
+        w.click((2.5, 0.0, 0.45))
+        req = await requests.get(timeout=10)
+        assert "again" in req.reason
+        assert robot.calls[-2:] == ["manipulation/stow", "navigation/drive_to"], robot.calls
+        st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
+        assert st.robot_state == "Object_In_Gripper"
+
+
 async def test_a_lost_click_request_fails_the_behaviour_with_its_reason(router, namespace):
     from schemas.click import ClickRequest
 
