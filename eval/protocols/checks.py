@@ -130,15 +130,78 @@ def placed(ctx, outcomes):
     tr = ctx.truth.latest
     obj = ctx.object_truth(ctx.spec.target, tr)
     x, y, z = obj.pose.position_m
+    spec = object_spec_of(ctx, ctx.spec.target)
+    # the object's lowest point, not its frame's origin (its bottom centre): a remote put down on its
+    # end rests on the table with its origin 7-9 cm above the top
+    low, tilt = (z, 0.0) if spec is None else (lowest_point_z(spec, obj.pose), tilt_deg(obj.pose))
     # the selected table (003 sec V: "placed the object stably on the selected surface"): the scene's
     # place table when it has one, else any table top
     chosen = [s for s in ctx.scenario.surfaces if s.name == "place_table"] or \
         [s for s in ctx.scenario.surfaces if s.spec().kind != "floor"]
-    on = any(abs(z - s.spec().top_z_m) < 0.03 and _over_top(s, x, y) for s in chosen)
+    on = any(abs(low - s.spec().top_z_m) < 0.03 and _over_top(s, x, y) for s in chosen)
     free = not any(c.body == ctx.spec.target for c in tr.gripper_contacts)
+    # stably: at rest, not tipping over or sliding (the same object half a second of robot time before)
+    before = ctx.object_truth(ctx.spec.target, ctx.truth.at(tr.header.stamp_s - REST_WINDOW_S))
+    moved = 0.0 if before is None else math.dist(before.pose.position_m, obj.pose.position_m)
+    still = moved <= REST_MOVE_M
     where = "on the selected table" if on else "not on the selected table"
-    return on and free, f"truth: the object at ({x:.2f}, {y:.2f}, {z:.3f}) m ({where}), " \
-        f"{'released' if free else 'still held'}", "manipulation: place", {}
+    return on and free and still, f"truth: the object at ({x:.2f}, {y:.2f}, {z:.3f}) m, its lowest point at {low:.3f} m, " \
+        f"tilted {tilt:.0f} deg ({where}), {'released' if free else 'still held'}" \
+        f"{'' if still else f', still moving ({moved * 100:.1f} cm in {REST_WINDOW_S:.1f} s)'}", "manipulation: place", \
+        {"lowest_z_m": low, "tilt_deg": tilt, "moved_m": moved}
+
+
+REST_WINDOW_S = 0.5     # robot s: an object placed stably has not moved over this
+REST_MOVE_M = 0.01
+
+
+def object_spec_of(ctx, name: str):
+    """The scene's object instance's spec (its parts, scaled), or None when the scene has no such one."""
+    from services.sim.scenario import resolve_objects
+
+    return next((o.object_spec() for o in resolve_objects(ctx.scenario) if o.name == name), None)
+
+
+def _rot(quat_wxyz) -> "np.ndarray":
+    from scipy.spatial.transform import Rotation
+
+    w, x, y, z = quat_wxyz
+    return Rotation.from_quat([x, y, z, w]).as_matrix()
+
+
+def tilt_deg(pose) -> float:
+    """The angle (deg) between the object's up axis and the world's."""
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(_rot(pose.quat_wxyz)[2, 2])))))
+
+
+def lowest_point_z(spec, pose) -> float:
+    """The world z (m) of an object's lowest point at ``pose`` (its frame: the bottom centre), from
+    its parts: boxes by their corners, cylinders by their rims, capsules and spheres by their
+    radius below their lowest axis point (an ellipsoid by its bounding box)."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    R, t = _rot(pose.quat_wxyz), np.asarray(pose.position_m, float)
+    low = math.inf
+    for p in spec.parts:
+        Rp = Rotation.from_euler("XYZ", p.euler).as_matrix()     # MJCF's default eulerseq: intrinsic x, y, z
+        c = np.asarray(p.pos, float)
+        if p.type in ("box", "ellipsoid"):
+            hx, hy, hz = p.size[:3]
+            local = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+            r = 0.0
+        elif p.type == "cylinder":
+            a = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+            rim = np.stack([p.size[0] * np.cos(a), p.size[0] * np.sin(a)], axis=1)
+            local = np.vstack([np.column_stack([rim, np.full(len(a), sz * p.size[1])]) for sz in (-1, 1)])
+            r = 0.0
+        elif p.type == "capsule":
+            local, r = np.array([[0.0, 0.0, -p.size[1]], [0.0, 0.0, p.size[1]]]), p.size[0]
+        else:   # sphere
+            local, r = np.zeros((1, 3)), p.size[0]
+        world = (R @ (c + local @ Rp.T).T).T + t
+        low = min(low, float(world[:, 2].min()) - r)
+    return low
 
 
 def _over_top(surf, x: float, y: float) -> bool:

@@ -584,3 +584,64 @@ def test_a_click_that_never_came_says_where_the_laser_landed(spot, words):
     from eval.harness.core import spot_note
 
     assert words in spot_note(spot, (1.0, 0.01, 0.72))
+
+
+def test_a_placed_object_is_judged_by_its_lowest_point_not_its_origin():
+    """A remote put down on its end rests on the table with its frame (the bottom centre) 9.5 cm up;
+    a flat one at the top; a cup on its side with its origin 4 cm up; an object hovering fails."""
+    from scipy.spatial.transform import Rotation
+
+    from eval.protocols.checks import lowest_point_z, tilt_deg
+    from schemas.common import Pose3D
+    from services.sim.objects import OBJECTS
+
+    def pose(xyz, euler_deg=(0.0, 0.0, 0.0)):
+        x, y, z, w = Rotation.from_euler("xyz", euler_deg, degrees=True).as_quat()
+        return Pose3D(position_m=xyz, quat_wxyz=(w, x, y, z))
+
+    remote, cup = OBJECTS["tv_remote"], OBJECTS["cup"]
+    top = 0.40
+    assert abs(lowest_point_z(remote, pose((1, 2, top), (0, 0, 37))) - top) < 1e-6
+    on_end = pose((1, 2, top + 0.095), (0, 90, 0))            # its +x end down: the origin half its length up
+    assert abs(lowest_point_z(remote, on_end) - top) < 0.002 and abs(tilt_deg(on_end) - 90) < 1e-6
+    on_side = pose((1, 2, top + 0.04), (90, 0, 0))             # the cup's radius is 4 cm
+    assert abs(lowest_point_z(cup, on_side) - top) < 0.002
+    assert lowest_point_z(remote, pose((1, 2, top + 0.05))) - top > 0.03
+
+
+def test_placed_needs_the_object_at_rest_on_the_place_table_and_released():
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    from eval.protocols import checks
+    from eval.protocols.clickable import surface_point
+    from schemas.common import Header, Pose2D, Pose3D
+    from schemas.sim import ContactTruth, ObjectTruth, Truth
+
+    sc = _sc(generate.clickable(0)[18])
+    place = sc.surface("place_table")
+    px, py, top = surface_point(place, 0.2, 0.0)
+
+    def truth(t, z, euler=(0, 0, 0), held=False, dx=0.0):
+        x, y, zq, w = Rotation.from_euler("xyz", euler, degrees=True).as_quat()
+        o = ObjectTruth(name=sc.target, pose=Pose3D(position_m=(px + dx, py, z), quat_wxyz=(w, x, y, zq)))
+        c = [ContactTruth(finger="left", geom="pad", body=sc.target, normal_force_n=3.0)] if held else []
+        return Truth(header=Header(stamp_s=t, frame="world"), robot=Pose2D(), objects=[o], gripper_contacts=c)
+
+    def judge(samples):
+        log = SimpleNamespace(latest=samples[-1], at=lambda t: max((s for s in samples if s.header.stamp_s <= t),
+                                                                    key=lambda s: s.header.stamp_s, default=samples[0]))
+        ctx = SimpleNamespace(truth=log, scenario=sc, spec=SimpleNamespace(target=sc.target),
+                              object_truth=lambda n, tr: next(o for o in tr.objects if o.name == n))
+        return checks.placed(ctx, [{"behaviour": "Deliver_To_Table", "outcome": "succeeded"}])
+
+    flat = [truth(10.0, top), truth(10.6, top)]
+    assert judge(flat)[0] is True
+    assert judge([truth(10.0, top, held=False), truth(10.6, top, held=True)])[0] is False          # still held
+    assert judge([truth(10.0, top + 0.10), truth(10.6, top + 0.06)])[0] is False                   # falling
+    ok, detail, _, _ = judge([truth(10.0, top), truth(10.6, top, dx=0.03)])                        # sliding on the top
+    assert ok is False and "still moving" in detail and "on the selected table" in detail
+    assert judge([truth(10.0, top + 0.2), truth(10.6, top + 0.2)])[0] is False                     # on something else
+    ok, detail, failure, values = judge([truth(10.0, top - 0.30), truth(10.6, top - 0.30)])
+    assert ok is False and "not on the selected table" in detail and failure == "manipulation: place"
