@@ -131,7 +131,8 @@ def reclassify(result: TrialResult) -> bool:
     carries the outcome's reason, or its step was cancelled) whose outcome is a software fault
     becomes unreached with that class. True when something changed."""
     o = result.outcome or {}
-    grasp = next((s for s in result.stages if s.name == "grasp"), None)
+    grasp = next((s for s in result.stages if s.name == "segmentation"), None) or \
+        next((s for s in result.stages if s.name == "grasp"), None)
     if (not result.success and result.failure.startswith(f"{SOFTWARE_PREFIX}unclassified") and grasp is not None
             and grasp.ok is None and o.get("behaviour") == "Follow_Laserpoint" and result.spec.target):
         # an older rule's gap: no object found near a floor click, the executive drove there (003 Fig. 2)

@@ -143,6 +143,14 @@ def judge_sequence(ctx, outcomes: list[dict[str, Any]], checks) -> None:
                 ctx.stage(stage, None, "no behaviour ran", f"{SOFTWARE_PREFIX}no outcome")
                 return
             o = outcomes[-1]
+            if outcomes[0].get("behaviour") == "Follow_Laserpoint" and getattr(ctx.spec, "target", "") \
+                    and stage in ("approach", "segmentation", "grasp", "surface"):
+                # 003 Fig. 2: a floor click with no object found near it is a point to drive to: the
+                # object was not found (segmentation), the stages before it were not reached
+                seg = next((n for n in ("segmentation", "grasp") if n in ctx.stages), stage)
+                ctx.stage(seg, False, "the executive found no object near the click and drove to the point instead "
+                          "(003 Fig. 2)", "perception: segmentation")
+                return
             f = failure or classify_outcome(o)
             if o.get("harness_timeout"):
                 f = f"{SOFTWARE_PREFIX}timeout"

@@ -303,6 +303,22 @@ def test_a_grasp_trial_the_executive_took_for_a_floor_point_is_a_segmentation_fa
     r.spec.target = "pill"
     r.outcome = outcomes[0]
     assert reclassify(r) and r.failure == "perception: segmentation" and r.paper_like and r.stage("grasp").ok is False
+    # Table 3 (approach, segmentation, grasp): the sequence charges it to the segmentation, live and re-read
+    from eval.protocols.base import judge_sequence
+
+    stages = {n: Stage(n) for n in ("click", "approach", "segmentation", "grasp")}
+    stages["click"].ok = True
+
+    def stage(name, ok, detail="", failure="", **v):
+        stages[name].ok, stages[name].failure = ok, failure
+    ctx = SimpleNamespace(stages=stages, spec=SimpleNamespace(target="pill"), stage=stage)
+    judge_sequence(ctx, outcomes, [("approach", checks.approach), ("segmentation", checks.grasp), ("grasp", checks.grasp)])
+    assert stages["approach"].ok is None and stages["segmentation"].ok is False
+    assert stages["segmentation"].failure == "perception: segmentation" and stages["grasp"].ok is None
+    r3 = _result("pill", [("click", True), ("approach", None), ("segmentation", None), ("grasp", None)],
+                 failure="software: unclassified (Follow_Laserpoint done)", protocol="table3")
+    r3.spec.target, r3.outcome = "pill", outcomes[0]
+    assert reclassify(r3) and r3.failure == "perception: segmentation" and r3.stage("segmentation").ok is False
 
 
 def test_a_rerun_of_the_software_faults_replaces_them_in_the_parent_report(tmp_path):
