@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval, human_button_world, spot_note
+from eval.harness.core import REPO, TRUTH_HZ, Aim, LINE_OF_SIGHT_MISS_M, compose_for_eval, human_button_world, spot_note
 from schemas.click import Click, ClickRequest
 from schemas.common import Empty
 from schemas.sim import LaserPointerCmd, ResetRequest, Truth
@@ -36,7 +36,10 @@ from services.common.local_stack import free_port
 
 
 
-SPOT_ON_POINT_M = 0.05    # a spot this close to an aimed point (the pointer's tremor is a few cm) landed on it
+# a spot this close to an aimed point landed on it: the aim's tremor and bias put the true spot 2-7 cm
+# from the aimed point in the runs (referee lines "... cm from the aimed point"); a ray the robot
+# blocks ends 30 cm or more before a table point
+SPOT_ON_POINT_M = LINE_OF_SIGHT_MISS_M
 
 
 class TruthLog:
