@@ -214,9 +214,10 @@ class ClickRun:
 
     async def two_step(self) -> None:
         """002 sec 4.2: drive toward the click, stop 1.0 m short facing it, ask for a second click.
-        Holding an object, the arm is folded first: held out, the arm and the object hide a low
-        table's top from the omni camera at 1.0 m, and the second click never comes."""
-        await self.fold_with_object(0.03)
+        Holding an object, the arm is folded after the drive, before the request: held out, the arm
+        and the object hide a low table's top from the omni camera at 1.0 m, and the second click
+        never came. Not before the drive: folded, the held object stands in the safety screen's
+        laser plane in front of the base, and the screen stops the drive ("obstacle 0.00 m ahead")."""
         stop_m = self.svc.selection.two_step_distance_m
         cb = self.click_base()
         d = math.hypot(cb[0], cb[1])
@@ -234,6 +235,7 @@ class ClickRun:
             await self.step("drive toward the point", 0.05,
                             self.action(NAV_DRIVE_TO, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), theta_rad=heading, frame="odom"),
                                         self.svc.config.timeouts.navigation_s, "drive toward the point"))
+        await self.fold_with_object(0.08)
         second = await self.step("wait for a second click", 0.1, self.second_click_wait())
         self.click = second
         self.click_odom = base_to_odom(second.point_m, self.svc.odom_pose())

@@ -212,9 +212,10 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         assert robot.calls[1] == "navigation/coarse"
 
 
-async def test_holding_an_object_with_the_arm_out_a_far_click_folds_the_arm_before_the_drive(router, namespace):
+async def test_holding_an_object_with_the_arm_out_a_far_click_folds_the_arm_before_the_second_click(router, namespace):
     """Held out where the grasp left it, the arm and the object hide a low table's top from the
-    omni camera at the two-step's 1.0 m, and the second click never came (clickable place trials)."""
+    omni camera at the two-step's 1.0 m, and the second click never came (clickable place trials);
+    folded before the drive, the held object stood in the safety screen's plane and stopped it."""
     from schemas.click import ClickRequest
 
     async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
@@ -229,7 +230,7 @@ async def test_holding_an_object_with_the_arm_out_a_far_click_folds_the_arm_befo
         w.click((2.5, 0.0, 0.45))
         req = await requests.get(timeout=10)
         assert "again" in req.reason
-        assert robot.calls[-2:] == ["manipulation/stow", "navigation/drive_to"], robot.calls
+        assert robot.calls[-2:] == ["navigation/drive_to", "manipulation/stow"], robot.calls   # folded after the drive
         st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
         assert st.robot_state == "Object_In_Gripper"
 
