@@ -130,6 +130,10 @@ def reclassify(result: TrialResult) -> bool:
     classes only: no truth-judged verdict changes). A stage failed *by* the outcome (its detail
     carries the outcome's reason, or its step was cancelled) whose outcome is a software fault
     becomes unreached with that class. True when something changed."""
+    if not result.success and result.stages and all(s.ok for s in verdict_stages(result)):
+        # an older rule failed it on a click outside the protocol's stages (verdict_stages)
+        result.success, result.failure, result.failure_detail = True, "", ""
+        return True
     o = result.outcome or {}
     grasp = next((s for s in result.stages if s.name == "segmentation"), None) or \
         next((s for s in result.stages if s.name == "grasp"), None)
@@ -173,10 +177,19 @@ def reclassify(result: TrialResult) -> bool:
     return True
 
 
+def verdict_stages(result: TrialResult) -> list[Stage]:
+    """The stages a trial's verdict rests on: the protocol's (its paper's columns). The others (a
+    second click, the next click of the trial) are judged and listed, and fail the trial only
+    through a protocol stage they leave unreached: a second click 13 cm from the true spot on the
+    table the user meant, after which the object was placed on that table, is a placed object."""
+    named = [s for s in result.stages if s.name in result.spec.stages]
+    return named or result.stages
+
+
 def finish(result: TrialResult) -> TrialResult:
-    """The trial's verdict from its stages: success when every stage succeeded; else the first
-    failed (or unreached, with a software reason) stage's class."""
-    result.success = all(s.ok for s in result.stages)
+    """The trial's verdict from its stages: success when every protocol stage succeeded; else the
+    first failed (or unreached, with a software reason) stage's class."""
+    result.success = all(s.ok for s in verdict_stages(result))
     if not result.success and not result.failure:
         bad = next((s for s in result.stages if s.ok is False), None) or next((s for s in result.stages if s.ok is None), None)
         if bad is not None:

@@ -661,3 +661,26 @@ def test_placed_needs_the_object_at_rest_on_the_place_table_and_released():
     assert judge([truth(10.0, top + 0.2), truth(10.6, top + 0.2)])[0] is False                     # on something else
     ok, detail, failure, values = judge([truth(10.0, top - 0.30), truth(10.6, top - 0.30)])
     assert ok is False and "not on the selected table" in detail and failure == "manipulation: place"
+
+
+def test_a_click_outside_the_protocols_stages_fails_a_trial_only_through_a_stage_it_leaves_unreached():
+    """A place trial's second click on the table landed 13 cm from the true spot and the object was
+    placed on that table: a placed object (the click's error is listed). A second click never seen
+    leaves the place unreached: that click's failure."""
+    from eval.harness.core import reclassify
+
+    def place_trial(place_ok, second_ok):
+        spec = TrialSpec(protocol="clickable", index=17, seed=17, scenario="x", case="c", group="place",
+                         stages=["click", "grasp", "place"], aims=[Aim("object", "o")])
+        st = [Stage("click", True), Stage("grasp", True), Stage("place", place_ok),
+              Stage("click2", True), Stage("second_click2", second_ok, failure="" if second_ok else "perception: click")]
+        return TrialResult(spec=spec, stages=st)
+
+    ok = finish(place_trial(True, False))
+    assert ok.success and ok.failure == ""
+    lost = finish(place_trial(None, False))
+    assert not lost.success and lost.failure == "perception: click"
+    old = place_trial(True, False)
+    old.success, old.failure = False, "perception: click"     # as the older rule stored it
+    assert reclassify(old) and old.success and old.failure == ""
+    assert not reclassify(finish(place_trial(True, True)))
