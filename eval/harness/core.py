@@ -148,15 +148,16 @@ def reclassify(result: TrialResult) -> bool:
         return False
     cls = classify_outcome(o)
     bad = next((s for s in result.stages if s.ok is False), None)
-    if cls == "perception: click" and bad is not None and bad.name not in ("click", "second_click") \
+    if cls == "perception: click" and bad is not None and not bad.name.startswith(("click", "second_click")) \
             and "second click" in bad.detail:
         # no second click seen: charge it to the second click, not to the protocol's next stage
+        from eval.protocols.base import mark_second_click_failed
+
         bad.ok, bad.failure = None, ""
-        st = next((s for s in result.stages if s.name == "second_click"), None)
-        if st is None:
-            st = Stage("second_click")
-            result.stages.append(st)
-        st.ok, st.failure, st.detail = False, cls, f"{o.get('outcome')}: {o.get('reason', '')}"
+        stages = {s.name: s for s in result.stages}
+        mark_second_click_failed(stages, f"{o.get('outcome')}: {o.get('reason', '')}")
+        result.stages = list(stages.values())
+        st = next(s for s in reversed(result.stages) if s.name.startswith("second_click") and s.ok is False)
         result.failure, result.failure_detail = cls, st.detail
         return True
     bad = next((s for s in result.stages if s.ok is False), None)

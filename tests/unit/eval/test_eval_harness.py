@@ -684,3 +684,22 @@ def test_a_click_outside_the_protocols_stages_fails_a_trial_only_through_a_stage
     old.success, old.failure = False, "perception: click"     # as the older rule stored it
     assert reclassify(old) and old.success and old.failure == ""
     assert not reclassify(finish(place_trial(True, True)))
+
+
+def test_rereading_a_missing_place_click_charges_the_place_tables_second_click_not_the_grasps():
+    from eval.harness.core import reclassify
+
+    nc = "I did not see a second click within 60 s; please point again"
+    spec = TrialSpec(protocol="clickable", index=23, seed=23, scenario="x", case="c", group="place",
+                     stages=["click", "grasp", "place"], aims=[Aim("object", "o")])
+    r = TrialResult(spec=spec, stages=[Stage("click", True), Stage("grasp", True),
+                                       Stage("place", False, detail=f"failed: {nc}", failure="perception: click"),
+                                       Stage("second_click", True, detail="0.4 cm from the true spot"), Stage("click2", True),
+                                       Stage("second_click2", False, detail="no click within 60 s of the laser on",
+                                             failure="perception: click")])
+    r.failure, r.outcome = "perception: click", {"outcome": "failed", "reason": nc, "behaviour": "",
+                                                  "steps": [{"name": "wait for a second click", "outcome": "failed"}]}
+    assert reclassify(r)
+    st = {s.name: s for s in r.stages}
+    assert st["second_click"].ok is True and st["second_click2"].ok is False and st["place"].ok is None
+    assert r.failure == "perception: click" and not r.success
