@@ -184,6 +184,7 @@ def reclassify_run(run_dir: Path, plots: bool = True) -> int:
     results = [TrialResult.from_json(t) for t in data["trials"]]
     changed = sum(reclassify(r) for r in results)
     extra = {"when": meta["when"], "host": meta.get("host", ""), "reruns": meta.get("reruns", []),
+             **({"stacks": meta["stacks"]} if meta.get("stacks") else {}),
              "reclassified": (meta.get("reclassified", "") + (f"; {changed} trial(s) at {_commit()}" if changed else "")).lstrip("; ")}
     write_report(get(meta["protocol"]), results, run_dir, via=meta["via"], seed=meta["seed"], wall_s=meta["wall_s"],
                  plots=plots, speed=meta.get("speed", "1.0"), commit=meta["commit"], scenarios=meta.get("scenarios", ""),
