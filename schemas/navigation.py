@@ -231,6 +231,8 @@ class NavBehaviourResult(Message):
     wall_normal_base_xy: tuple[Finite, Finite] | None = Field(None, description="align_wall: the wall's unit normal "
                                                                                 "(toward the robot) in base where it stopped")
     rms_m: Finite | None = Field(None, description="align_wall: the wall line's residual")
+    extra_reverse_m: Finite | None = Field(None, description="back_away: how much farther it backed to turn clear "
+                                                             "of what stood in its turning circle")
     h1_m: Finite | None = Field(None, description="dock: the fast sweep's surface height h1* (002 sec 4.2.1)")
     h2_m: Finite | None = Field(None, description="dock: the slow sweep's h2*, the laser's height while docking")
     edge_range_m: Finite | None = Field(None, description="dock: the edge's range from the laser in the last line "
