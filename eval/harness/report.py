@@ -235,12 +235,23 @@ def readme_section(runs_given: list[Path] | None = None) -> str:
     return "\n".join(lines)
 
 
+def index_ranges(indices: list[int]) -> str:
+    """Trial indices as runs: [0, 1, 2, 5, 7, 8] -> "0-2, 5, 7-8"."""
+    xs, out = sorted(set(indices)), []
+    for i in xs:
+        if out and i == out[-1][1] + 1:
+            out[-1][1] = i
+        else:
+            out.append([i, i])
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in out)
+
+
 def _run_table(proto, run: Path) -> list[str]:
     lines: list[str] = []
     data = json.loads(_results_file(run).read_text())
     meta, js = data["meta"], data["summary"]
     if "trials" in data:
-        which = (f"{len(data['trials'])} trial(s) (trials {', '.join(str(t['spec']['index']) for t in data['trials'])})")
+        which = f"{len(data['trials'])} trial(s) (trials {index_ranges([t['spec']['index'] for t in data['trials']])})"
     else:   # a stored summary: the trials' count from its groups
         which = f"{sum(js[g]['run'] for g in proto.groups if g in js)} trial(s) (a stored summary: {run.name})"
     lines += [f"**{proto.title}** — via the {meta['via']} driver, {run_key(meta)[2]}, sim speed {meta.get('speed', '1.0')}, "

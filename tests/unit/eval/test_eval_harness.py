@@ -703,3 +703,10 @@ def test_rereading_a_missing_place_click_charges_the_place_tables_second_click_n
     st = {s.name: s for s in r.stages}
     assert st["second_click"].ok is True and st["second_click2"].ok is False and st["place"].ok is None
     assert r.failure == "perception: click" and not r.success
+
+
+def test_a_runs_trial_indices_read_as_ranges():
+    from eval.harness.report import index_ranges
+
+    assert index_ranges([0, 1, 2, 5, 7, 8]) == "0-2, 5, 7-8"
+    assert index_ranges(list(range(48))) == "0-47" and index_ranges([15]) == "15" and index_ranges([]) == ""
