@@ -110,7 +110,15 @@ class TrialResult:
         return cls(spec=TrialSpec(**spec), stages=[Stage(**s) for s in d["stages"]], **fields)
 
 
-LINE_OF_SIGHT_MISS_M = 0.10    # a spot this far from the aimed point (an object's centre, a point) landed on something else
+# a spot this far from the aimed point (an object's centre, a point) landed on something else: the
+# aim's tremor and bias put the true spot 2-7 cm from the aimed point in the runs (the referee's
+# "... cm from the aimed point"); a ray the robot blocks ends 30 cm or more before a table point
+LINE_OF_SIGHT_MISS_M = 0.10
+
+
+def spot_on_aim(spot_world_m, aimed_world_m) -> bool:
+    """The laser's true spot landed on the aimed point (within the aim's tremor and bias)."""
+    return spot_world_m is not None and math.dist(tuple(spot_world_m), tuple(aimed_world_m)) <= LINE_OF_SIGHT_MISS_M
 
 
 def spot_note(spot_world_m, aimed_world_m) -> str:
@@ -120,7 +128,7 @@ def spot_note(spot_world_m, aimed_world_m) -> str:
     if spot_world_m is None:
         return " (the laser hit nothing)"
     miss = math.dist(tuple(spot_world_m), tuple(aimed_world_m))
-    if miss <= LINE_OF_SIGHT_MISS_M:
+    if spot_on_aim(spot_world_m, aimed_world_m):
         return f" (the laser landed {miss * 100:.1f} cm from the aimed point)"
     return f" (the laser landed {miss * 100:.0f} cm from the aimed point: something was in the user's line of sight)"
 
@@ -140,8 +148,10 @@ def reclassify(result: TrialResult) -> bool:
     if (not result.success and result.failure.startswith(f"{SOFTWARE_PREFIX}unclassified") and grasp is not None
             and grasp.ok is None and o.get("behaviour") == "Follow_Laserpoint" and result.spec.target):
         # an older rule's gap: no object found near a floor click, the executive drove there (003 Fig. 2)
+        from eval.protocols.base import DROVE_INSTEAD
+
         grasp.ok, grasp.failure = False, "perception: segmentation"
-        grasp.detail = "the executive found no object near the click and drove to the point instead (003 Fig. 2)"
+        grasp.detail = DROVE_INSTEAD
         result.failure, result.failure_detail = grasp.failure, grasp.detail
         return True
     if result.success or is_software(result.failure) or o.get("outcome") not in ("failed", "refused"):
@@ -155,9 +165,8 @@ def reclassify(result: TrialResult) -> bool:
 
         bad.ok, bad.failure = None, ""
         stages = {s.name: s for s in result.stages}
-        mark_second_click_failed(stages, f"{o.get('outcome')}: {o.get('reason', '')}")
+        st = mark_second_click_failed(stages, f"{o.get('outcome')}: {o.get('reason', '')}")
         result.stages = list(stages.values())
-        st = next(s for s in reversed(result.stages) if s.name.startswith("second_click") and s.ok is False)
         result.failure, result.failure_detail = cls, st.detail
         return True
     bad = next((s for s in result.stages if s.ok is False), None)

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from eval.harness.core import REPO, TRUTH_HZ, Aim, LINE_OF_SIGHT_MISS_M, compose_for_eval, human_button_world, spot_note
+from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval, human_button_world, spot_note, spot_on_aim
 from schemas.click import Click, ClickRequest
 from schemas.common import Empty
 from schemas.sim import LaserPointerCmd, ResetRequest, Truth
@@ -34,12 +34,6 @@ from schemas.supervisor import StackStatus
 from services.common.bus import Bus, BusOptions, Fifo, Latest, QueryError
 from services.common.local_stack import free_port
 
-
-
-# a spot this close to an aimed point landed on it: the aim's tremor and bias put the true spot 2-7 cm
-# from the aimed point in the runs (referee lines "... cm from the aimed point"); a ray the robot
-# blocks ends 30 cm or more before a table point
-SPOT_ON_POINT_M = LINE_OF_SIGHT_MISS_M
 
 
 class TruthLog:
@@ -100,13 +94,15 @@ class User:
         a person would: the first of target, *alternatives whose spot lands on it; else target."""
         for cand in (target, *(np.asarray(a, float) for a in alternatives_m)):
             if cand is not target:
-                self.bus.publish(self.bus.keys.sim_laser_pointer,
-                                 LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in cand)))
-            spot = await self._spot_now()
-            if spot is not None and math.dist(spot, cand) <= SPOT_ON_POINT_M:
+                self._point_at(cand)
+            if spot_on_aim(await self._spot_now(), cand):
                 return cand
-        self.bus.publish(self.bus.keys.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target)))
+        self._point_at(target)
         return target
+
+    def _point_at(self, target) -> None:
+        """The laser on, at a world point."""
+        self.bus.publish(self.bus.keys.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target)))
 
     def target_world(self, aim: Aim, scenario) -> np.ndarray:
         """Where the user aims: an object's centre (its bottom centre + half its height), a point,
@@ -147,7 +143,7 @@ class User:
         if ask:
             self.bus.publish(k.click_request, ClickRequest(reason="the evaluation's user points", timeout_s=timeout_s))
             await asyncio.sleep(0.1)
-        self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target)))
+        self._point_at(target)
         if aim.alternatives_m:
             target = await self._visible(target, aim.alternatives_m)
         try:

@@ -123,6 +123,10 @@ def step_any(outcomes, *names: str) -> dict[str, Any] | None:
     return None
 
 
+# 003 Fig. 2: a floor click with no object found near it is a point to drive to (the target's trial: a segmentation failure)
+DROVE_INSTEAD = "the executive found no object near the click and drove to the point instead (003 Fig. 2)"
+
+
 def judge_sequence(ctx, outcomes: list[dict[str, Any]], checks) -> None:
     """Judge stages in order: ``checks`` is [(stage, fn(ctx, outcomes) -> (ok | None, detail, failure, values))].
     A check that returns None did not find its stage in the timeline: the stage is failed with the
@@ -148,8 +152,7 @@ def judge_sequence(ctx, outcomes: list[dict[str, Any]], checks) -> None:
                 # 003 Fig. 2: a floor click with no object found near it is a point to drive to: the
                 # object was not found (segmentation), the stages before it were not reached
                 seg = next((n for n in ("segmentation", "grasp") if n in ctx.stages), stage)
-                ctx.stage(seg, False, "the executive found no object near the click and drove to the point instead "
-                          "(003 Fig. 2)", "perception: segmentation")
+                ctx.stage(seg, False, DROVE_INSTEAD, "perception: segmentation")
                 return
             f = failure or classify_outcome(o)
             if o.get("harness_timeout"):
@@ -165,9 +168,9 @@ def judge_sequence(ctx, outcomes: list[dict[str, Any]], checks) -> None:
             return
 
 
-def mark_second_click_failed(stages: dict, detail: str) -> None:
+def mark_second_click_failed(stages: dict, detail: str):
     """The robot asked again and saw no second click (002 sec 4.2): a ``second_click`` stage fails
-    (the protocol's later stages stay unreached)."""
+    (the protocol's later stages stay unreached). Returns that stage."""
     from eval.harness.core import Stage
 
     # the second click of the aim the robot asked about: the newest one the user gave (second_click for
@@ -177,6 +180,7 @@ def mark_second_click_failed(stages: dict, detail: str) -> None:
     st = stages.setdefault(name, Stage(name))
     st.detail = f"{st.detail}; {detail}".strip("; ") if st.detail else detail
     st.ok, st.failure = False, "perception: click"
+    return st
 
 
 def mean_abs(xs: list[float]) -> float | None:

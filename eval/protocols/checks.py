@@ -7,7 +7,7 @@ import math
 from typing import Any
 
 from eval.harness.core import classify_text, is_software, world_to_base
-from eval.protocols.base import step_any, step_done
+from eval.protocols.base import DROVE_INSTEAD, step_any, step_done
 
 
 def surface(ctx, outcomes):
@@ -76,8 +76,7 @@ def grasp(ctx, outcomes):
         chose = outcomes[0].get("behaviour", "") if outcomes else ""
         if chose == "Follow_Laserpoint" and ctx.spec.target:
             # 003 Fig. 2: a floor click with no object found near it is a point to drive to
-            return False, "the executive found no object near the click and drove to the point instead (003 Fig. 2)", \
-                "perception: segmentation", {}
+            return False, DROVE_INSTEAD, "perception: segmentation", {}
         return None, "grasp not in the timeline", "", {}
     # judged when the behaviour that grasped ended: a later one (the delivery) lets go of it
     ended = next((o for o in outcomes if any(st is s for st in o.get("steps", []))), {})
