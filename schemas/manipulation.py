@@ -152,10 +152,15 @@ class TouchResult(_ManipResult):
 
 
 class StowGoal(Message):
-    """Fold the arm into its driving pose (keeping what the gripper holds)."""
+    """Fold the arm into its driving pose (keeping what the gripper holds). With ``keep_in_view_m``
+    (base), then move the carriage to the nearest height at which the folded arm, and what it
+    holds, is out of the omni and stereo cameras' line of sight to that point (the two-step's
+    request for a second click, 002 sec 4.2)."""
 
-    header: Header = Header()
+    header: Header = Header(frame="base")
+    keep_in_view_m: Vec3 | None = None
 
 
 class StowResult(_ManipResult):
-    pass
+    carriage_height_m: Finite | None = Field(None, description="where the carriage was moved to keep the point in "
+                                             "view (None: not moved)")

@@ -180,7 +180,7 @@ MANIP_DELIVER = ActionSpec("manipulation", "deliver", DeliverGoal, ManipFeedback
 MANIP_TOUCH = ActionSpec("manipulation", "touch", TouchGoal, ManipFeedback, TouchResult,
                          "reach out and touch a wall point along its normal (003 sec IV-A)")
 MANIP_STOW = ActionSpec("manipulation", "stow", StowGoal, ManipFeedback, StowResult,
-                        "fold the arm into its driving pose")
+                        "fold the arm into its driving pose; with `keep_in_view_m`, the carriage out of the cameras' view of that point")
 
 # -- sim only ------------------------------------------------------------------------------------
 SIM_RESET = QuerySpec("sim", "reset", ResetRequest, Ack, "load a scenario (sim only)", path=("sim", "reset"))

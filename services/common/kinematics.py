@@ -55,6 +55,16 @@ def fk_tcp_in_arm_base(q_rad, arm: ArmSpec = ArmSpec()) -> np.ndarray:
     )
 
 
+def fk_chain_in_arm_base(q_rad, arm: ArmSpec = ArmSpec()) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """4x4 poses in ``arm_base`` of the shoulder, the elbow, the wrist (after the roll: x along the
+    last link) and the TCP: the same chain as `fk_tcp_in_arm_base`, its joints' frames."""
+    q = np.asarray(q_rad, dtype=float)
+    shoulder = _rz(q[0]) @ _tr(0, 0, arm.base_height_m)
+    elbow = shoulder @ _pitch(q[1]) @ _tr(arm.upper_arm_m, 0, 0)
+    wrist = elbow @ _pitch(q[2]) @ _tr(arm.forearm_m, 0, 0) @ _pitch(q[3]) @ _rx(q[4])
+    return shoulder, elbow, wrist, wrist @ _tr(arm.wrist_to_tcp_m, 0, 0)
+
+
 def finger_yaw_rad(q_rad, arm: ArmSpec = ArmSpec()) -> float:
     """Yaw (about +z of ``arm_base``) of the finger closing axis, modulo pi."""
     y = fk_tcp_in_arm_base(q_rad, arm)[:3, 1]

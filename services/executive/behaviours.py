@@ -157,9 +157,10 @@ class ClickRun:
         except QueryError as exc:
             raise BehaviourFailed(f"I could not {what} ({exc.reason})", str(exc)) from None
 
-    async def stow(self, step: str, progress: float, what: str) -> Any:
+    async def stow(self, step: str, progress: float, what: str, goal: StowGoal | None = None) -> Any:
         """Manipulation's stow (the arm into its driving pose) as a step of this run."""
-        return await self.step(step, progress, self.action(MANIP_STOW, StowGoal(), self.svc.config.timeouts.stow_s, what))
+        return await self.step(step, progress, self.action(MANIP_STOW, goal or StowGoal(), self.svc.config.timeouts.stow_s,
+                                                           what))
 
     async def scan(self, preset: str, carriage_m: float, what: str) -> Any:
         rd = self.svc.robot
@@ -212,12 +213,29 @@ class ClickRun:
             if not await self.svc.confirm_robot_state("Object_In_Gripper"):
                 raise BehaviourFailed("I dropped the object while folding my arm")
 
+    async def view_pose(self, progress: float) -> None:
+        """Before the second click's request (not in the papers): fold the arm and move the carriage
+        so the folded arm, and what it holds, is out of the omni and stereo cameras' line of sight
+        to the click (manipulation's stow with ``keep_in_view_m``). Navigation drives with the
+        carriage at its screen height (0.9 m), where the folded arm stands in the line from the
+        omni camera to a point 1.0 m ahead; held out where the grasp left it, the arm and the object
+        hide a low table's top. ``second_click_view = "as_is"``: only fold a held object's arm
+        (session 7's behaviour, for comparison)."""
+        if self.svc.config.second_click_view == "as_is":
+            await self.fold_with_object(progress)
+            return
+        holding = self.robot_state == "Object_In_Gripper"
+        await self.stow("keep the point in view", progress, "move my arm out of my cameras' view",
+                        StowGoal(keep_in_view_m=self.click_base()))
+        if holding and not await self.svc.confirm_robot_state("Object_In_Gripper"):
+            raise BehaviourFailed("I dropped the object while folding my arm")
+
     async def two_step(self) -> None:
         """002 sec 4.2: drive toward the click, stop 1.0 m short facing it, ask for a second click.
-        Holding an object, the arm is folded after the drive, before the request: held out, the arm
-        and the object hide a low table's top from the omni camera at 1.0 m, and the second click
-        never came. Not before the drive: folded, the held object stands in the safety screen's
-        laser plane in front of the base, and the screen stops the drive ("obstacle 0.00 m ahead")."""
+        After the drive, before the request, the arm is folded and the carriage moved so the
+        cameras see the click past the arm (`view_pose`). Not before the drive: folded, a held
+        object stands in the safety screen's laser plane in front of the base, and the screen stops
+        the drive ("obstacle 0.00 m ahead")."""
         stop_m = self.svc.selection.two_step_distance_m
         cb = self.click_base()
         d = math.hypot(cb[0], cb[1])
@@ -235,7 +253,7 @@ class ClickRun:
             await self.step("drive toward the point", 0.05,
                             self.action(NAV_DRIVE_TO, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), theta_rad=heading, frame="odom"),
                                         self.svc.config.timeouts.navigation_s, "drive toward the point"))
-        await self.fold_with_object(0.08)
+        await self.view_pose(0.08)
         second = await self.step("wait for a second click", 0.1, self.second_click_wait())
         self.click = second
         self.click_odom = base_to_odom(second.point_m, self.svc.odom_pose())

@@ -72,6 +72,10 @@ class ExecutiveConfig(BaseModel):
     pipeline: Literal["2009", "2008"] = Field("2009", description="2009: Coarse/Medium/Fine + the overhead grasp (001 Fig. 5); "
                                               "2008: the two-step potential-field approach, docking and the eye-in-hand grasp "
                                               "(002 Fig. 4, 7, 10)")
+    second_click_view: Literal["clear", "as_is"] = Field("clear", description="not in the papers: before the two-step's "
+                                                        "request, fold the arm and move the carriage so the cameras see "
+                                                        "the click past the folded arm (clear), or only fold a held "
+                                                        "object's arm (as_is: the carriage where navigation left it)")
     back_away_after_grasp: bool = Field(True, description="002 sec 4.5: back away 40 cm and turn 180 deg after a grasp")
     deliver_below_face_m: float = Field(0.40, ge=0.0, le=1.0, description="hold the object this far below the detected face "
                                         "(a seated person's chest; 003 sec IV-B: 'extends its hand')")

@@ -27,6 +27,7 @@ from services.manipulation.kinematics import (
     workspace_check,
 )
 from services.manipulation.touch import TouchContact, TouchHold, joint_path_lead_m, plan_touch
+from services.manipulation.view import clear_view_carriage_m, folded_occluders, view_cameras_m
 
 if TYPE_CHECKING:
     from services.manipulation.service import ManipulationService
@@ -332,18 +333,34 @@ class Behaviours:
     # -- stow ------------------------------------------------------------------------------------------
     async def stow(self, goal: StowGoal, ctx: GoalContext[ManipFeedback]) -> StowResult:
         self._preflight(StowResult, "stow")
+        keep = goal.keep_in_view_m
         with self.svc.running("stow"):
-            sess = await self._session("stow", ["arm"])
+            sess = await self._session("stow", ["arm", "zenither"] if keep is not None else ["arm"])
             try:
                 async with sess:
                     self.svc.session = sess
                     self._fb(ctx, "stow", "raising, then folding into the driving pose")
                     await self._clear_above(sess, "stow")
                     s = await sess.move_joints(self.cfg.motion.stow_q_rad, "stow")
+                    reason, moved_to = "stowed", None
+                    if keep is not None:
+                        v = self.cfg.view
+                        occ = folded_occluders(self.cfg.motion.stow_q_rad, self.rd, holding=self.svc.holding(),
+                                               held_reach_m=v.held_reach_m, held_radius_m=v.held_radius_m)
+                        moved_to = clear_view_carriage_m(keep, s.carriage_m, occ, view_cameras_m(self.rd), self.rd,
+                                                         clearance_m=v.clearance_m, floor_clearance_m=v.floor_clearance_m)
+                        if moved_to is not None:
+                            self._fb(ctx, "view", f"carriage {s.carriage_m:.2f} -> {moved_to:.2f} m: the folded arm out "
+                                                  "of the cameras' view of the point")
+                            await sess.carriage_to(moved_to, "view")
+                            s = sess.io.snapshot()
+                            reason = f"stowed, the carriage at {moved_to:.2f} m to keep the point in the cameras' view"
+                        else:
+                            reason = "stowed (the point in the cameras' view already)"
                     lf, rf = _norms(s)
-                    return StowResult(header=self.svc.header("base"), outcome="succeeded", reason="stowed", step="stow",
+                    return StowResult(header=self.svc.header("base"), outcome="succeeded", reason=reason, step="stow",
                                       left_force_n=lf, right_force_n=rf, aperture_m=s.aperture_m,
-                                      holding=self.svc.holding())
+                                      holding=self.svc.holding(), carriage_height_m=moved_to)
             except Abort as exc:
                 self._fail(StowResult, exc.outcome, exc.reason, exc.step or "stow")
             finally:

@@ -220,6 +220,19 @@ class MotionConfig(_Frozen):
                                         "(GripperStatus.arm_stowed)")
 
 
+class ViewConfig(_Frozen):
+    """A stow that keeps a point in the cameras' view (`view.py`; not in the papers)."""
+
+    clearance_m: float = Field(0.03, ge=0, description="the folded arm and the held object pass this far outside "
+                                                        "the cameras' lines of sight to the point")
+    held_reach_m: float = Field(0.15, ge=0, description="a held object reaches this far past the fingertips along "
+                                                         "the fingers (the overhead grasp holds it by its top; 001 sec "
+                                                         "4.4.1's objects are lower than 20 cm)")
+    held_radius_m: float = Field(0.05, ge=0, description="... with this half-width")
+    floor_clearance_m: float = Field(0.05, ge=0, description="never lower the folded arm or the held object closer "
+                                                              "than this to the floor")
+
+
 class GripperStatusConfig(_Frozen):
     rate_hz: float = Field(5.0, gt=0, description="GripperStatus publication rate (and on every change)")
     holding_force_n: float = Field(_GRIP.grasp_detect_force_n, gt=0,
@@ -240,3 +253,4 @@ class ManipulationConfig(BaseModel):
     monitor: MonitorConfig = MonitorConfig()
     motion: MotionConfig = MotionConfig()
     gripper: GripperStatusConfig = GripperStatusConfig()
+    view: ViewConfig = ViewConfig()

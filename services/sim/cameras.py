@@ -53,9 +53,12 @@ class CameraConfig(BaseModel):
     stereo_relative_rot_sigma_rad: float = 0.0002
     # The near clipping plane per camera (m). MuJoCo's <map znear> is a fraction of the model's
     # extent (0.01 x ~56 m in these scenes = 0.56 m), which clipped everything the wrist camera
-    # looks at from 30 cm (002 sec 4.4.1); the hand camera renders from 1 cm. The others keep the
-    # model's near plane, as their renders have always been.
-    near_clip_m: dict[str, float] = {"hand": 0.01}
+    # looks at from 30 cm (002 sec 4.4.1) and hid the robot's own arm from the omni camera and
+    # the stereo pair (a folded arm 0.3-0.6 m in front of them, where a real camera sees it): every
+    # robot camera renders from 1 cm. A camera left out keeps the model's near plane (the chase
+    # view; `{"hand": 0.01}` = the renders before 2026-12-22, the arm invisible to the head).
+    near_clip_m: dict[str, float] = {n: 0.01 for n in ("hand", "omni", "omni_left", "omni_right", "stereo_left",
+                                                        "stereo_right")}
 
 
 @dataclass

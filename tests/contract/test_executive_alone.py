@@ -201,7 +201,10 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         await w.ready()
         c1 = w.click((2.5, 0.0, 0.72))
         req = await requests.get(timeout=10)
-        assert robot.calls == ["navigation/drive_to"] and "again" in req.reason
+        # after the drive, the carriage moved so the cameras see the click past the folded arm
+        assert robot.calls == ["navigation/drive_to", "manipulation/stow"] and "again" in req.reason, robot.calls
+        title, stow = robot.goals[-1]
+        assert stow.keep_in_view_m is not None and abs(stow.keep_in_view_m[2] - 0.72) < 1e-6, stow
         st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
         assert st.step == "wait for a second click"
         c2 = w.click((0.9, 0.0, 0.72), request_id=req.id)
@@ -209,7 +212,7 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
         # the outcome belongs to the click that started it (a client waits for that id), and names the second
         assert (out.click_id, out.second_click_id) == (c1.id, c2.id), out
-        assert robot.calls[1] == "navigation/coarse"
+        assert robot.calls[2] == "navigation/coarse"
 
 
 async def test_holding_an_object_with_the_arm_out_a_far_click_folds_the_arm_before_the_second_click(router, namespace):
@@ -231,6 +234,7 @@ async def test_holding_an_object_with_the_arm_out_a_far_click_folds_the_arm_befo
         req = await requests.get(timeout=10)
         assert "again" in req.reason
         assert robot.calls[-2:] == ["navigation/drive_to", "manipulation/stow"], robot.calls   # folded after the drive
+        assert robot.goals[-1][1].keep_in_view_m is not None      # ... with the click kept in the cameras' view
         st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
         assert st.robot_state == "Object_In_Gripper"
 

@@ -44,6 +44,7 @@ class FakeRobot:
         self.router, self.ns = router, namespace
         self.buses: dict[str, Bus] = {}
         self.calls: list[str] = []
+        self.goals: list[tuple[str, Any]] = []   # (title, goal) of every action, in order
         self.blocked: set[str] = set()
         self.cancelled: list[str] = []
         self.fail: dict[str, str] = {}
@@ -104,6 +105,7 @@ class FakeRobot:
 
         async def handle(goal: Any, ctx: Any) -> Any:
             self.calls.append(title)
+            self.goals.append((title, goal))
             try:
                 if title in self.blocked:
                     while True:

@@ -1,0 +1,107 @@
+"""Keep a point in the cameras' view: the carriage height at which the folded arm (and what the
+gripper holds) lies below the line of sight from the omni and stereo cameras to the point.
+
+Not in the papers. EL-E's two-step approach (002 sec 4.2) drives to 1.0 m short of a click and
+asks for a second click, which the interface finds in the omni camera's view and triangulates
+with the stereo pair. The stowed arm rides the carriage: navigation drives with the carriage at
+its screen height (0.9 m), where the folded elbow stands ~1.35 m high and the folded fingertips
+(and a held object, pointing forward along the fingers) ~1.17 m high, 0.27-0.74 m ahead of the
+base -- right in the line from the omni camera (1.45 m) down to a table top 1.0 m ahead. The
+place trials' second click went unseen, or was found on the held object, so (issue 13, session 7).
+
+Pure numpy. Geometry in ``base`` (x forward, y left, z up, metres); a carriage height is the
+laser tilt axis above the floor (robot description).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.common.kinematics import fk_chain_in_arm_base
+from services.common.robot import RobotDescription
+from services.manipulation.kinematics import tip_offset_m
+
+# the sim model's link radii (services/sim/model.py: the column, upper arm, forearm capsules; the palm box's half height)
+_LINK_RADII_M = (0.04, 0.03, 0.025, 0.035)
+
+
+@dataclass(frozen=True)
+class Occluder:
+    """A sphere of the folded arm (or the held object) at carriage height 0, in ``base``."""
+
+    centre_m: np.ndarray
+    radius_m: float
+
+
+def folded_occluders(q_rad, rd: RobotDescription, *, holding: bool, held_reach_m: float, held_radius_m: float,
+                     step_m: float = 0.02) -> list[Occluder]:
+    """Spheres along the arm's links in the pose ``q_rad`` with the carriage at 0 (add the carriage
+    height to z): the arm's column, upper arm, forearm, the hand to the fingertips, and when
+    ``holding`` the held object, reaching ``held_reach_m`` past the fingertips along the fingers
+    with radius ``held_radius_m``."""
+    ab = rd.arm_base_in_base(0.0)[:3, 3]
+    shoulder_t, elbow_t, wrist_t, _ = fk_chain_in_arm_base(q_rad, rd.arm)
+    shoulder, elbow, wrist = (ab + t[:3, 3] for t in (shoulder_t, elbow_t, wrist_t))
+    approach = wrist_t[:3, 0]
+    tips = wrist + approach * (rd.arm.wrist_to_tcp_m + tip_offset_m(rd))
+    segs = [(ab, shoulder, _LINK_RADII_M[0]), (shoulder, elbow, _LINK_RADII_M[1]), (elbow, wrist, _LINK_RADII_M[2]),
+            (wrist, tips, _LINK_RADII_M[3])]
+    if holding:
+        segs.append((tips - approach * 0.03, tips + approach * held_reach_m, held_radius_m))
+    out: list[Occluder] = []
+    for p0, p1, r in segs:
+        n = max(1, int(np.ceil(np.linalg.norm(p1 - p0) / step_m)))
+        out += [Occluder(p0 + (p1 - p0) * k / n, r) for k in range(n + 1)]
+    return out
+
+
+def view_cameras_m(rd: RobotDescription) -> list[np.ndarray]:
+    """The cameras a second click needs, in ``base``: the omni camera (detection, 002 sec 4.1) and
+    the stereo pair's two cameras (triangulation) at the head's neutral pose."""
+    left, right = rd.stereo_in_base(0.0, 0.0)
+    return [rd.omni_in_base()[:3, 3], left[:3, 3], right[:3, 3]]
+
+
+def clear_view_carriage_m(point_base_m, carriage_m: float, occluders: list[Occluder], cameras_m: list[np.ndarray],
+                          rd: RobotDescription, *, clearance_m: float, floor_clearance_m: float) -> float | None:
+    """The carriage height nearest ``carriage_m`` at which no occluder (lifted by the carriage)
+    comes within ``clearance_m`` of any camera's line of sight to the point (it passes below or
+    above every such line); None when the view is clear at ``carriage_m`` already. Heights within
+    the zenither's range only, and none so low that an occluder comes within ``floor_clearance_m``
+    of the floor; when no height clears the view, the lowest one (the held object farthest below
+    a table top's line of sight)."""
+    p = np.asarray(point_base_m, float)
+    blocked: list[tuple[float, float]] = []   # carriage heights at which an occluder is in a line of sight
+    for cam in cameras_m:
+        d = p - cam
+        dxy2 = float(d[0] ** 2 + d[1] ** 2)
+        if dxy2 < 1e-6:
+            continue
+        for o in occluders:
+            c = o.centre_m
+            s = float(((c[0] - cam[0]) * d[0] + (c[1] - cam[1]) * d[1]) / dxy2)
+            if not 0.0 < s < 1.0:
+                continue  # behind the camera or past the point
+            lateral = float(np.hypot(cam[0] + s * d[0] - c[0], cam[1] + s * d[1] - c[1]))
+            r = o.radius_m + clearance_m
+            if lateral >= r:
+                continue
+            half = float(np.sqrt(r * r - lateral * lateral))
+            z_ray = float(cam[2] + s * d[2])
+            blocked.append((z_ray - c[2] - half, z_ray - c[2] + half))
+    z = rd.zenither
+    lowest = max(z.min_height_m, max(floor_clearance_m + o.radius_m - o.centre_m[2] for o in occluders))
+    highest = z.max_height_m
+
+    def free(h: float) -> bool:
+        return lowest - 1e-9 <= h <= highest + 1e-9 and not any(lo < h < hi for lo, hi in blocked)
+
+    if free(carriage_m):
+        return None
+    candidates = [lowest, highest] + [e for lo, hi in blocked for e in (lo - 1e-3, hi + 1e-3)]
+    ok = [h for h in candidates if free(h)]
+    if not ok:
+        return float(lowest)
+    return float(min(ok, key=lambda h: (abs(h - carriage_m), h)))
