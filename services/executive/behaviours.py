@@ -24,7 +24,8 @@ the estop, a restarted manipulation, a failed grasp), the run first folds the ar
 every Free_To_Grasp branch moves the base next.
 
 The two-step rule (002 sec 4.2): a click farther than 1.0 m -> drive toward it to 1.0 m short,
-facing it, ask for a second click, decide on the second click.
+facing it, (not in the papers) fold the arm and move the carriage so the cameras see the click
+past it, ask for a second click, decide on the second click.
 """
 
 from __future__ import annotations
@@ -231,11 +232,15 @@ class ClickRun:
             raise BehaviourFailed("I dropped the object while folding my arm")
 
     async def two_step(self) -> None:
-        """002 sec 4.2: drive toward the click, stop 1.0 m short facing it, ask for a second click.
-        After the drive, before the request, the arm is folded and the carriage moved so the
-        cameras see the click past the arm (`view_pose`). Not before the drive: folded, a held
-        object stands in the safety screen's laser plane in front of the base, and the screen stops
-        the drive ("obstacle 0.00 m ahead")."""
+        """002 sec 4.2: drive toward the click until 1.0 m from it, ask for a second click. The
+        robot stops with the click `second_click_bearing_deg` off its forward axis (the paper does
+        not say where it faces): straight ahead, the folded arm stands in the line from the head's
+        cameras to the click, and lowering the carriage below that line put the arm in the seated
+        user's laser path to a floor point (clickable drive trials 5 and 12: the spot on the arm,
+        83-85 cm from the aim). After the drive, before the request, the arm is folded and the
+        carriage moved if the arm still hides the click (`view_pose`). Not before the drive:
+        folded, a held object stands in the safety screen's laser plane in front of the base, and
+        the screen stops the drive ("obstacle 0.00 m ahead")."""
         stop_m = self.svc.selection.two_step_distance_m
         cb = self.click_base()
         d = math.hypot(cb[0], cb[1])
@@ -249,7 +254,9 @@ class ClickRun:
             goal_b = (cb[0] * frac, cb[1] * frac)
             pose = self.svc.odom_pose()
             g = base_to_odom((goal_b[0], goal_b[1], 0.0), pose)
-            heading = math.atan2(self.click_odom[1] - g[1], self.click_odom[0] - g[0])
+            # stop with the click off the forward axis, on the side it lies now (the shorter turn)
+            off = math.radians(self.svc.config.second_click_bearing_deg) * (1.0 if cb[1] >= 0.0 else -1.0)
+            heading = math.atan2(self.click_odom[1] - g[1], self.click_odom[0] - g[0]) - off
             await self.step("drive toward the point", 0.05,
                             self.action(NAV_DRIVE_TO, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), theta_rad=heading, frame="odom"),
                                         self.svc.config.timeouts.navigation_s, "drive toward the point"))

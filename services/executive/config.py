@@ -76,6 +76,13 @@ class ExecutiveConfig(BaseModel):
                                                         "request, fold the arm and move the carriage so the cameras see "
                                                         "the click past the folded arm (clear), or only fold a held "
                                                         "object's arm (as_is: the carriage where navigation left it)")
+    second_click_bearing_deg: float = Field(30.0, ge=0.0, le=50.0, description="not in the papers (002 sec 4.2: 'drives "
+                                            "toward it until it is within 1.0 m'): the two-step stops with the click this "
+                                            "far off its forward axis, out of the folded arm's way in front of the head's "
+                                            "cameras (manipulation's view model: the arm and a held object hide some point "
+                                            "0.9-1.1 m away, 0-1 m high, from 3 cm clear, up to 23 deg off the axis; 30 "
+                                            "leaves navigation's 2 deg heading tolerance and more); 0 = facing it (the "
+                                            "pipeline 2008 approach always faces it)")
     back_away_after_grasp: bool = Field(True, description="002 sec 4.5: back away 40 cm and turn 180 deg after a grasp")
     deliver_below_face_m: float = Field(0.40, ge=0.0, le=1.0, description="hold the object this far below the detected face "
                                         "(a seated person's chest; 003 sec IV-B: 'extends its hand')")

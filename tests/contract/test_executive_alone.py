@@ -205,6 +205,10 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         assert robot.calls == ["navigation/drive_to", "manipulation/stow"] and "again" in req.reason, robot.calls
         title, stow = robot.goals[-1]
         assert stow.keep_in_view_m is not None and abs(stow.keep_in_view_m[2] - 0.72) < 1e-6, stow
+        # 1.0 m short, with the click 30 deg off the forward axis (out of the folded arm's way)
+        drive = robot.goals[0][1]
+        assert abs(drive.x_m - 1.5) < 1e-6 and abs(drive.y_m) < 1e-6, drive
+        assert abs(drive.theta_rad + math.radians(30.0)) < 1e-6, drive
         st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
         assert st.step == "wait for a second click"
         c2 = w.click((0.9, 0.0, 0.72), request_id=req.id)
