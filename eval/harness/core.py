@@ -154,6 +154,16 @@ def reclassify(result: TrialResult) -> bool:
         grasp.detail = DROVE_INSTEAD
         result.failure, result.failure_detail = grasp.failure, grasp.detail
         return True
+    unclassified = result.failure.startswith(f"{SOFTWARE_PREFIX}unclassified")
+    if not result.success and unclassified and o.get("outcome") in ("failed", "refused"):
+        cls = classify_outcome(o)
+        bad = next((s for s in result.stages if s.failure == result.failure), None)
+        if cls.startswith(f"{SOFTWARE_PREFIX}unclassified") or bad is None:
+            return False
+        # words today's rules know (e.g. "I dropped the object while folding my arm": a slip)
+        bad.ok, bad.failure = (None if is_software(cls) else False), cls
+        result.failure = cls
+        return True
     if result.success or is_software(result.failure) or o.get("outcome") not in ("failed", "refused"):
         return False
     cls = classify_outcome(o)
@@ -214,7 +224,9 @@ _SERVICE_OF_STEP = {"Coarse Navigation": "navigation", "Medium Navigation": "nav
                     "grasp": "manipulation", "place": "manipulation", "hand over": "manipulation", "touch": "manipulation",
                     "stow the arm": "manipulation", "back away and turn": "navigation", "drive to the point": "navigation",
                     "face the wall": "navigation", "approach the person": "navigation", "dock to the edge": "navigation",
-                    "approach (potential field)": "navigation", "drive toward the point": "navigation"}
+                    "approach (potential field)": "navigation", "drive toward the point": "navigation",
+                    "keep the point in view": "manipulation", "fold the arm": "manipulation",
+                    "fold the arm first": "manipulation"}
 
 
 def classify_text(text: str, step: str = "") -> str:
@@ -252,6 +264,8 @@ def classify_text(text: str, step: str = "") -> str:
         return "perception: overhead check"    # 001 sec 4.4.3: the grasp's sweep not clear (a feature, not the segment)
     if "surface" in t and ("no " in t or "not find" in t or "could not" in t):
         return "perception: surface"
+    if "dropped the object" in t:    # the robot's own gripper state: held after the grasp, gone after a fold
+        return "grasp: slip"
     if "object" in t and ("no " in t or "not find" in t or "segment" in t):
         return "perception: segmentation"
     if "second click" in t:

@@ -127,6 +127,8 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
       "force plate deviates by 4.05 N from the collision-free model (> 4.0 N, 001 sec 4.6.3))",
       "steps": [{"name": "hand over", "outcome": "failed", "detail": "the arm felt an unexpected collision and stopped"}]},
      "manipulation: collision stop"),
+    ({"outcome": "failed", "reason": "I dropped the object while folding my arm",
+      "steps": [{"name": "keep the point in view", "outcome": "done", "detail": ""}]}, "grasp: slip"),
 ])
 def test_failure_classes_from_the_timeline(outcome, cls):
     assert classify_outcome(outcome) == cls
@@ -710,3 +712,20 @@ def test_a_runs_trial_indices_read_as_ranges():
 
     assert index_ranges([0, 1, 2, 5, 7, 8]) == "0-2, 5, 7-8"
     assert index_ranges(list(range(48))) == "0-47" and index_ranges([15]) == "15" and index_ranges([]) == ""
+
+
+def test_reclassify_names_an_unclassified_fault_whose_words_todays_rules_know():
+    """A clickable place trial (seed 0, trial 27): the cup fell while the arm folded after the
+    two-step's drive; the executive's "I dropped the object while folding my arm" was a software
+    fault (unclassified) to the older rules, and is the grasp's slip."""
+    from eval.harness.core import reclassify
+
+    words = "I dropped the object while folding my arm"
+    r = _result("place", [("click", True), ("grasp", True), ("place", None)], protocol="clickable")
+    r.stages[2].detail = f"no placing behaviour ran; failed: {words}"
+    r.stages[2].failure = r.failure = f"software: unclassified ({words})"
+    r.success = False
+    r.outcome = {"outcome": "failed", "reason": words, "steps": [{"name": "keep the point in view", "outcome": "done"}]}
+    back = TrialResult.from_json(r.to_json())
+    assert reclassify(back) and back.failure == "grasp: slip" and back.stage("place").ok is False
+    assert back.paper_like and not reclassify(back)
