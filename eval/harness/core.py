@@ -264,7 +264,8 @@ def classify_text(text: str, step: str = "") -> str:
         return "perception: overhead check"    # 001 sec 4.4.3: the grasp's sweep not clear (a feature, not the segment)
     if "surface" in t and ("no " in t or "not find" in t or "could not" in t):
         return "perception: surface"
-    if "dropped the object" in t:    # the robot's own gripper state: held after the grasp, gone after a fold
+    if "dropped the object" in t or "gripper holds nothing" in t:
+        # the robot's own gripper state: held after the grasp, gone before the fold or the hand-over ended
         return "grasp: slip"
     if "object" in t and ("no " in t or "not find" in t or "segment" in t):
         return "perception: segmentation"

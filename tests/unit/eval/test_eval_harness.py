@@ -129,6 +129,8 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
      "manipulation: collision stop"),
     ({"outcome": "failed", "reason": "I dropped the object while folding my arm",
       "steps": [{"name": "keep the point in view", "outcome": "done", "detail": ""}]}, "grasp: slip"),
+    ({"outcome": "failed", "reason": "I could not hand the object over: it was not possible (the gripper holds nothing)",
+      "steps": [{"name": "hand over", "outcome": "failed", "detail": "the gripper holds nothing"}]}, "grasp: slip"),
 ])
 def test_failure_classes_from_the_timeline(outcome, cls):
     assert classify_outcome(outcome) == cls
