@@ -232,15 +232,17 @@ class ClickRun:
             raise BehaviourFailed("I dropped the object while folding my arm")
 
     async def two_step(self) -> None:
-        """002 sec 4.2: drive toward the click until 1.0 m from it, ask for a second click. The
-        robot stops with the click `second_click_bearing_deg` off its forward axis (the paper does
-        not say where it faces): straight ahead, the folded arm stands in the line from the head's
-        cameras to the click, and lowering the carriage below that line put the arm in the seated
-        user's laser path to a floor point (clickable drive trials 5 and 12: the spot on the arm,
-        83-85 cm from the aim). After the drive, before the request, the arm is folded and the
-        carriage moved if the arm still hides the click (`view_pose`). Not before the drive:
-        folded, a held object stands in the safety screen's laser plane in front of the base, and
-        the screen stops the drive ("obstacle 0.00 m ahead")."""
+        """002 sec 4.2: drive toward the click until 1.0 m from it, ask for a second click. After
+        the drive, before the request, the arm is folded and the carriage moved if the folded arm
+        hides the click from the head's cameras (`view_pose`). A floor click (below
+        ``floor_height_m``) is the exception: the robot stops with it `second_click_bearing_deg`
+        off its forward axis (the paper does not say where it faces), because the carriage would
+        have to go so low (0.27 m) that the folded arm stands in the seated user's laser path
+        (clickable drive trials 5 and 12 at c71c366: the spot on the arm, 83-85 cm from the aim);
+        turned for every click (46799c9), the wall points suffered (touch 10/15: the spot
+        blocked, a click outside the sweep). Not before the drive: folded, a held object stands in
+        the safety screen's laser plane in front of the base, and the screen stops the drive
+        ("obstacle 0.00 m ahead")."""
         stop_m = self.svc.selection.two_step_distance_m
         cb = self.click_base()
         d = math.hypot(cb[0], cb[1])
@@ -254,8 +256,9 @@ class ClickRun:
             goal_b = (cb[0] * frac, cb[1] * frac)
             pose = self.svc.odom_pose()
             g = base_to_odom((goal_b[0], goal_b[1], 0.0), pose)
-            # stop with the click off the forward axis, on the side it lies now (the shorter turn)
-            off = math.radians(self.svc.config.second_click_bearing_deg) * (1.0 if cb[1] >= 0.0 else -1.0)
+            # a floor click: stop with it off the forward axis, on the side it lies now (the shorter turn)
+            floor = float(self.click_odom[2]) < self.svc.selection.floor_height_m
+            off = math.radians(self.svc.config.second_click_bearing_deg) * (1.0 if cb[1] >= 0.0 else -1.0) if floor else 0.0
             heading = math.atan2(self.click_odom[1] - g[1], self.click_odom[0] - g[0]) - off
             await self.step("drive toward the point", 0.05,
                             self.action(NAV_DRIVE_TO, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), theta_rad=heading, frame="odom"),

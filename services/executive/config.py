@@ -77,8 +77,8 @@ class ExecutiveConfig(BaseModel):
                                                         "the click past the folded arm (clear), or only fold a held "
                                                         "object's arm (as_is: the carriage where navigation left it)")
     second_click_bearing_deg: float = Field(30.0, ge=0.0, le=50.0, description="not in the papers (002 sec 4.2: 'drives "
-                                            "toward it until it is within 1.0 m'): the two-step stops with the click this "
-                                            "far off its forward axis, out of the folded arm's way in front of the head's "
+                                            "toward it until it is within 1.0 m'): for a floor click the two-step stops "
+                                            "with it this far off its forward axis, out of the folded arm's way in front of the head's "
                                             "cameras (manipulation's view model: the arm and a held object hide some point "
                                             "0.9-1.1 m away, 0-1 m high, from 3 cm clear, up to 23 deg off the axis; 30 "
                                             "leaves navigation's 2 deg heading tolerance and more); 0 = facing it (the "

@@ -205,10 +205,9 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         assert robot.calls == ["navigation/drive_to", "manipulation/stow"] and "again" in req.reason, robot.calls
         title, stow = robot.goals[-1]
         assert stow.keep_in_view_m is not None and abs(stow.keep_in_view_m[2] - 0.72) < 1e-6, stow
-        # 1.0 m short, with the click 30 deg off the forward axis (out of the folded arm's way)
+        # 1.0 m short, facing a table click (a floor click: 30 deg off the forward axis, below)
         drive = robot.goals[0][1]
-        assert abs(drive.x_m - 1.5) < 1e-6 and abs(drive.y_m) < 1e-6, drive
-        assert abs(drive.theta_rad + math.radians(30.0)) < 1e-6, drive
+        assert abs(drive.x_m - 1.5) < 1e-6 and abs(drive.y_m) < 1e-6 and abs(drive.theta_rad) < 1e-6, drive
         st = await w.state.wait_for(lambda s: s.waiting_for_click, 5)
         assert st.step == "wait for a second click"
         c2 = w.click((0.9, 0.0, 0.72), request_id=req.id)
@@ -217,6 +216,25 @@ async def test_far_click_drives_closer_and_asks_for_a_second_click(router, names
         # the outcome belongs to the click that started it (a client waits for that id), and names the second
         assert (out.click_id, out.second_click_id) == (c1.id, c2.id), out
         assert robot.calls[2] == "navigation/coarse"
+
+
+async def test_a_far_floor_click_stops_with_the_click_off_the_folded_arms_line(router, namespace):
+    """A floor point 1.0 m straight ahead is hidden by the folded arm at the screen height, and the
+    carriage low enough to clear it puts the arm in the user's laser path: the two-step stops with
+    the click 30 deg to the side it lies on (second_click_bearing_deg)."""
+    from schemas.click import ClickRequest
+
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        w = Watch(bus)
+        requests = bus.subscribe(bus.keys.click_request, ClickRequest, Fifo(4))
+        await w.ready()
+        w.click((2.5, -0.3, 0.0))
+        await requests.get(timeout=10)
+        drive = robot.goals[0][1]
+        to_click = math.atan2(-0.3 - drive.y_m, 2.5 - drive.x_m)
+        # the click lies to the right: the robot stops turned left of it, so it sees the click 30 deg to its right
+        assert abs((drive.theta_rad - to_click) - math.radians(30.0)) < 1e-6, (drive, to_click)
 
 
 async def test_holding_an_object_with_the_arm_out_a_far_click_folds_the_arm_before_the_second_click(router, namespace):
