@@ -264,6 +264,8 @@ def classify_text(text: str, step: str = "") -> str:
         return "perception: overhead check"    # 001 sec 4.4.3: the grasp's sweep not clear (a feature, not the segment)
     if "surface" in t and ("no " in t or "not find" in t or "could not" in t):
         return "perception: surface"
+    if "could not touch the point" in t:   # the touch ran and its own contact criterion failed (003 sec IV-A)
+        return "manipulation: touch"
     if "dropped the object" in t or "gripper holds nothing" in t:
         # the robot's own gripper state: held after the grasp, gone before the fold or the hand-over ended
         return "grasp: slip"

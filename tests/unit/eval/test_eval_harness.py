@@ -131,6 +131,10 @@ def test_stage_denominators_are_the_trials_that_reached_them_and_software_is_apa
       "steps": [{"name": "keep the point in view", "outcome": "done", "detail": ""}]}, "grasp: slip"),
     ({"outcome": "failed", "reason": "I could not hand the object over: it was not possible (the gripper holds nothing)",
       "steps": [{"name": "hand over", "outcome": "failed", "detail": "the gripper holds nothing"}]}, "grasp: slip"),
+    ({"outcome": "failed", "reason": "I could not touch the point (the fingertips did not stay on the wall while holding "
+      "(their force never settled between 0.75 and 5.0 N within 1.0 s))",
+      "steps": [{"name": "touch", "outcome": "failed", "detail": "the fingertips did not stay on the wall"}]},
+     "manipulation: touch"),
 ])
 def test_failure_classes_from_the_timeline(outcome, cls):
     assert classify_outcome(outcome) == cls
