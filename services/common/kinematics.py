@@ -47,17 +47,12 @@ def _tr(x: float, y: float, z: float) -> np.ndarray:
 def fk_tcp_in_arm_base(q_rad, arm: ArmSpec = ArmSpec()) -> np.ndarray:
     """4x4 pose of the grasp point (TCP) in ``arm_base``; TCP x axis = approach direction,
     TCP y axis = the direction along which the fingers close."""
-    q = np.asarray(q_rad, dtype=float)
-    return (
-        _rz(q[0]) @ _tr(0, 0, arm.base_height_m) @ _pitch(q[1]) @ _tr(arm.upper_arm_m, 0, 0)
-        @ _pitch(q[2]) @ _tr(arm.forearm_m, 0, 0) @ _pitch(q[3]) @ _rx(q[4])
-        @ _tr(arm.wrist_to_tcp_m, 0, 0)
-    )
+    return fk_chain_in_arm_base(q_rad, arm)[3]
 
 
 def fk_chain_in_arm_base(q_rad, arm: ArmSpec = ArmSpec()) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """4x4 poses in ``arm_base`` of the shoulder, the elbow, the wrist (after the roll: x along the
-    last link) and the TCP: the same chain as `fk_tcp_in_arm_base`, its joints' frames."""
+    last link) and the TCP (`fk_tcp_in_arm_base`)."""
     q = np.asarray(q_rad, dtype=float)
     shoulder = _rz(q[0]) @ _tr(0, 0, arm.base_height_m)
     elbow = shoulder @ _pitch(q[1]) @ _tr(arm.upper_arm_m, 0, 0)

@@ -24,8 +24,9 @@ the estop, a restarted manipulation, a failed grasp), the run first folds the ar
 every Free_To_Grasp branch moves the base next.
 
 The two-step rule (002 sec 4.2): a click farther than 1.0 m -> drive toward it to 1.0 m short,
-facing it, (not in the papers) fold the arm and move the carriage so the cameras see the click
-past it, ask for a second click, decide on the second click.
+facing it (not in the papers: a floor click 30 deg off the forward axis), fold the arm and move
+the carriage if the folded arm hides the click from the head's cameras, ask for a second click,
+decide on the second click.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ from schemas.specs import (
 
 from services.common.bus import QueryError, StaleInput
 from services.common.frames import base_to_odom, odom_to_base
-from services.executive.selection import Context, Decision, decide
+from services.executive.selection import Context, Decision, decide, on_floor
 
 if TYPE_CHECKING:
     from services.executive.service import ExecutiveService
@@ -206,13 +207,18 @@ class ClickRun:
                 raise BehaviourFailed(f"internal: unknown need {d.need}")
         raise BehaviourFailed("I could not decide what to do with the point you selected")
 
+    async def stow_keeping(self, step: str, progress: float, what: str, goal: StowGoal | None = None) -> None:
+        """`stow`; holding an object before it, the object must still be held after."""
+        holding = self.robot_state == "Object_In_Gripper"
+        await self.stow(step, progress, what, goal)
+        if holding and not await self.svc.confirm_robot_state("Object_In_Gripper"):
+            raise BehaviourFailed("I dropped the object while folding my arm")
+
     async def fold_with_object(self, progress: float) -> None:
         """Holding an object with the arm out (where the grasp left it: lifted over the table, then
         backed away), fold the arm with the object; the object must still be held after."""
         if self.robot_state == "Object_In_Gripper" and self.svc.arm_out():
-            await self.stow("fold the arm", progress, "fold the arm with the object")
-            if not await self.svc.confirm_robot_state("Object_In_Gripper"):
-                raise BehaviourFailed("I dropped the object while folding my arm")
+            await self.stow_keeping("fold the arm", progress, "fold the arm with the object")
 
     async def view_pose(self, progress: float) -> None:
         """Before the second click's request (not in the papers): fold the arm and move the carriage
@@ -225,11 +231,8 @@ class ClickRun:
         if self.svc.config.second_click_view == "as_is":
             await self.fold_with_object(progress)
             return
-        holding = self.robot_state == "Object_In_Gripper"
-        await self.stow("keep the point in view", progress, "move my arm out of my cameras' view",
-                        StowGoal(keep_in_view_m=self.click_base()))
-        if holding and not await self.svc.confirm_robot_state("Object_In_Gripper"):
-            raise BehaviourFailed("I dropped the object while folding my arm")
+        await self.stow_keeping("keep the point in view", progress, "move my arm out of my cameras' view",
+                                StowGoal(keep_in_view_m=self.click_base()))
 
     async def two_step(self) -> None:
         """002 sec 4.2: drive toward the click until 1.0 m from it, ask for a second click. After
@@ -257,8 +260,8 @@ class ClickRun:
             pose = self.svc.odom_pose()
             g = base_to_odom((goal_b[0], goal_b[1], 0.0), pose)
             # a floor click: stop with it off the forward axis, on the side it lies now (the shorter turn)
-            floor = float(self.click_odom[2]) < self.svc.selection.floor_height_m
-            off = math.radians(self.svc.config.second_click_bearing_deg) * (1.0 if cb[1] >= 0.0 else -1.0) if floor else 0.0
+            side = 1.0 if cb[1] >= 0.0 else -1.0
+            off = math.radians(self.svc.config.second_click_bearing_deg) * side if on_floor(cb, self.svc.selection) else 0.0
             heading = math.atan2(self.click_odom[1] - g[1], self.click_odom[0] - g[0]) - off
             await self.step("drive toward the point", 0.05,
                             self.action(NAV_DRIVE_TO, DriveGoal(x_m=float(g[0]), y_m=float(g[1]), theta_rad=heading, frame="odom"),

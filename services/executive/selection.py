@@ -81,6 +81,11 @@ def horizontal_distance_m(p: tuple[float, float, float]) -> float:
     return math.hypot(p[0], p[1])
 
 
+def on_floor(p: tuple[float, float, float], cfg: SelectionConfig) -> bool:
+    """003 sec IV-A: a click lower than ``floor_height_m`` is on the floor."""
+    return p[2] < cfg.floor_height_m
+
+
 def validate(ctx: Context, cfg: SelectionConfig) -> str | None:
     """A reason (for a person) why the click cannot be acted on at all, or None."""
     p = ctx.click_base_m
@@ -105,7 +110,7 @@ def decide(ctx: Context, cfg: SelectionConfig = SelectionConfig()) -> Decision:
         return Decision.refuse(bad)
     p = ctx.click_base_m
     far = horizontal_distance_m(p) > cfg.two_step_distance_m and not ctx.second_click
-    on_floor = p[2] < cfg.floor_height_m
+    floor = on_floor(p, cfg)
     if ctx.robot_state == "Object_In_Gripper":
         if ctx.face_near is None:
             return Decision.ask("face", "holding an object: is the click at a person?")
@@ -113,7 +118,7 @@ def decide(ctx: Context, cfg: SelectionConfig = SelectionConfig()) -> Decision:
             return Decision.run("Deliver_To_Person", "a face is near the click")
         if far:
             return Decision.ask("two_step", f"the click is more than {cfg.two_step_distance_m:.1f} m away")
-        if on_floor:
+        if floor:
             return Decision.run("Follow_Laserpoint", f"no face near the click and it is below {cfg.floor_height_m:.2f} m")
         if ctx.surface is None:
             return Decision.ask("classify", "above the floor: table or wall?")
@@ -124,7 +129,7 @@ def decide(ctx: Context, cfg: SelectionConfig = SelectionConfig()) -> Decision:
     # Free_To_Grasp
     if far:
         return Decision.ask("two_step", f"the click is more than {cfg.two_step_distance_m:.1f} m away")
-    if on_floor:
+    if floor:
         if ctx.object_distance_m is None:
             return Decision.ask("objects", "a floor click: is there an object near it?")
         if ctx.object_distance_m <= cfg.object_radius_t_m:

@@ -1,5 +1,5 @@
 """Keep a point in the cameras' view: the carriage height at which the folded arm (and what the
-gripper holds) lies below the line of sight from the omni and stereo cameras to the point.
+gripper holds) stays out of the lines of sight from the omni and stereo cameras to the point.
 
 Not in the papers. EL-E's two-step approach (002 sec 4.2) drives to 1.0 m short of a click and
 asks for a second click, which the interface finds in the omni camera's view and triangulates
@@ -21,7 +21,7 @@ import numpy as np
 
 from services.common.kinematics import fk_chain_in_arm_base
 from services.common.robot import RobotDescription
-from services.manipulation.kinematics import tip_offset_m
+from services.manipulation.kinematics import fingertips_in_base
 
 # the sim model's link radii (services/sim/model.py: the column, upper arm, forearm capsules; the palm box's half height)
 _LINK_RADII_M = (0.04, 0.03, 0.025, 0.035)
@@ -45,7 +45,7 @@ def folded_occluders(q_rad, rd: RobotDescription, *, holding: bool, held_reach_m
     shoulder_t, elbow_t, wrist_t, _ = fk_chain_in_arm_base(q_rad, rd.arm)
     shoulder, elbow, wrist = (ab + t[:3, 3] for t in (shoulder_t, elbow_t, wrist_t))
     approach = wrist_t[:3, 0]
-    tips = wrist + approach * (rd.arm.wrist_to_tcp_m + tip_offset_m(rd))
+    tips = fingertips_in_base(q_rad, 0.0, rd)
     segs = [(ab, shoulder, _LINK_RADII_M[0]), (shoulder, elbow, _LINK_RADII_M[1]), (elbow, wrist, _LINK_RADII_M[2]),
             (wrist, tips, _LINK_RADII_M[3])]
     if holding:
