@@ -19,6 +19,9 @@ class Clock(Message):
 
     sim_time_s: Finite = Field(ge=0.0)
     real_time_factor: Finite = 1.0
+    camera_frames_skipped: int = Field(0, ge=0, description=(
+        "camera turns the sim skipped since it started (a camera's last frame still rendering: with "
+        "camera_lockstep only after its wait bound); frames lost on the bus are not counted here"))
 
 
 class ResetRequest(Message):

@@ -524,7 +524,7 @@ class SimService(Service):
         w, e = self.world, self.every
         t = w.time_s
         if e["clock"].due(t):
-            self.pub_clock.put(Clock(sim_time_s=t, real_time_factor=self.rtf))
+            self.pub_clock.put(Clock(sim_time_s=t, real_time_factor=self.rtf, camera_frames_skipped=self.frames_skipped))
         if e["odom"].due(t) and self.pub_odom.matching:
             o = w.odom()
             self.pub_odom.put(Odometry(header=self._h("odom"), pose=Pose2D(x_m=o.x_m, y_m=o.y_m, theta_rad=o.theta_rad),

@@ -352,9 +352,19 @@ async def test_camera_lockstep_keeps_every_camera_at_its_rate_in_robot_time(rout
         while any(len(v) < 15 for v in stamps.values()) and time.monotonic() < t_end:
             await asyncio.sleep(0.05)
         period = 1.0 / 10.0  # Rates.camera_hz
+        skipped = (await clock.get(timeout=30)).camera_frames_skipped
         for cam, got in stamps.items():
             assert len(got) >= 15, f"{cam}: {len(got)} frames"
-            gaps = np.diff(got[1:15])  # from the second frame: both cameras subscribed by then
-            assert np.all(gaps <= period + 1e-6) and np.all(gaps > 0), f"{cam}: frame gaps {np.round(gaps, 3).tolist()} s (robot)"
+            # from the second frame: both cameras subscribed by then. Camera streams are put with
+            # congestion control DROP (a later frame supersedes a lost one), so a loaded machine
+            # may lose one on the bus (CI at 8b1be10: one 0.2 s gap in 13): what the sim owns is
+            # the schedule, every frame on the robot-time grid and none skipped by the sim.
+            gaps = np.diff(got[1:15])
+            periods = np.round(gaps / period)
+            assert np.all(periods >= 1) and np.allclose(gaps, periods * period, atol=1e-6), \
+                f"{cam}: frame gaps {np.round(gaps, 3).tolist()} s (robot), off the {period} s grid"
+            lost = int(periods.sum() - len(periods))
+            assert lost <= 2, f"{cam}: {lost} of {int(periods.sum())} frames missing: gaps {np.round(gaps, 3).tolist()} s (robot)"
+        assert skipped == 0, f"the sim skipped {skipped} camera turns"
         first = min(v[0] for v in stamps.values())
         assert first - t_sub < 5 * period, f"the first frame came {first - t_sub:.2f} s (robot) after the subscription"
