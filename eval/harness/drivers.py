@@ -401,7 +401,7 @@ async def run_trial(stack: EvalStack, truth: TruthLog, protocol, spec: TrialSpec
     scenario = load(spec.scenario).model_copy(update={"seed": spec.seed})
     resolved = resolve_objects(scenario)
     heights = {o.name: o.object_spec().height_m for o in resolved}
-    user = User(stack.bus, truth, heights)
+    user = User(stack.bus, truth, heights, snapshot_dir)
     ctx = TrialContext(stack, truth, user, spec, scenario)
     ctx.footprint_m = {o.name: footprint_radius_m(o.object_spec()) for o in resolved}
     result = TrialResult(spec=spec, stages=list(ctx.stages.values()))
@@ -440,13 +440,14 @@ async def run_trial(stack: EvalStack, truth: TruthLog, protocol, spec: TrialSpec
         user.clicks.close()
     result.stages = list(ctx.stages.values())
     result.wall_s = time.monotonic() - t0
+    result.snapshot = list(user.pictures)
     if snapshot_dir is not None:
         try:
             from schemas.sim import SnapshotReply, SnapshotRequest
 
             rep = await stack.bus.query(stack.bus.keys.sim_snapshot, SnapshotRequest(out_dir=str(snapshot_dir), cameras=["chase"]),
                                         SnapshotReply, timeout=60)
-            result.snapshot = rep.paths
+            result.snapshot = rep.paths + result.snapshot
         except Exception:  # noqa: BLE001 - a picture is not a verdict
             pass
     return finish(result)

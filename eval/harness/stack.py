@@ -29,7 +29,7 @@ import numpy as np
 from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval, human_button_world, spot_note, spot_on_aim
 from schemas.click import Click, ClickRequest
 from schemas.common import Empty
-from schemas.sim import LaserPointerCmd, ResetRequest, Truth
+from schemas.sim import LaserPointerCmd, ResetRequest, SnapshotReply, SnapshotRequest, Truth
 from schemas.supervisor import StackStatus
 from services.common.bus import Bus, BusOptions, Fifo, Latest, QueryError
 from services.common.local_stack import free_port
@@ -72,10 +72,14 @@ class TruthLog:
 class User:
     """The simulated user: aims the laser at what a trial names, until the robot takes the click."""
 
-    def __init__(self, bus: Bus, truth: TruthLog, object_heights_m: dict[str, float] | None = None) -> None:
+    def __init__(self, bus: Bus, truth: TruthLog, object_heights_m: dict[str, float] | None = None,
+                 snapshot_dir: Path | str | None = None) -> None:
         self.bus = bus
         self.truth = truth
         self.heights = object_heights_m or {}
+        self.snapshot_dir = snapshot_dir   # pictures of a click that never came (None: none)
+        self.missed = 0
+        self.pictures: list[str] = []
         self.clicks = bus.subscribe(bus.keys.click, Click, Fifo(16))
 
     async def _spot_now(self, settle_s: float = 0.1, timeout_s: float = 2.0):
@@ -99,6 +103,20 @@ class User:
                 return cand
         self._point_at(target)
         return target
+
+    async def _picture_missed(self) -> None:
+        """A click that never came: the robot's omni view and the chase camera with the laser still
+        on, into ``snapshot_dir``/missed_click<n> (whether the spot was in view, or what hid it)."""
+        if self.snapshot_dir is None:
+            return
+        self.missed += 1
+        out = Path(self.snapshot_dir) / f"missed_click{self.missed}"
+        try:
+            rep = await self.bus.query(self.bus.keys.sim_snapshot, SnapshotRequest(out_dir=str(out), cameras=["chase", "omni"]),
+                                       SnapshotReply, timeout=60)
+            self.pictures.extend(rep.paths)
+        except Exception:  # noqa: BLE001 - a picture is not a verdict
+            pass
 
     def _point_at(self, target) -> None:
         """The laser on, at a world point."""
@@ -150,6 +168,7 @@ class User:
             click = await self.clicks.get(timeout=timeout_s)
             return click, target, ""
         except asyncio.TimeoutError:
+            await self._picture_missed()
             return None, target, f"no click within {timeout_s:.0f} s of the laser on" + spot_note(None if self.truth.latest is None else self.truth.latest.laser_spot_world_m, target)
         finally:
             self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=False))
