@@ -4,5 +4,6 @@
     bus          Bus vs raw Zenoh latency and throughput (a loopback router, an echo process)
     sim          the engine's real-time factor in-process and through the service
     perception   the 001 sec 4.2 pipeline on ~42k and ~64k point clouds (sim or synthetic)
+    grasp-point  the overhead grasp point's distance from the object (25 objects), with/without the veil filter
     interface    laser-click accuracy and latency against the sim's truth (a local stack)
 """

@@ -286,6 +286,17 @@ class GraspConfig(_Frozen):
         "(on a beam that passed the object before it ended: nothing else is visible there, so they are the mixed pixels "
         "of its silhouette, whose blended ranges lie behind it at heights up to its top); False: only its segmented "
         "points and its footprint (the check before: 10 of 12 tall objects on a sim table vetoed by their own veil)")
+    veil_filter: Literal["none", "shadows"] = Field(
+        "shadows", description="not in the paper: 'shadows' leaves the veil points of the scan (mixed pixels along the beam "
+        "behind an edge, `services.perception.veil`) out of the target's points before the grasp feature (4.4.2); "
+        "'none': the paper's, every segmented return (measured in the sim, 25 objects on a table and on the floor: mean "
+        "grasp-point error 2.7 cm with 'none', 1.5 cm with 'shadows'; `elle bench grasp-point`)")
+    veil_min_angle_deg: float = Field(
+        10.0, gt=0, lt=90, description="a pair of returns whose connecting line is within this of the beam is a veil "
+        "(ROS laser_filters ScanShadowsFilter's default min_angle)")
+    veil_neighbour_px: int = Field(
+        3, ge=1, description="range-image pixels between the two returns of a pair: 3 (~8 mm at 0.5 m) is past the "
+        "averaged rows' range noise (~5 mm); adjacent pixels (~3 mm) made a third of an object's returns veils")
     shadow_angle_rad: float = Field(
         0.0105, gt=0, description="a beam passes the object when it comes this close in angle to one of its returns: "
         "two of the scan's coarser steps (the 0.3 deg servo encoder), which covers the grazing beam's footprint "

@@ -85,17 +85,23 @@ class GraspPlan:
 
 def plan_grasp(points_base: np.ndarray, click_base: np.ndarray, manipulator_xy,
                cfg: PerceptionConfig = PerceptionConfig(), overhead_points_base: np.ndarray | None = None,
-               origins_base: np.ndarray | None = None) -> GraspPlan:
+               origins_base: np.ndarray | None = None, veil_base: np.ndarray | None = None) -> GraspPlan:
     """Flat-surface check, grasp feature of the closest object and the overhead check (001 4.4).
 
     The overhead check uses `overhead_points_base` (the scan "of the region above and around the
     user-selected location", 4.4.3) when given, else the same cloud; the target's own points
     are not obstacles, nor (`origins_base`: the laser's position per point of the overhead
     cloud, or one for all; `grasp.overhead_ignore_shadow`) the returns in its laser shadow.
+    `veil_base` (bool per point, `veil.veil_mask` of the scan; `grasp.veil_filter` 'shadows'): the
+    target's veil points are left out of the grasp feature (they stay the object's for the rest).
     """
     sc = scene(points_base, click_base, cfg)
     flat = flat_surface_check(points_base, click_base, sc.surface.z_top_m, cfg.voi, cfg.grasp)
     obj = sc.target_points()
+    if obj is not None and veil_base is not None and cfg.grasp.veil_filter == "shadows":
+        keep = sc.target_mask() & ~np.asarray(veil_base, bool)
+        if keep.any():  # a target made of veil points only keeps them (nothing else to grasp)
+            obj = np.asarray(points_base)[keep]
     feat = grasp_feature(obj, manipulator_xy, cfg.grasp) if obj is not None else None
     over = None
     if feat is not None:

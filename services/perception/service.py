@@ -69,6 +69,7 @@ from services.perception.navigation_features import coarse_free_distance
 from services.perception.safety import safety_screen
 from services.perception.scan import LineAccumulator, Scan, TiltSweep, plan_tilt_scan
 from services.perception.surface import PerceptionError, crop_voi, detect_surface
+from services.perception.veil import veil_mask
 from services.perception import sweep2008
 from services.perception.hand_view import Intrinsics, segment_view
 from services.perception.io import IO
@@ -80,6 +81,7 @@ class CachedScan:
     def __init__(self, scan_id: str, preset: str, scan: Scan, row_tilt: np.ndarray, row_height: np.ndarray, stamp_s: float):
         self.scan_id, self.preset, self.scan = scan_id, preset, scan
         self.row_tilt, self.row_height, self.stamp_s = row_tilt, row_height, stamp_s
+        self.veil: np.ndarray | None = None  # veil.veil_mask, computed on the first grasp request
 
 
 def _v3(v) -> tuple[float, float, float]:
@@ -376,6 +378,17 @@ class PerceptionService(Service):
         sc = c.scan
         return sc.row_transforms[sc.point_row][:, :3, 3]
 
+    def _veil(self, scan_id: str) -> np.ndarray | None:
+        """The veil points of a cached scan (`veil.veil_mask`, computed once per scan); None for an
+        inline cloud (no range image) or with ``grasp.veil_filter`` 'none'."""
+        g = self.algo.grasp
+        c = self.scans.get(scan_id)
+        if c is None or g.veil_filter == "none":
+            return None
+        if c.veil is None:
+            c.veil = veil_mask(c.scan, math.radians(g.veil_min_angle_deg), g.veil_neighbour_px)
+        return c.veil
+
     def _manipulator_xy(self, req: FeatureRequest) -> np.ndarray:
         if req.manipulator_xy_m is not None:
             return np.asarray(req.manipulator_xy_m, float)
@@ -419,7 +432,8 @@ class PerceptionService(Service):
                             target=-1 if sc.target is None else int(sc.target))
 
     def _grasp(self, scan_id, points, click, req) -> GraspReply:
-        plan = pipeline.plan_grasp(points, click, self._manipulator_xy(req), self.algo, origins_base=self._origins(scan_id))
+        plan = pipeline.plan_grasp(points, click, self._manipulator_xy(req), self.algo, origins_base=self._origins(scan_id),
+                                   veil_base=self._veil(scan_id))
         f, sc = plan.feature, plan.scene
         reasons = []
         if not plan.flat.is_flat:
