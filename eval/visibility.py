@@ -2,8 +2,8 @@
 
 `elle bench interface` must not count as misses the points no camera of the robot could see
 (issue 9): the floor behind the seated person, wall points above the omni view. A laser click
-needs the spot in the omni camera's view (002 sec 4.1 step 1: the interface watches the front
-omni view) and then in both stereo cameras once the head has turned to it (within the pan/tilt
+needs the spot in the omni camera's view (002 sec 4.1 step 1: the interface watches its front
+and side views, 240 deg) and then in both stereo cameras once the head has turned to it (within the pan/tilt
 limits), and the user's laser must reach the point from the user's hand. Each is checked by ray
 casts in a MuJoCo model of the same scenario (geom groups 0-2: what the cameras render, the spot
 marker excluded), and the point's projection into the omni image.
@@ -30,7 +30,7 @@ _TOL_M = 0.03                                     # a ray ending this close to t
 
 @dataclass(frozen=True)
 class Visibility:
-    in_omni_view: bool          # projects inside the front omni image
+    in_omni_view: bool          # projects inside an omni view's image
     omni_line_of_sight: bool
     stereo_reachable: bool      # pan/tilt within limits centres it
     stereo_line_of_sight: bool  # from both stereo cameras, at that pan/tilt
@@ -86,22 +86,30 @@ def aim_point(world: SimWorld, target_world) -> tuple[np.ndarray, bool]:
     return hand + hit * u, False
 
 
-def visibility(world: SimWorld, target_world, omni_camera: str = "omni") -> Visibility:
-    """Line of sight from the robot's cameras to where the user's laser lands when aimed at a
-    world point (the point itself, or the surface in front of it)."""
+def _in_image(world: SimWorld, camera: str, p: np.ndarray) -> bool:
+    """Whether a world point projects inside an omni view's image."""
     rd = world.rd
-    mujoco.mj_forward(world.m, world.d)
-    p, pointer = aim_point(world, target_world)
-    # the omni view: projection into the image, then line of sight
-    t_omni = _base_to_world(world, rd.omni_in_base(omni_camera))
+    t_omni = _base_to_world(world, rd.omni_in_base(camera))
     spec = rd.head.omni
     pc = np.linalg.inv(t_omni) @ np.append(p, 1.0)
     f = (spec.height_px / 2.0) / math.tan(math.radians(spec.fovy_deg) / 2.0)
-    in_view = False
-    if pc[2] > 0.05:
-        u = f * pc[0] / pc[2] + spec.width_px / 2.0 - 0.5
-        v = f * pc[1] / pc[2] + spec.height_px / 2.0 - 0.5
-        in_view = 2.0 <= u <= spec.width_px - 3.0 and 2.0 <= v <= spec.height_px - 3.0
+    if pc[2] <= 0.05:
+        return False
+    u = f * pc[0] / pc[2] + spec.width_px / 2.0 - 0.5
+    v = f * pc[1] / pc[2] + spec.height_px / 2.0 - 0.5
+    return bool(2.0 <= u <= spec.width_px - 3.0 and 2.0 <= v <= spec.height_px - 3.0)
+
+
+def visibility(world: SimWorld, target_world, omni_cameras: tuple[str, ...] = ("omni", "omni_left", "omni_right")) -> Visibility:
+    """Line of sight from the robot's cameras to where the user's laser lands when aimed at a
+    world point (the point itself, or the surface in front of it). ``omni_cameras``: the omni
+    views that count (the interface watches all three by default, 240 deg; ``("omni",)``: the front)."""
+    rd = world.rd
+    mujoco.mj_forward(world.m, world.d)
+    p, pointer = aim_point(world, target_world)
+    # the omni views: projection into an image, then line of sight (the views share one position)
+    in_view = any(_in_image(world, c, p) for c in omni_cameras)
+    t_omni = _base_to_world(world, rd.omni_in_base(omni_cameras[0]))
     # the cameras sit inside the robot's housings (the omni in the base body's head box, the stereo
     # pair in the tilting bar; the renderer sees through them from inside): their rays leave that body out
     base = world.m.body("base").id

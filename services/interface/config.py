@@ -217,7 +217,12 @@ class InterfaceServiceConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     algorithms: InterfaceConfig = InterfaceConfig()
-    omni_camera: str = Field("omni", description="camera watched for the laser spot (hw/cam/<name>/image)")
+    omni_cameras: tuple[str, ...] = Field(
+        ("omni", "omni_left", "omni_right"), min_length=1, description="the views of the catadioptric omni camera "
+        "watched for the laser spot (hw/cam/<name>/image), each with its own spot detector: 002 sec 4.1's camera sees "
+        "~240 deg in azimuth with a blind spot in the rear, which the front view (115 deg) and the two side views "
+        "cover; ('omni',): the front view only (a spot beside the robot is never seen: a seated user beside it after "
+        "the delivery's 180 deg turn)")
     stereo_cameras: tuple[str, str] = Field(("stereo_left", "stereo_right"), description="the pan/tilt pair, left then right")
     listen_at_start: bool = Field(
         False, description="watch for the laser from start-up; off: only after a ClickRequest or ListenCmd, so an "

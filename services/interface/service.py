@@ -5,7 +5,8 @@ Clicks from any client arrive on ``interface/click/in`` (FIFO), are validated
 republished on ``interface/click`` with the two-step approach flag (002 sec 4.2).
 
 Laser clicks (002 sec 4.1): while listening (a `ClickRequest`, a `ListenCmd`, or
-``listen_at_start``), the omni image is watched by the temporal spot detector; a confirmed spot
+``listen_at_start``), the omni camera's views (front and sides: 240 deg, ``omni_cameras``) are
+watched by a temporal spot detector each; a confirmed spot
 gives a ray, the stereo head is turned to it and holds still for a dwell of stereo pairs; the spot
 is found in both images of each pair by the temporal cue (it rises above its minimum over the
 dwell, a static green object does not), triangulated, and the median over the dwell is published
@@ -101,7 +102,7 @@ class InterfaceService(Service):
         bus.subscribe(k.click_request, ClickRequest, Fifo(16), self._on_request)
         bus.subscribe(k.interface_listen, ListenCmd, Fifo(16), self._on_listen)
         bus.answer(INTERFACE_FACE_NEAR, self._face_near)
-        self.detector = SpotDetector(self.algo.spot)
+        self.detectors = {name: SpotDetector(self.algo.spot) for name in self.config.omni_cameras}
         self.faces = FaceDetector(self.algo.face)
         self.mode = "idle"
         self.listen_until: float | None = None  # robot time; inf = until told
@@ -181,7 +182,7 @@ class InterfaceService(Service):
         self.listen_until = until
         self.request_id = request_id or self.request_id  # a listen command keeps a pending request
         self._persist_request(self.request_id, why)
-        self.detector.reset()
+        self._reset_detectors()
         self.log.info("watching for the laser spot (%s)", why)
         self._wake.set()
         self._publish_state()
@@ -297,7 +298,7 @@ class InterfaceService(Service):
                 await self._laser_step()
             except Exception as exc:  # CancelledError passes
                 self.count_error("laser pointer step", exc)
-                self.detector.reset()
+                self._reset_detectors()
                 await asyncio.sleep(0.05)  # wall: no hot loop on a repeating failure
 
     async def _laser_step(self) -> None:
@@ -311,30 +312,48 @@ class InterfaceService(Service):
                 pass
             return
         self._set_mode("watching")
-        omni = self.bus.subscribe(self.keys.camera_image(cfg.omni_camera), Image, Latest())
+        frames: dict[str, Image] = {}
+        got = asyncio.Event()
+
+        def store(name: str):
+            def cb(img: Image) -> None:
+                frames[name] = img  # the newest of each view
+                got.set()
+            return cb
+
+        subs = [self.bus.subscribe(self.keys.camera_image(n), Image, Latest(), store(n)) for n in cfg.omni_cameras]
         try:
-            detection, img = await self._watch(omni)
+            camera, detection, img = await self._watch(frames, got)
         finally:
-            omni.close()  # no subscriber: the sim stops rendering the omni camera
+            for sub in subs:
+                sub.close()  # no subscriber: the sim stops rendering the omni views
         if detection is None:
             return
-        click = await self._triangulate(detection, img)
+        click = await self._triangulate(detection, img, camera)
         if click is not None:
             self._accept(click)
             if self.listen_until != float("inf"):
                 self._stop_listening("click received")
-        self.detector.reset()
+        self._reset_detectors()
 
-    async def _watch(self, omni) -> tuple[object | None, Image | None]:
-        """Feed omni frames to the spot detector until a spot is confirmed (or we stop)."""
+    def _reset_detectors(self) -> None:
+        for d in self.detectors.values():
+            d.reset()
+
+    async def _watch(self, frames: dict[str, Image], got: asyncio.Event) -> tuple[str, object | None, Image | None]:
+        """Feed each omni view's frames to its spot detector until one confirms a spot (or we stop):
+        (the view, the detection, its frame)."""
         while self._listening():
-            try:
-                img = await self.clock.wait_for(omni.get(), 2.0, "an omni image")
-            except asyncio.TimeoutError:
-                self.log.warning("no omni image for 2 s (is the sim running?)")
+            if not frames:
+                got.clear()
+                try:
+                    await self.clock.wait_for(got.wait(), 2.0, "an omni image")
+                except asyncio.TimeoutError:
+                    self.log.warning("no omni image for 2 s (is the sim running?)")
                 continue
+            name, img = frames.popitem()
             if self._base_moving():
-                self.detector.reset()  # the background model is only valid while the robot stands
+                self._reset_detectors()  # the background model is only valid while the robot stands
                 continue
             try:
                 rgb = img.to_array()
@@ -343,12 +362,12 @@ class InterfaceService(Service):
                 continue
             # on the loop, not in a thread: reset() is called from the loop (a new request, the base
             # moving) and must never run in the middle of an update (~3 ms a frame)
-            det = self.detector.update(rgb, img.header.stamp_s)
+            det = self.detectors[name].update(rgb, img.header.stamp_s)
             self.frames_watched += 1
-            self.last_frame_stamp_s = img.header.stamp_s
+            self.last_frame_stamp_s = max(self.last_frame_stamp_s, img.header.stamp_s)
             if det is not None and det.new:
-                return det, img
-        return None, None
+                return name, det, img
+        return "", None, None
 
     async def _head_lease_id(self) -> str:
         """The pan/tilt lease, acquired on first use and kept (re-acquired if it lapsed, e.g.
@@ -432,18 +451,18 @@ class InterfaceService(Service):
         return [StereoView(li.to_array(), ri.to_array(), _intrinsics(li), li.T_camera_in_base, _intrinsics(ri),
                            ri.T_camera_in_base, li.header.stamp_s) for li, ri in pairs]
 
-    async def _triangulate(self, det, omni: Image) -> Click | None:
+    async def _triangulate(self, det, omni: Image, camera: str) -> Click | None:
         cfg: InterfaceServiceConfig = self.config
         h = self.robot.head
         k_omni = _intrinsics(omni)
         look = plan_look(det.u_px, det.v_px, k_omni, omni.T_camera_in_base, pair_centre(self.robot.stereo_in_base),
                          self.algo.stereo, pan_limits_rad=(h.pan_min_rad, h.pan_max_rad),
                          tilt_limits_rad=(h.tilt_min_rad, h.tilt_max_rad))
-        self.pub_spot.put(SpotObservation(header=self.header(), camera=cfg.omni_camera, u_px=det.u_px, v_px=det.v_px,
+        self.pub_spot.put(SpotObservation(header=self.header(), camera=camera, u_px=det.u_px, v_px=det.v_px,
                                           area_px=det.area_px, confidence=det.confidence,
                                           ray_origin_m=_vec(look.ray_origin_base), ray_direction=_vec(look.ray_direction_base)))
-        self.log.info("spot at omni pixel (%.1f, %.1f): turning the stereo pair to pan %.3f tilt %.3f rad",
-                      det.u_px, det.v_px, look.head.pan_rad, look.head.tilt_rad)
+        self.log.info("spot at %s pixel (%.1f, %.1f): turning the stereo pair to pan %.3f tilt %.3f rad",
+                      camera, det.u_px, det.v_px, look.head.pan_rad, look.head.tilt_rad)
         async with self._head_lock:
             self._set_mode("aiming")
             if not await self._aim_head(look.head.pan_rad, look.head.tilt_rad):

@@ -27,7 +27,9 @@ class SimServiceConfig(BaseModel):
     seed: int | None = Field(None, description="overrides the scenario's seed")
     speed: float | Literal["max"] = Field(1.0, description="real-time factor: 1 = wall time, 'max' = as fast as the CPU allows")
     rates: Rates = Rates()
-    cameras: list[str] = Field(["omni", "stereo_left", "stereo_right", "hand"], description="cameras offered on hw/cam/<name>/image")
+    cameras: list[str] = Field(["omni", "omni_left", "omni_right", "stereo_left", "stereo_right", "hand"],
+                               description="cameras offered on hw/cam/<name>/image (each rendered only while subscribed): "
+                               "the omni camera's front and side views (240 deg, 002 sec 4.1), the stereo pair, the hand's")
     camera_encoding: Literal["rgb8", "jpeg", "png"] = "rgb8"
     max_chunk_s: float = Field(0.01, gt=0, description="longest physics chunk between two looks at the bus")
     renderers_at_start: bool = Field(False, description=(

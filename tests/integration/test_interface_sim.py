@@ -12,7 +12,7 @@ import pytest
 
 from schemas.click import Click
 from schemas.common import Ack
-from schemas.interface import FaceNearReply, FaceNearRequest, InterfaceState, ListenCmd
+from schemas.interface import FaceNearReply, FaceNearRequest, InterfaceState, ListenCmd, SpotObservation
 from schemas.sim import Clock, LaserPointerCmd, ResetRequest, Truth
 from services.common.bus import Fifo, Latest
 from tests.harness import ServiceUnderTest
@@ -67,6 +67,20 @@ async def test_laser_click_on_the_phone_table_and_floor(router, namespace):
             assert click.source == "laser" and click.header.frame == "base"
             assert err < 0.05, f"laser click {click.point_m} vs true spot {spot_base}: {err * 100:.1f} cm"
     assert float(np.median(errors)) <= 0.03, f"p50 error {np.median(errors) * 100:.1f} cm (target 3 cm)"
+
+
+async def test_a_spot_beside_the_robot_is_seen_by_a_side_view(router, namespace):
+    """002 sec 4.1: the omni camera sees 240 deg in azimuth. A floor spot 90 deg to the robot's
+    left (outside the 115 deg front view: eval.visibility says so for this scene) is found by the
+    left view and triangulated like any other (with the front view alone it was never seen)."""
+    async with stack(router, namespace, "phone_on_table") as bus:
+        spots = bus.subscribe(bus.keys.interface_spot, SpotObservation, Fifo(8))
+        await bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest()).get(timeout=20)
+        click, spot_base = await laser_click(bus, (0.0, 1.2, 0.0))
+        err = float(np.linalg.norm(np.asarray(click.point_m) - spot_base))
+        assert err < 0.05, f"laser click {click.point_m} vs true spot {spot_base}: {err * 100:.1f} cm"
+        seen = await spots.get(timeout=5)
+        assert seen.camera == "omni_left", seen
 
 
 async def test_no_click_in_60_s_without_the_laser_nor_from_a_green_object(router, namespace):

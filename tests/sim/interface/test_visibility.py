@@ -28,9 +28,16 @@ def test_floor_behind_the_seated_person_is_not(world):
     assert v.in_omni_view and not v.omni_line_of_sight and not v.visible
 
 
-def test_wall_above_the_omni_view_is_not(world):
-    v = visibility(world, (0.96, 1.5, 1.45))
+def test_wall_above_the_front_omni_view_is_seen_by_the_side_view(world):
+    v = visibility(world, (0.96, 1.5, 1.45), omni_cameras=("omni",))
     assert not v.in_omni_view and not v.visible
+    assert visibility(world, (0.96, 1.5, 1.45), omni_cameras=("omni_left",)).in_omni_view
+
+
+def test_the_floor_beside_the_robot_is_in_a_side_view_only(world):
+    p = (0.0, -1.0, 0.0)  # 90 deg to the right: outside the 115 deg front view
+    assert not visibility(world, p, omni_cameras=("omni",)).in_omni_view
+    assert visibility(world, p, omni_cameras=("omni_right",)).in_omni_view and visibility(world, p).in_omni_view
 
 
 def test_the_aimed_point_is_where_the_laser_lands(world):
