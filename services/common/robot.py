@@ -112,6 +112,9 @@ class ArmSpec(_Frozen):
     q_max_rad: tuple[float, ...] = (2.9, 2.1, 2.7, 2.6, 3.0)
     q_home_rad: tuple[float, ...] = (0.0, 1.5, -2.5, 1.0, 0.0)   # folded: gripper forward, 0.21 m above the arm base
     max_joint_speed_radps: float = 1.2
+    # collision capsules of the column (arm base to shoulder), the upper arm and the forearm: the
+    # sim model's geometry and the view model's occluders (services.manipulation.view) read them
+    link_radii_m: tuple[float, float, float] = (0.04, 0.03, 0.025)
     link_mass_kg: tuple[float, ...] = (0.8, 0.9, 0.6, 0.35, 0.25)  # Katana 6M is ~4.3 kg in total
     workspace_radius_min_m: float = 0.10   # 001 Fig. 8
     workspace_radius_max_m: float = 0.35
@@ -133,6 +136,7 @@ class GripperSpec(_Frozen):
     min_aperture_m: float = 0.002      # very small gap, fingers not touching (001 sec 4.4.1)
     finger_length_m: float = 0.10      # palm to fingertip
     finger_width_m: float = 0.025
+    palm_half_height_m: float = 0.03   # the palm box across the closing direction (sim model, view model)
     pad_thickness_m: float = 0.006     # elastic foam (001 sec 3.2)
     finger_mass_kg: float = 0.03
     max_effort_n: float = 20.0

@@ -23,8 +23,7 @@ from services.common.kinematics import fk_chain_in_arm_base
 from services.common.robot import RobotDescription
 from services.manipulation.kinematics import fingertips_in_base
 
-# the sim model's link radii (services/sim/model.py: the column, upper arm, forearm capsules; the palm box's half height)
-_LINK_RADII_M = (0.04, 0.03, 0.025, 0.035)
+_FINGER_MARGIN_M = 0.005  # the hand's sphere: the palm's half height and the fingers' pads beside it
 
 
 @dataclass(frozen=True)
@@ -46,8 +45,9 @@ def folded_occluders(q_rad, rd: RobotDescription, *, holding: bool, held_reach_m
     shoulder, elbow, wrist = (ab + t[:3, 3] for t in (shoulder_t, elbow_t, wrist_t))
     approach = wrist_t[:3, 0]
     tips = fingertips_in_base(q_rad, 0.0, rd)
-    segs = [(ab, shoulder, _LINK_RADII_M[0]), (shoulder, elbow, _LINK_RADII_M[1]), (elbow, wrist, _LINK_RADII_M[2]),
-            (wrist, tips, _LINK_RADII_M[3])]
+    radii = rd.arm.link_radii_m  # the robot description's collision capsules, the sim model's too
+    segs = [(ab, shoulder, radii[0]), (shoulder, elbow, radii[1]), (elbow, wrist, radii[2]),
+            (wrist, tips, rd.gripper.palm_half_height_m + _FINGER_MARGIN_M)]
     if holding:
         segs.append((tips - approach * 0.03, tips + approach * held_reach_m, held_radius_m))
     out: list[Occluder] = []

@@ -148,15 +148,15 @@ def robot_xml(rd: RobotDescription) -> tuple[str, str, str]:
           <body name="arm_link1" gravcomp="1">
             <inertial pos="0 0 0.1" mass="{am[0]}" diaginertia="4e-3 4e-3 2e-3"/>
             <joint name="{a.joint_names[0]}" class="arm" axis="0 0 1" range="{fmt(a.q_min_rad[0], a.q_max_rad[0])}" damping="{ARM_DAMPING[0]}"/>
-            <geom name="arm_column" class="collision" type="capsule" size="0.04" fromto="{fmt(0, 0, 0.05, 0, 0, a.base_height_m - 0.03)}" rgba="0.85 0.85 0.85 1"/>
+            <geom name="arm_column" class="collision" type="capsule" size="{fmt(a.link_radii_m[0])}" fromto="{fmt(0, 0, 0.05, 0, 0, a.base_height_m - 0.03)}" rgba="0.85 0.85 0.85 1"/>
             <body name="arm_link2" pos="{fmt(0, 0, a.base_height_m)}" gravcomp="1">
               <inertial pos="{fmt(a.upper_arm_m / 2, 0, 0)}" mass="{am[1]}" diaginertia="1e-3 4e-3 4e-3"/>
               <joint name="{a.joint_names[1]}" class="arm" axis="0 -1 0" range="{fmt(a.q_min_rad[1], a.q_max_rad[1])}" damping="{ARM_DAMPING[1]}"/>
-              <geom name="arm_upper" class="collision" type="capsule" size="0.03" fromto="{fmt(0, 0, 0, a.upper_arm_m, 0, 0)}" rgba="0.85 0.85 0.85 1"/>
+              <geom name="arm_upper" class="collision" type="capsule" size="{fmt(a.link_radii_m[1])}" fromto="{fmt(0, 0, 0, a.upper_arm_m, 0, 0)}" rgba="0.85 0.85 0.85 1"/>
               <body name="arm_link3" pos="{fmt(a.upper_arm_m, 0, 0)}" gravcomp="1">
                 <inertial pos="{fmt(a.forearm_m / 2, 0, 0)}" mass="{am[2]}" diaginertia="5e-4 3e-3 3e-3"/>
                 <joint name="{a.joint_names[2]}" class="arm" axis="0 -1 0" range="{fmt(a.q_min_rad[2], a.q_max_rad[2])}" damping="{ARM_DAMPING[2]}"/>
-                <geom name="arm_fore" class="collision" type="capsule" size="0.025" fromto="{fmt(0, 0, 0, a.forearm_m, 0, 0)}" rgba="0.85 0.85 0.85 1"/>
+                <geom name="arm_fore" class="collision" type="capsule" size="{fmt(a.link_radii_m[2])}" fromto="{fmt(0, 0, 0, a.forearm_m, 0, 0)}" rgba="0.85 0.85 0.85 1"/>
                 <body name="arm_link4" pos="{fmt(a.forearm_m, 0, 0)}" gravcomp="1">
                   <inertial pos="0.03 0 0" mass="{am[3]}" diaginertia="3e-4 3e-4 3e-4"/>
                   <joint name="{a.joint_names[3]}" class="arm" axis="0 -1 0" range="{fmt(a.q_min_rad[3], a.q_max_rad[3])}" damping="{ARM_DAMPING[3]}"/>
@@ -164,7 +164,7 @@ def robot_xml(rd: RobotDescription) -> tuple[str, str, str]:
                   <body name="hand" gravcomp="1">
                     <inertial pos="0.08 0 0" mass="{am[4]}" diaginertia="3e-4 3e-4 3e-4"/>
                     <joint name="{a.joint_names[4]}" class="arm" axis="1 0 0" range="{fmt(a.q_min_rad[4], a.q_max_rad[4])}" damping="{ARM_DAMPING[4]}"/>
-                    <geom name="palm" class="collision" type="box" size="{fmt(0.02, g.max_aperture_m / 2 + 0.015, 0.03)}" pos="{fmt(a.wrist_to_palm_m - 0.02, 0, 0)}" rgba="0.3 0.3 0.32 1"/>
+                    <geom name="palm" class="collision" type="box" size="{fmt(0.02, g.max_aperture_m / 2 + 0.015, g.palm_half_height_m)}" pos="{fmt(a.wrist_to_palm_m - 0.02, 0, 0)}" rgba="0.3 0.3 0.32 1"/>
                     <site name="palm_ir" pos="{fmt(a.wrist_to_palm_m + 0.001, 0, 0)}" size="0.004" rgba="1 0 0 1"/>
                     <site name="tcp" pos="{fmt(a.wrist_to_tcp_m, 0, 0)}" size="0.004" rgba="0 0 1 1"/>
                     <camera name="hand" pos="{fmt(*rd.hand_camera.offset_from_wrist_m)}" xyaxes="0 -1 0 0 0 1" fovy="{fmt(rd.hand_camera.camera.fovy_deg)}"/>{finger("left", 1.0)}{finger("right", -1.0)}
