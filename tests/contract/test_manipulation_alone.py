@@ -69,6 +69,10 @@ async def test_bad_goals_are_refused_with_a_reason(router, namespace):
         h = await grasp.send(nan, timeout_s=10)
         res = await h.result()
         assert res.state == "rejected" and "finite" in res.reason.lower(), res
+        # the stow's point to keep in view, the same (the view model never sees a NaN)
+        h = await stow.send(StowGoal.model_construct(keep_in_view_m=(0.9, float("nan"), 0.0), header=Header()), timeout_s=10)
+        res = await h.result()
+        assert res.state == "rejected" and "finite" in res.reason.lower(), res
 
         sensors = Sensors(bus)
         status = bus.subscribe(bus.keys.service("manipulation", "gripper"), GripperStatus, Latest())
