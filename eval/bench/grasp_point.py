@@ -13,7 +13,8 @@ sim, no bus), segmented by the 2009 pipeline, and the grasp feature is computed 
 The error is the grasp point's horizontal distance from the centre of the object's true
 bounding box (its geoms' boxes, top-down), in cm; the summary leaves out the objects the catalog
 marks not graspable from above (book, plate) and the bowl (grasped at its rim by design). ``rule_flips``: trials whose centroid /
-raised-point rule differs from the ``truth`` variant's.
+raised-point rule differs from the ``truth`` variant's; ``overhead_vetoes``: trials whose
+overhead check (001 sec 4.4.3, with the laser origins the service passes) vetoes the grasp.
 
     elle bench grasp-point --json            # 25 kinds x table/floor x 2 seeds (~5 min)
     elle bench grasp-point --kinds cup,pill_bottle --seeds 4
@@ -63,9 +64,10 @@ def _trial(kind: str, where: str, seed: int, cfg: PerceptionConfig) -> dict | No
         veil = veil_mask(scan, math.radians(cfg.grasp.veil_min_angle_deg), cfg.grasp.veil_neighbour_px)
         out: dict = {"kind": kind, "where": where, "seed": seed}
         plans = {}
+        origins = scan.row_transforms[scan.point_row][:, :3, 3]   # as the service passes them
         for v in ("none", "shadows"):
             c = cfg.model_copy(update={"grasp": cfg.grasp.model_copy(update={"veil_filter": v})})
-            plans[v] = plan_grasp(scan.points_base, click, manip, c, veil_base=veil)
+            plans[v] = plan_grasp(scan.points_base, click, manip, c, origins_base=origins, veil_base=veil)
         sc0 = plans["none"].scene
         if sc0.target is None:
             out["segmented"] = False
@@ -79,6 +81,7 @@ def _trial(kind: str, where: str, seed: int, cfg: PerceptionConfig) -> dict | No
         out["veil_points"] = int((mask & veil).sum())
         out["target_points"] = int(mask.sum())
         out["off_object_points"] = int((mask & (body != obj)).sum())
+        out["overhead_clear"] = {v: bool(plans[v].overhead.is_clear) for v in ("none", "shadows")}
         feats = {v: plans[v].feature for v in ("none", "shadows")}
         feats["truth"] = grasp_feature(scan.points_base[on], manip, cfg.grasp)
         for v, f in feats.items():
@@ -127,6 +130,7 @@ def run(argv: list[str] | None = None) -> dict:
            "error": {v: _stats([t[v]["error_cm"] for t in narrow]) for v in VARIANTS},
            "mean_dx_cm": {v: round(float(np.mean([t[v]["dx_cm"] for t in narrow])), 2) if narrow else None for v in VARIANTS},
            "rule_flips": {v: sum(t[v]["rule"] != t["truth"]["rule"] for t in seg) for v in ("none", "shadows")},
+           "overhead_vetoes": {v: sum(not t["overhead_clear"][v] for t in seg) for v in ("none", "shadows")},
            "wall_s": round(time.monotonic() - t0, 1), "per_trial": trials}
     return res
 
@@ -142,6 +146,8 @@ def report(res: dict) -> str:
         flips = res["rule_flips"].get(v, "-")
         lines.append(f"{v:8s} {s['n']:3d} {s['mean_cm']:5.2f} {s['median_cm']:6.2f} {s['p90_cm']:5.2f} {s['max_cm']:5.2f} "
                      f"{s['over_2cm']:4d}  {res['mean_dx_cm'][v]:+.2f} cm{'':20s}{flips}")
+    lines.append(f"overhead-check vetoes of the object itself: none {res['overhead_vetoes']['none']}, "
+                 f"shadows {res['overhead_vetoes']['shadows']} (of {res['segmented']})")
     worst = sorted((t for t in res["per_trial"] if t.get("segmented")), key=lambda t: -t["none"]["error_cm"])[:8]
     lines.append("largest errors (none -> shadows / truth, cm): " + "; ".join(
         f"{t['kind']} {t['where']} s{t['seed']} {t['none']['error_cm']:.1f} -> {t['shadows']['error_cm']:.1f} / {t['truth']['error_cm']:.1f}"

@@ -289,8 +289,10 @@ class GraspConfig(_Frozen):
     veil_filter: Literal["none", "shadows"] = Field(
         "shadows", description="not in the paper: 'shadows' leaves the veil points of the scan (mixed pixels along the beam "
         "behind an edge, `services.perception.veil`) out of the target's points before the grasp feature (4.4.2); "
-        "'none': the paper's, every segmented return (measured in the sim, 25 objects on a table and on the floor: mean "
-        "grasp-point error 2.7 cm with 'none', 1.5 cm with 'shadows'; `elle bench grasp-point`)")
+        "'none': the paper's, every segmented return (`elle bench grasp-point`, 25 objects on a table and on the floor, 2 "
+        "seeds: the grasp point's median distance from the object's true centre 2.1 cm with 'none', 0.8 cm with "
+        "'shadows', 0.4 cm from the ray truth's own returns; over 2 cm in 29, 15, 6 of 55 trials). The overhead check "
+        "still takes all the target's returns, the veil too, as the object's own")
     veil_min_angle_deg: float = Field(
         10.0, gt=0, lt=90, description="a pair of returns whose connecting line is within this of the beam is a veil "
         "(ROS laser_filters ScanShadowsFilter's default min_angle)")

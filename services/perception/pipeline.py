@@ -93,21 +93,26 @@ def plan_grasp(points_base: np.ndarray, click_base: np.ndarray, manipulator_xy,
     are not obstacles, nor (`origins_base`: the laser's position per point of the overhead
     cloud, or one for all; `grasp.overhead_ignore_shadow`) the returns in its laser shadow.
     `veil_base` (bool per point, `veil.veil_mask` of the scan; `grasp.veil_filter` 'shadows'): the
-    target's veil points are left out of the grasp feature (they stay the object's for the rest).
+    target's veil points are left out of the grasp feature; the overhead check's footprint is that
+    of all the target's returns, veil included (from the veil-free footprint, the cuboid past the
+    new grasp point met the veil: 4 of 6 sim cups vetoed by their own).
     """
     sc = scene(points_base, click_base, cfg)
     flat = flat_surface_check(points_base, click_base, sc.surface.z_top_m, cfg.voi, cfg.grasp)
     obj = sc.target_points()
+    grasp_pts = obj
     if obj is not None and veil_base is not None and cfg.grasp.veil_filter == "shadows":
         keep = sc.target_mask() & ~np.asarray(veil_base, bool)
         if keep.any():  # a target made of veil points only keeps them (nothing else to grasp)
-            obj = np.asarray(points_base)[keep]
-    feat = grasp_feature(obj, manipulator_xy, cfg.grasp) if obj is not None else None
+            grasp_pts = np.asarray(points_base)[keep]
+    feat = grasp_feature(grasp_pts, manipulator_xy, cfg.grasp) if grasp_pts is not None else None
     over = None
     if feat is not None:
         pts = points_base if overhead_points_base is None else overhead_points_base
         # the object is not an obstacle: its segmented points, and whatever lies over its footprint
-        ignore = footprint_mask(pts, feat, cfg.grasp)
+        # (all its returns, its veil too: the veil is the object's as far as the arm is concerned)
+        whole = feat if grasp_pts is obj else grasp_feature(obj, manipulator_xy, cfg.grasp)
+        ignore = footprint_mask(pts, whole, cfg.grasp)
         if overhead_points_base is None:
             ignore |= sc.target_mask()
         if cfg.grasp.overhead_ignore_shadow and origins_base is not None and obj is not None:

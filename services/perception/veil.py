@@ -6,9 +6,11 @@ finder returns a range between the two (the UTM-30LX's main error near edges, Kn
 top and the surface. The grasp scan's row averaging (the lines of a 0.3 deg row are averaged)
 makes the same trail from a row whose lines fall on either side of the edge. They sit above the surface, so the segmentation keeps them as the object's
 own, and 001's top-down binary image (sec 4.4.2) counts each of their 1 cm cells as much as a
-cell of the object: its centroid moves away from the robot (measured in the sim, 25 objects on a
-table and on the floor: mean grasp-point error 2.7 cm with them, 1.5 cm without; a pill bottle's
-4-5 cm, past its own 2 cm radius).
+cell of the object: its centroid moves away from the robot (`elle bench grasp-point`, 25 objects
+on a table and on the floor: the grasp point's median distance from the object's centre 2.1 cm
+with them, 0.8 cm without; a pill bottle's 4-5 cm, past its own 2 cm radius, 0.2-0.8 cm without),
+or a cup measures wider than the gripper and is grasped at its rim. Only the grasp feature leaves
+them out (`pipeline.plan_grasp`): for the overhead check they stay the object's own.
 
 The test is ROS laser_filters' ScanShadowsFilter's: two returns whose connecting line is within
 ``min_angle`` of the beam (seen more obliquely than 90 deg - ``min_angle`` from the surface

@@ -106,3 +106,4 @@ def test_bad_arguments_are_refused():
         veil_mask(scan, neighbour_px=0)
     with pytest.raises(ValueError):
         veil_mask(scan, min_angle_rad=math.radians(95))
+
