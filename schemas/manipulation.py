@@ -123,6 +123,22 @@ class PlaceResult(_ManipResult):
     contact_height_m: Finite | None = None
 
 
+class CarryGoal(Message):
+    """Carry what the gripper holds with the arm as it is (not folded) and move the carriage to the
+    nearest height at which the arm and the held object are out of the omni and stereo cameras'
+    lines of sight to the most of ``keep_in_view_m`` (base): where the user may click next (not in
+    the papers; after a grasp the robot waits for the click that says where the object goes)."""
+
+    header: Header = Header(frame="base")
+    keep_in_view_m: list[Vec3] = Field(..., min_length=1, max_length=256)
+
+
+class CarryResult(_ManipResult):
+    carriage_height_m: Finite | None = Field(None, description="where the carriage was moved (None: not moved)")
+    in_view: int = Field(0, ge=0, description="how many of the points are in the cameras' view at the end")
+    in_view_before: int = Field(0, ge=0, description="... and were before the move")
+
+
 class DeliverGoal(Message):
     """Hold the object out toward a person at ``target_m`` (base; e.g. below the detected face),
     release after ``release_after_s`` (robot time) or when a pull is felt (003 sec IV-B)."""

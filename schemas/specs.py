@@ -28,8 +28,8 @@ from schemas.navigation import (
     Approach2008Goal,
 )
 from schemas.manipulation import (
-    DeliverGoal, DeliverResult, GraspGoal, GraspResult, ManipFeedback, PlaceGoal, PlaceResult, StowGoal, StowResult,
-    TouchGoal, TouchResult,
+    CarryGoal, CarryResult, DeliverGoal, DeliverResult, GraspGoal, GraspResult, ManipFeedback, PlaceGoal, PlaceResult,
+    StowGoal, StowResult, TouchGoal, TouchResult,
 )
 from schemas.perception import (
     ApproachReply,
@@ -181,6 +181,8 @@ MANIP_TOUCH = ActionSpec("manipulation", "touch", TouchGoal, ManipFeedback, Touc
                          "reach out and touch a wall point along its normal (003 sec IV-A)")
 MANIP_STOW = ActionSpec("manipulation", "stow", StowGoal, ManipFeedback, StowResult,
                         "fold the arm into its driving pose; with `keep_in_view_m`, the carriage out of the cameras' view of that point")
+MANIP_CARRY = ActionSpec("manipulation", "carry", CarryGoal, ManipFeedback, CarryResult,
+                         "keep the arm as it is; the carriage to where the arm and the held object hide the fewest of the points from the cameras")
 
 # -- sim only ------------------------------------------------------------------------------------
 SIM_RESET = QuerySpec("sim", "reset", ResetRequest, Ack, "load a scenario (sim only)", path=("sim", "reset"))
@@ -197,7 +199,7 @@ SUPERVISOR_DOWN = QuerySpec("supervisor", "down", Empty, Ack, "stop the stack", 
 
 ALL_ACTIONS: tuple[ActionSpec, ...] = (
     PERCEPTION_SCAN, PERCEPTION_SWEEP_2008, NAV_DRIVE_TO, NAV_COARSE, NAV_MEDIUM, NAV_FINE, NAV_FOLLOW, NAV_ALIGN_WALL, NAV_APPROACH_PERSON,
-    NAV_BACK_AWAY, NAV_DOCK, NAV_APPROACH_2008, MANIP_GRASP, MANIP_PLACE, MANIP_DELIVER, MANIP_TOUCH, MANIP_STOW,
+    NAV_BACK_AWAY, NAV_DOCK, NAV_APPROACH_2008, MANIP_GRASP, MANIP_PLACE, MANIP_DELIVER, MANIP_TOUCH, MANIP_STOW, MANIP_CARRY,
 )
 ALL_QUERIES: tuple[QuerySpec, ...] = (
     *PERCEPTION_FEATURES.values(), PERCEPTION_LOCATE_2D, PERCEPTION_HAND_SEGMENT, INTERFACE_FACE_NEAR, HW_LEASE, BASE_GATE_STATUS,

@@ -111,7 +111,9 @@ def strategy_for_annotation(ann: Any, metadata: list[Any] | None = None) -> st.S
         return st.tuples(*[strategy_for_annotation(a) for a in typing.get_args(ann)])
     if origin is list:
         (item,) = typing.get_args(ann)
-        return st.lists(strategy_for_annotation(item), max_size=4)
+        lo = max([int(m.min_length) for m in metadata if isinstance(m, MinLen)], default=0)
+        hi = min([int(m.max_length) for m in metadata if isinstance(m, MaxLen)] + [max(4, lo)])
+        return st.lists(strategy_for_annotation(item), min_size=lo, max_size=max(hi, lo))
     if origin is dict:
         k, v = typing.get_args(ann)
         return st.dictionaries(strategy_for_annotation(k), strategy_for_annotation(v), max_size=3)

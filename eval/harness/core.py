@@ -226,7 +226,7 @@ _SERVICE_OF_STEP = {"Coarse Navigation": "navigation", "Medium Navigation": "nav
                     "face the wall": "navigation", "approach the person": "navigation", "dock to the edge": "navigation",
                     "approach (potential field)": "navigation", "drive toward the point": "navigation",
                     "keep the point in view": "manipulation", "fold the arm": "manipulation",
-                    "fold the arm first": "manipulation"}
+                    "fold the arm first": "manipulation", "keep the floor ahead in view": "manipulation"}
 
 
 def classify_text(text: str, step: str = "") -> str:

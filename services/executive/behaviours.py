@@ -12,8 +12,8 @@ Sequences (001 Fig. 5 for grasp and place; 003 sec IV):
 
 | behaviour | steps |
 |---|---|
-| Grasp_On_Table | (context: Coarse, zenither sweep, classifier) Medium, Fine, grasp scan, grasp feature, grasp, back away |
-| Grasp_On_Floor | (context: Coarse, Fine: the object within t) grasp scan, grasp feature, grasp, back away |
+| Grasp_On_Table | (context: Coarse, zenither sweep, classifier) Medium, Fine, grasp scan, grasp feature, grasp, back away, carry view |
+| Grasp_On_Floor | (context: Coarse, Fine: the object within t) grasp scan, grasp feature, grasp, back away, carry view |
 | Follow_Laserpoint | follow (the front of the robot just reaches the point) |
 | Reachout_And_Touch | (context: Coarse, sweep, classifier) align to the wall, touch, stow |
 | Deliver_To_Person | (context: face near the click) approach the person, deliver, stow |
@@ -41,14 +41,14 @@ import numpy as np
 from schemas.click import Click, ClickRequest
 from schemas.executive import StepRecord
 from schemas.interface import FaceNearRequest
-from schemas.manipulation import DeliverGoal, GraspGoal, PlaceGoal, StowGoal, TouchGoal
+from schemas.manipulation import CarryGoal, DeliverGoal, GraspGoal, PlaceGoal, StowGoal, TouchGoal
 from schemas.navigation import (
     AlignWallGoal, Approach2008Goal, ApproachPersonGoal, BackAwayGoal, CoarseGoal, DockGoal, DriveGoal, FineGoal,
     FollowGoal, MediumGoal,
 )
 from schemas.perception import FeatureRequest, ScanGoal
 from schemas.specs import (
-    INTERFACE_FACE_NEAR, MANIP_DELIVER, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH, NAV_ALIGN_WALL,
+    INTERFACE_FACE_NEAR, MANIP_CARRY, MANIP_DELIVER, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH, NAV_ALIGN_WALL,
     NAV_APPROACH_2008, NAV_APPROACH_PERSON, NAV_BACK_AWAY, NAV_COARSE, NAV_DOCK, NAV_DRIVE_TO, NAV_FINE, NAV_FOLLOW,
     NAV_MEDIUM, PERCEPTION_FEATURES, PERCEPTION_SCAN,
 )
@@ -59,6 +59,13 @@ from services.executive.selection import Context, Decision, decide, on_floor
 
 if TYPE_CHECKING:
     from services.executive.service import ExecutiveService
+
+
+def carry_view_points(distances_m, bearings_deg, heights_m) -> list[tuple[float, float, float]]:
+    """The points (``base``) the next click may be at, for manipulation's carry: every distance
+    ahead at every bearing and height."""
+    return [(float(d * math.cos(math.radians(b))), float(d * math.sin(math.radians(b))), float(z))
+            for d in distances_m for b in bearings_deg for z in heights_m]
 
 
 class BehaviourFailed(Exception):
@@ -363,6 +370,24 @@ class ClickRun:
             await self.step("back away and turn", 0.9,
                             self.action(NAV_BACK_AWAY, BackAwayGoal(), self.svc.config.timeouts.navigation_s,
                                         "back away from the surface"))
+            if self.svc.config.carry_view == "clear":
+                await self.carry_view(0.95)
+
+    async def carry_view(self, progress: float) -> None:
+        """After the grasp and the back-away (not in the papers): the robot holds the object out in
+        front, lifted above the surface it came from, and raised with the carriage to navigation's
+        screen height by the back-away; there it hides the floor and table tops straight ahead from
+        the head's cameras, where the seated user points next (clickable deliver at 7b2848f: 3 of
+        15 delivery clicks never seen, the button at the user's feet behind the arm). Manipulation's
+        carry moves the carriage, the arm as it is, to where the fewest of the carry_view points are
+        hidden; after the back-away there is free floor in front of the arm (it turned away from
+        the surface). Only after a back-away: over the table, lowering would press the object into
+        it."""
+        c = self.svc.config
+        pts = carry_view_points(c.carry_view_distances_m, c.carry_view_bearings_deg, c.carry_view_heights_m)
+        await self.step("keep the floor ahead in view", progress,
+                        self.action(MANIP_CARRY, CarryGoal(keep_in_view_m=pts), c.timeouts.stow_s,
+                                    "move the object out of my cameras' view"))
 
     async def grasp_on_table(self) -> None:
         await self._medium_fine(place=False)

@@ -84,6 +84,19 @@ class ExecutiveConfig(BaseModel):
                                             "leaves navigation's 2 deg heading tolerance and more); 0 = facing it (the "
                                             "pipeline 2008 approach always faces it)")
     back_away_after_grasp: bool = Field(True, description="002 sec 4.5: back away 40 cm and turn 180 deg after a grasp")
+    carry_view: Literal["clear", "as_is"] = Field("clear", description="not in the papers: after a grasp's back-away, "
+                                                  "manipulation's carry moves the carriage (the arm as the grasp left it) "
+                                                  "to where the arm and the held object hide the fewest of the "
+                                                  "carry_view_* points from the head's cameras, so the next click (a "
+                                                  "person's feet, a table top) is seen (clear); as_is: the carriage "
+                                                  "where the back-away left it (sessions 1-9)")
+    carry_view_distances_m: tuple[float, ...] = Field((1.5, 2.0, 3.0), min_length=1, description="the points the "
+                                                      "next click may be at: this far ahead of the base ...")
+    carry_view_bearings_deg: tuple[float, ...] = Field((-20.0, 0.0, 20.0), min_length=1, description="... at these "
+                                                       "bearings (the arm held out in front hides at most ~23 deg to "
+                                                       "either side; the omni camera's side views see past it) ...")
+    carry_view_heights_m: tuple[float, ...] = Field((0.0, 0.5, 1.0), min_length=1, description="... at these heights "
+                                                    "(the floor, a low and a tall table top)")
     deliver_below_face_m: float = Field(0.40, ge=0.0, le=1.0, description="hold the object this far below the detected face "
                                         "(a seated person's chest; 003 sec IV-B: 'extends its hand')")
     deliver_release_after_s: float | None = Field(None, gt=0.0, description="003 sec IV-B: release after a preset time "

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from schemas.manipulation import (
-    DeliverGoal, DeliverResult, GraspGoal, GraspResult, ManipFeedback, PlaceGoal, PlaceResult, StowGoal, StowResult,
+    CarryGoal, CarryResult, DeliverGoal, DeliverResult, GraspGoal, GraspResult, ManipFeedback, PlaceGoal, PlaceResult, StowGoal, StowResult,
     TouchGoal, TouchResult,
 )
 from schemas.perception import HandSegmentRequest
@@ -27,7 +27,7 @@ from services.manipulation.kinematics import (
     workspace_check,
 )
 from services.manipulation.touch import TouchContact, TouchHold, joint_path_lead_m, plan_touch
-from services.manipulation.view import clear_view_carriage_m, folded_occluders, view_cameras_m
+from services.manipulation.view import carry_carriage_m, clear_view_carriage_m, folded_occluders, view_cameras_m
 
 if TYPE_CHECKING:
     from services.manipulation.service import ManipulationService
@@ -363,6 +363,43 @@ class Behaviours:
                                       holding=self.svc.holding(), carriage_height_m=moved_to)
             except Abort as exc:
                 self._fail(StowResult, exc.outcome, exc.reason, exc.step or "stow")
+            finally:
+                self.svc.session = None
+
+    # -- carry (not in the papers) ------------------------------------------------------------------
+    async def carry(self, goal: CarryGoal, ctx: GoalContext[ManipFeedback]) -> CarryResult:
+        """The arm stays as it is (a grasp leaves it out in front, the object lifted); only the
+        carriage moves, to the height at which the arm and what it holds hide the fewest of the
+        goal's points from the omni and stereo cameras (`view.carry_carriage_m`). The carriage
+        moves with nothing expected to touch: the collision monitor on the fingers stops it."""
+        self._preflight(CarryResult, "carry")
+        v = self.cfg.view
+        s = self.svc.io.snapshot()
+        occ = folded_occluders(s.q_rad, self.rd, holding=self.svc.holding(), held_reach_m=v.held_reach_m,
+                               held_radius_m=v.held_radius_m)
+        plan = carry_carriage_m(goal.keep_in_view_m, s.carriage_m, occ, view_cameras_m(self.rd), self.rd,
+                                clearance_m=v.clearance_m, floor_clearance_m=v.floor_clearance_m)
+        with self.svc.running("carry"):
+            sess = await self._session("carry", ["arm", "zenither"])
+            try:
+                async with sess:
+                    self.svc.session = sess
+                    if plan.carriage_m is None:
+                        reason = f"the carriage stays at {s.carriage_m:.2f} m ({plan.in_view} of {plan.total} points in view)"
+                    else:
+                        self._fb(ctx, "carry", f"carriage {s.carriage_m:.2f} -> {plan.carriage_m:.2f} m: {plan.in_view} of "
+                                               f"{plan.total} points in the cameras' view (was {plan.in_view_before})", s)
+                        await sess.carriage_to(plan.carriage_m, "carry")
+                        s = sess.io.snapshot()
+                        reason = (f"the carriage at {plan.carriage_m:.2f} m: {plan.in_view} of {plan.total} points in the "
+                                  f"cameras' view (was {plan.in_view_before})")
+                    lf, rf = _norms(s)
+                    return CarryResult(header=self.svc.header("base"), outcome="succeeded", reason=reason, step="carry",
+                                       left_force_n=lf, right_force_n=rf, aperture_m=s.aperture_m,
+                                       holding=self.svc.holding(), carriage_height_m=plan.carriage_m,
+                                       in_view=plan.in_view, in_view_before=plan.in_view_before)
+            except Abort as exc:
+                self._fail(CarryResult, exc.outcome, exc.reason, exc.step or "carry")
             finally:
                 self.svc.session = None
 

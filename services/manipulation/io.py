@@ -5,7 +5,7 @@ from schemas.hw import (
     ZenitherState,
 )
 from schemas.manipulation import ArmMonitorEvent, GripperStatus
-from schemas.specs import HW_LEASE, MANIP_DELIVER, PERCEPTION_HAND_SEGMENT, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
+from schemas.specs import HW_LEASE, MANIP_DELIVER, PERCEPTION_HAND_SEGMENT, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_CARRY, MANIP_TOUCH
 
 from services.common.io import Port, ServiceIO
 
@@ -32,5 +32,5 @@ IO = ServiceIO(
         Port("manipulation/monitor", ArmMonitorEvent, doc="a collision stop of the monitor (001 sec 4.6.3)"),
     ),
     calls=(HW_LEASE, PERCEPTION_HAND_SEGMENT),
-    actions=(MANIP_GRASP, MANIP_PLACE, MANIP_DELIVER, MANIP_TOUCH, MANIP_STOW),
+    actions=(MANIP_GRASP, MANIP_PLACE, MANIP_DELIVER, MANIP_TOUCH, MANIP_STOW, MANIP_CARRY),
 )

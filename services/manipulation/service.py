@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from schemas.manipulation import ArmMonitorEvent, GripperStatus
-from schemas.specs import MANIP_DELIVER, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
+from schemas.specs import MANIP_DELIVER, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_CARRY, MANIP_TOUCH
 
 from services.common.actions import ActionServer
 from services.common.robot import RobotDescription
@@ -63,8 +63,8 @@ class ManipulationService(Service):
         self.table = self._load_table()
         self.behaviours = b = Behaviours(self)
         self.servers = [ActionServer(self.bus, spec, fn, clock=self.clock) for spec, fn in (
-            (MANIP_GRASP, b.grasp), (MANIP_PLACE, b.place), (MANIP_STOW, b.stow), (MANIP_DELIVER, b.deliver),
-            (MANIP_TOUCH, b.touch))]
+            (MANIP_GRASP, b.grasp), (MANIP_PLACE, b.place), (MANIP_STOW, b.stow), (MANIP_CARRY, b.carry),
+            (MANIP_DELIVER, b.deliver), (MANIP_TOUCH, b.touch))]
         self._last_status: tuple | None = None
         self.spawn(self._status_loop(), name="gripper_status")
 

@@ -64,16 +64,13 @@ def view_cameras_m(rd: RobotDescription) -> list[np.ndarray]:
     return [rd.omni_in_base()[:3, 3], left[:3, 3], right[:3, 3]]
 
 
-def clear_view_carriage_m(point_base_m, carriage_m: float, occluders: list[Occluder], cameras_m: list[np.ndarray],
-                          rd: RobotDescription, *, clearance_m: float, floor_clearance_m: float) -> float | None:
-    """The carriage height nearest ``carriage_m`` at which no occluder (lifted by the carriage)
-    comes within ``clearance_m`` of any camera's line of sight to the point (it passes below or
-    above every such line); None when the view is clear at ``carriage_m`` already. Heights within
-    the zenither's range only, and none so low that an occluder comes within ``floor_clearance_m``
-    of the floor; when no height clears the view, the lowest one (the held object farthest below
-    a table top's line of sight)."""
+def blocked_carriage_intervals(point_base_m, occluders: list[Occluder], cameras_m: list[np.ndarray], *,
+                               clearance_m: float) -> list[tuple[float, float]]:
+    """The carriage heights ``(lo, hi)`` at which an occluder (lifted by the carriage) comes within
+    ``clearance_m`` of a camera's line of sight to the point (one interval per occluder and camera
+    whose sphere the line passes)."""
     p = np.asarray(point_base_m, float)
-    blocked: list[tuple[float, float]] = []   # carriage heights at which an occluder is in a line of sight
+    blocked: list[tuple[float, float]] = []
     for cam in cameras_m:
         d = p - cam
         dxy2 = float(d[0] ** 2 + d[1] ** 2)
@@ -91,9 +88,24 @@ def clear_view_carriage_m(point_base_m, carriage_m: float, occluders: list[Occlu
             half = float(np.sqrt(r * r - lateral * lateral))
             z_ray = float(cam[2] + s * d[2])
             blocked.append((z_ray - c[2] - half, z_ray - c[2] + half))
-    z = rd.zenither
-    lowest = max(z.min_height_m, max(floor_clearance_m + o.radius_m - o.centre_m[2] for o in occluders))
-    highest = z.max_height_m
+    return blocked
+
+
+def _lowest_carriage_m(occluders: list[Occluder], rd: RobotDescription, floor_clearance_m: float) -> float:
+    return max(rd.zenither.min_height_m, max(floor_clearance_m + o.radius_m - o.centre_m[2] for o in occluders))
+
+
+def clear_view_carriage_m(point_base_m, carriage_m: float, occluders: list[Occluder], cameras_m: list[np.ndarray],
+                          rd: RobotDescription, *, clearance_m: float, floor_clearance_m: float) -> float | None:
+    """The carriage height nearest ``carriage_m`` at which no occluder (lifted by the carriage)
+    comes within ``clearance_m`` of any camera's line of sight to the point (it passes below or
+    above every such line); None when the view is clear at ``carriage_m`` already. Heights within
+    the zenither's range only, and none so low that an occluder comes within ``floor_clearance_m``
+    of the floor; when no height clears the view, the lowest one (the held object farthest below
+    a table top's line of sight)."""
+    blocked = blocked_carriage_intervals(point_base_m, occluders, cameras_m, clearance_m=clearance_m)
+    lowest = _lowest_carriage_m(occluders, rd, floor_clearance_m)
+    highest = rd.zenither.max_height_m
 
     def free(h: float) -> bool:
         return lowest - 1e-9 <= h <= highest + 1e-9 and not any(lo < h < hi for lo, hi in blocked)
@@ -105,3 +117,39 @@ def clear_view_carriage_m(point_base_m, carriage_m: float, occluders: list[Occlu
     if not ok:
         return float(lowest)
     return float(min(ok, key=lambda h: (abs(h - carriage_m), h)))
+
+
+@dataclass(frozen=True)
+class CarryView:
+    """`carry_carriage_m`'s answer: the height to move to (None: stay), and how many of the points
+    are in view there and at the current height."""
+
+    carriage_m: float | None
+    in_view: int
+    in_view_before: int
+    total: int
+
+
+def carry_carriage_m(points_base_m, carriage_m: float, occluders: list[Occluder], cameras_m: list[np.ndarray],
+                     rd: RobotDescription, *, clearance_m: float, floor_clearance_m: float) -> CarryView:
+    """Carrying an object with the arm as it is (not folded): the carriage height, within the
+    zenither's range and the floor clearance, at which the arm and the held object are out of the
+    cameras' lines of sight to the most of ``points_base_m`` (the nearest such height to
+    ``carriage_m``). Stays (``carriage_m`` None) when the current height sees as many. The current
+    height is judged by the lines of sight only: a pose the grasp left near the floor is not moved
+    for the floor clearance."""
+    pts = [np.asarray(p, float) for p in points_base_m]
+    per_point = [blocked_carriage_intervals(p, occluders, cameras_m, clearance_m=clearance_m) for p in pts]
+    lowest = _lowest_carriage_m(occluders, rd, floor_clearance_m)
+    highest = rd.zenither.max_height_m
+
+    def seen(h: float) -> int:
+        return sum(not any(lo < h < hi for lo, hi in b) for b in per_point)
+
+    now = seen(carriage_m)
+    candidates = [h for h in [lowest, highest] + [e for b in per_point for lo, hi in b for e in (lo - 1e-3, hi + 1e-3)]
+                  if lowest - 1e-9 <= h <= highest + 1e-9]
+    best = max(candidates, key=lambda h: (seen(h), -abs(h - carriage_m)), default=None)
+    if best is None or seen(best) <= now:
+        return CarryView(None, now, now, len(pts))
+    return CarryView(float(best), seen(best), now, len(pts))

@@ -61,7 +61,11 @@ async def test_grasp_on_table_sequence_then_deliver_to_table(router, namespace):
         assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
         assert robot.calls == ["navigation/coarse", "perception/scan", "perception/classify", "navigation/medium",
                                "navigation/fine", "perception/scan", "perception/grasp", "manipulation/grasp",
-                               "navigation/back_away"], robot.calls
+                               "navigation/back_away", "manipulation/carry"], robot.calls
+        # after the back-away, the carriage moves to keep the floor and table tops ahead in view
+        carry = next(g for t, g in robot.goals if t == "manipulation/carry")
+        pts = [tuple(p) for p in carry.keep_in_view_m]
+        assert len(pts) == 27 and all(p[0] >= 1.4 for p in pts) and {p[2] for p in pts} == {0.0, 0.5, 1.0}, pts
         assert [s.name for s in out.steps][:3] == ["table or wall?", "Coarse Navigation", "zenither sweep"]
         assert out.robot_state_after == "Object_In_Gripper"
         st = await w.state.wait_for(lambda s: s.robot_state == "Object_In_Gripper" and s.mode == "waiting", 5)
@@ -323,3 +327,15 @@ async def test_a_goal_still_ending_keeps_the_executive_stopping_and_an_arm_left_
         w.click((0.8, 0.1, 0.72))
         await w.outcome()
         assert robot.calls[0] == "navigation/coarse", robot.calls
+
+
+async def test_carry_view_as_is_leaves_the_carriage_after_the_back_away(router, namespace):
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive",
+                             config={"carry_view": "as_is"}):
+        w = Watch(bus)
+        await w.ready()
+        w.click((0.8, 0.1, 0.72))
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
+        assert robot.calls[-2:] == ["manipulation/grasp", "navigation/back_away"], robot.calls

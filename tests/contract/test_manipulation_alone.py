@@ -13,8 +13,8 @@ import numpy as np
 
 from schemas.common import Header, Wrench
 from schemas.hw import ArmState, EStopState, FingerWrenches, ForcePlateWrench, GripperState, PalmIR, ZenitherState
-from schemas.manipulation import GraspGoal, GripperStatus, PlaceGoal, StowGoal, TouchGoal
-from schemas.specs import MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
+from schemas.manipulation import CarryGoal, GraspGoal, GripperStatus, PlaceGoal, StowGoal, TouchGoal
+from schemas.specs import MANIP_CARRY, MANIP_GRASP, MANIP_PLACE, MANIP_STOW, MANIP_TOUCH
 from services.common.actions import ActionClient
 from services.common.bus import Latest
 from services.common.robot import RobotDescription
@@ -73,6 +73,12 @@ async def test_bad_goals_are_refused_with_a_reason(router, namespace):
         h = await stow.send(StowGoal.model_construct(keep_in_view_m=(0.9, float("nan"), 0.0), header=Header()), timeout_s=10)
         res = await h.result()
         assert res.state == "rejected" and "finite" in res.reason.lower(), res
+        # the carry's points: none, or a NaN among them, do not decode either
+        carry = ActionClient(bus, MANIP_CARRY)
+        for pts, words in (([], "at least 1"), ([(2.0, 0.0, 0.0), (2.0, float("nan"), 0.0)], "finite")):
+            h = await carry.send(CarryGoal.model_construct(keep_in_view_m=pts, header=Header()), timeout_s=10)
+            res = await h.result()
+            assert res.state == "rejected" and words in res.reason.lower(), res
 
         sensors = Sensors(bus)
         status = bus.subscribe(bus.keys.service("manipulation", "gripper"), GripperStatus, Latest())
@@ -114,6 +120,10 @@ async def test_bad_goals_are_refused_with_a_reason(router, namespace):
             # with no hardware driver there is no lease: a stow ends refused with the lease's reason
             res = await stow.run(StowGoal(), timeout_s=20)
             assert res.state == "failed" and res.result.outcome == "refused" and "arm" in res.reason, res
+            # ... and a carry (it holds the arm as it is and moves the carriage: both leased)
+            res = await carry.run(CarryGoal(keep_in_view_m=[(2.0, 0.0, 0.0)]), timeout_s=20)
+            assert res.state == "failed" and res.result.outcome == "refused" and "cannot take" in res.reason, res
+            assert res.result.holding
             # a latched estop: refused before anything moves, with the estop's own reason (issue 14 item 3)
             bus.publish(bus.keys.estop_state, EStopState(header=Header(stamp_s=time.time()), engaged=True, reason="person in the way"))
             sensors.grip_n, sensors.aperture_m = 0.0, RD.gripper.max_aperture_m
@@ -124,5 +134,5 @@ async def test_bad_goals_are_refused_with_a_reason(router, namespace):
             assert report["decode_errors"] >= report["sent"]
         finally:
             sensors.stop()
-            for c in (grasp, place, stow):
+            for c in (grasp, place, stow, carry):
                 await c.close()

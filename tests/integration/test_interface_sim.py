@@ -83,6 +83,9 @@ async def test_a_spot_beside_the_robot_is_seen_by_a_side_view(router, namespace)
         assert seen.camera == "omni_left", seen
 
 
+# 60 s of robot time with the three omni views rendered in lockstep: 70 s wall alone on this machine,
+# past the default 120 s bound beside another worker (fresh clone at 7b2848f)
+@pytest.mark.timeout(300)
 async def test_no_click_in_60_s_without_the_laser_nor_from_a_green_object(router, namespace):
     """60 s of sim time listening, no laser, a laser-green toy block in the omni view: no click.
     Then the laser on the phone still gives one (the block does not confuse the detector)."""

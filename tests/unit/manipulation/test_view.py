@@ -8,7 +8,8 @@ import numpy as np
 from services.common.robot import RobotDescription
 from services.manipulation.config import ViewConfig
 from services.manipulation.kinematics import fingertips_in_base
-from services.manipulation.view import clear_view_carriage_m, folded_occluders, view_cameras_m
+from services.manipulation.kinematics import solve_overhead
+from services.manipulation.view import carry_carriage_m, clear_view_carriage_m, folded_occluders, view_cameras_m
 
 RD = RobotDescription.default()
 Q = RD.arm.q_home_rad
@@ -63,3 +64,38 @@ def test_never_so_low_that_the_held_object_meets_the_floor():
     occ = folded_occluders(Q, RD, holding=True, held_reach_m=V.held_reach_m, held_radius_m=V.held_radius_m)
     assert h is not None
     assert min(o.centre_m[2] + h - o.radius_m for o in occ) >= V.floor_clearance_m - 1e-9
+
+
+def _carry(points, carriage_m, q):
+    occ = folded_occluders(q, RD, holding=True, held_reach_m=V.held_reach_m, held_radius_m=V.held_radius_m)
+    return carry_carriage_m(points, carriage_m, occ, view_cameras_m(RD), RD, clearance_m=V.clearance_m,
+                            floor_clearance_m=V.floor_clearance_m)
+
+
+FLOOR_AHEAD = [(d, 0.0, 0.0) for d in (1.5, 2.0, 3.0)]
+HELD_OUT = solve_overhead((0.45, 0.0), 0.84, 0.0, 0.82, RD).q_rad   # a 0.72 m table's grasp, lifted
+
+
+def test_carry_lowers_an_arm_held_out_until_the_floor_ahead_is_in_view():
+    plan = _carry(FLOOR_AHEAD, 0.90, HELD_OUT)
+    assert plan.in_view_before < plan.total and plan.in_view == plan.total, plan
+    assert plan.carriage_m is not None and plan.carriage_m < 0.90
+    # there, nothing left to do
+    again = _carry(FLOOR_AHEAD, plan.carriage_m, HELD_OUT)
+    assert again.carriage_m is None and again.in_view == again.total
+
+
+def test_carry_stays_when_the_view_is_clear_or_no_height_sees_more():
+    low = solve_overhead((0.45, 0.0), 0.12, 0.0, 0.10, RD).q_rad   # a floor grasp, before the back-away
+    assert _carry(FLOOR_AHEAD, 0.10, low).carriage_m is None         # not moved for the floor clearance
+    behind = [(-2.0, 0.0, 0.0)]
+    plan = _carry(behind, 0.90, HELD_OUT)
+    assert plan.carriage_m is None and plan.in_view == plan.in_view_before == 1
+
+
+def test_carry_sees_the_most_points_when_not_all_can_be():
+    # a floor point 0.6 m ahead is under the arm at every height; the far ones decide
+    plan = _carry([(0.6, 0.0, 0.0)] + FLOOR_AHEAD, 0.90, HELD_OUT)
+    assert plan.in_view == plan.total - 1 and plan.carriage_m is not None, plan
+    occ = folded_occluders(HELD_OUT, RD, holding=True, held_reach_m=V.held_reach_m, held_radius_m=V.held_radius_m)
+    assert min(o.centre_m[2] + plan.carriage_m - o.radius_m for o in occ) >= V.floor_clearance_m - 1e-9
