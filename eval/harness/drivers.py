@@ -69,13 +69,14 @@ class TrialContext:
         manip_x = float(self.rd.arm_base_in_base(0.3)[0, 3])
         return in_workspace(tb[:2], manip_x, arm.workspace_radius_min_m, arm.workspace_radius_max_m, arm.workspace_half_angle_deg)
 
-    def held(self, start_z: float, at_s: float | None = None) -> tuple[bool, str]:
-        """Is the target held (both fingers on it, lifted)? At robot time ``at_s`` (default: now)."""
+    def held(self, start_z: float, at_s: float | None = None, min_lift_m: float = LIFT_OK_M) -> tuple[bool, str]:
+        """Is the target held (both fingers on it, more than ``min_lift_m`` above ``start_z``)? At
+        robot time ``at_s`` (default: now)."""
         tr = self.truth.latest if at_s is None else (self.truth.at(at_s) or self.truth.latest)
         o = self.object_truth(self.spec.target, tr)
         fingers = {c.finger for c in tr.gripper_contacts if c.body == self.spec.target}
         lifted = o.pose.position_m[2] - start_z
-        return (lifted > LIFT_OK_M and fingers == {"left", "right"}), f"lifted {lifted * 100:.1f} cm, fingers {sorted(fingers)}"
+        return (lifted > min_lift_m and fingers == {"left", "right"}), f"lifted {lifted * 100:.1f} cm, fingers {sorted(fingers)}"
 
 
 def referee_click(ctx: TrialContext, click: Click, aimed_world: np.ndarray) -> tuple[bool, float, str]:

@@ -78,10 +78,16 @@ def grasp(ctx, outcomes):
             # 003 Fig. 2: a floor click with no object found near it is a point to drive to
             return False, DROVE_INSTEAD, "perception: segmentation", {}
         return None, "grasp not in the timeline", "", {}
-    # judged when the behaviour that grasped ended: a later one (the delivery) lets go of it
+    # lifted: judged when the grasp step ended; still held (both fingers on it): when the behaviour
+    # that grasped ended (after the back-away and the carry, which may lower the object below where
+    # it lay), not later: a later behaviour (the delivery) lets go of it
     ended = next((o for o in outcomes if any(st is s for st in o.get("steps", []))), {})
     at = (ended.get("header") or {}).get("stamp_s") or None
-    held, how = ctx.held(ctx.start_z[ctx.spec.target], at)
+    step_end = s.get("ended_s") or at
+    held, how = ctx.held(ctx.start_z[ctx.spec.target], step_end)
+    if held and at is not None and step_end is not None and at > step_end:
+        kept, how_kept = ctx.held(ctx.start_z[ctx.spec.target], at, min_lift_m=-math.inf)
+        held, how = kept, f"{how} at the grasp's end; {how_kept} at the behaviour's end"
     if s.get("outcome") == "cancelled":    # the executive stopped it (a monitor's fault, a stop): not the grasp's verdict
         return None, f"the grasp step was cancelled (truth: {how})", "", {}
     said = s.get("outcome") == "done"

@@ -470,7 +470,9 @@ def test_the_users_face_aim_is_the_human_button_on_the_floor_within_t_f_of_the_f
 
 def test_a_grasp_is_judged_when_its_behaviour_ended_not_after_the_delivery_let_go():
     """003's fetch: Grasp_On_Floor, then Deliver_To_Person releases the object. The grasp stage
-    asks truth at the grasp behaviour's end (its outcome's stamp), not at the trial's end."""
+    asks truth whether the object was lifted at the grasp step's end and still in both fingers at
+    the grasp behaviour's end (its outcome's stamp: after the back-away and the carry, which may
+    lower it below where it lay), not at the trial's end."""
     from types import SimpleNamespace
 
     from eval.protocols import checks
@@ -478,17 +480,33 @@ def test_a_grasp_is_judged_when_its_behaviour_ended_not_after_the_delivery_let_g
     asked = []
 
     class Ctx(SimpleNamespace):
-        def held(self, start_z, at_s=None):
-            asked.append(at_s)
-            return (at_s == 120.0), f"at {at_s}"
+        lowered = False   # the carry left the object below where it lay
+
+        def held(self, start_z, at_s=None, min_lift_m=0.03):
+            asked.append((at_s, min_lift_m))
+            if at_s == 100.0:
+                return True, "lifted"
+            if at_s == 120.0:
+                return (not self.lowered or min_lift_m < -1.0), "held"
+            return False, "released"
 
     ctx = Ctx(spec=SimpleNamespace(target="phone"), start_z={"phone": 0.0})
     grasp_out = {"behaviour": "Grasp_On_Floor", "outcome": "succeeded", "header": {"stamp_s": 120.0},
-                 "steps": [{"name": "grasp", "outcome": "done"}]}
+                 "steps": [{"name": "grasp", "outcome": "done", "ended_s": 100.0}]}
     deliver_out = {"behaviour": "Deliver_To_Person", "outcome": "succeeded", "header": {"stamp_s": 260.0},
                    "steps": [{"name": "hand over", "outcome": "done"}]}
     ok, detail, failure, _ = checks.grasp(ctx, [grasp_out, deliver_out])
-    assert asked == [120.0] and ok is True, (asked, detail, failure)
+    assert [a for a, _ in asked] == [100.0, 120.0] and ok is True, (asked, detail, failure)
+    # lowered by the carry (below where it lay, in both fingers): still a grasp
+    ctx.lowered = True
+    asked.clear()
+    ok, detail, failure, _ = checks.grasp(ctx, [grasp_out, deliver_out])
+    assert ok is True, (asked, detail, failure)
+    # dropped after the grasp step (in the back-away): not held
+    ctx2 = Ctx(spec=SimpleNamespace(target="phone"), start_z={"phone": 0.0})
+    ctx2.held = lambda start_z, at_s=None, min_lift_m=0.03: ((at_s == 100.0), "x")
+    ok, detail, failure, _ = checks.grasp(ctx2, [grasp_out, deliver_out])
+    assert ok is False and failure == "grasp: false verdict", (detail, failure)
 
 
 def test_a_user_who_cannot_see_the_target_is_placed_again_and_the_others_are_unchanged():
