@@ -23,8 +23,8 @@ import numpy as np
 
 from schemas.click import Click, ClickRequest
 from schemas.executive import BehaviourOutcome, ExecutiveState
-from schemas.sim import LaserPointerCmd, SnapshotReply, SnapshotRequest, Truth
-from eval.harness.stack import TruthLog
+from schemas.sim import SnapshotReply, SnapshotRequest, Truth
+from eval.harness.stack import Pointer, TruthLog
 from services.common.bus import Bus, Fifo, Latest
 from eval.finger_plot import plot_finger_forces, record_fingers
 from services.executive.cli import format_state
@@ -51,25 +51,34 @@ class SimUser:
         k = bus.keys
         self.bus = bus
         self.truth = TruthLog(bus)
+        self.pointer = Pointer(bus, self.truth)
         self.clicks = bus.subscribe(k.click, Click, Fifo(16))
         self.requests = bus.subscribe(k.click_request, ClickRequest, Fifo(8))
 
     async def first_truth(self, timeout_s: float = 30.0) -> Truth:
         return await self.truth.wait(lambda _t: True, timeout_s)
 
-    async def point_at(self, target_world: np.ndarray, *, request_id: str = "", timeout_s: float = 60.0) -> Click:
+    async def point_at(self, target_world: np.ndarray, *, request_id: str = "", timeout_s: float = 60.0,
+                       on_missed=None) -> Click:
         """Shine the laser at ``target_world`` until a click comes (answering ``request_id`` if
-        given); the laser goes off after."""
-        k = self.bus.keys
-        self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target_world)))
+        given), as a person does (`eval.harness.stack.Pointer`: when the robot is ready; off and on
+        again when nothing happens); the laser goes off after. A click that never came:
+        ``on_missed()`` is awaited with the laser still on (pictures of what the robot saw), then
+        the timeout is raised."""
+        t_end = time.monotonic() + timeout_s
+        await self.pointer.ready(min(10.0, timeout_s))
+        self.pointer.on(target_world)
         try:
-            t_end = time.monotonic() + timeout_s
-            while True:
-                click = await self.clicks.get(timeout=max(0.1, t_end - time.monotonic()))
-                if not request_id or click.request_id == request_id:
-                    return click
+            click = await self.pointer.wait_click(self.clicks, target_world, max(1.0, t_end - time.monotonic()),
+                                                  accept=lambda c: not request_id or c.request_id == request_id)
+            if click is None:
+                if on_missed is not None:
+                    await on_missed()
+                raise asyncio.TimeoutError(f"no click within {timeout_s:.0f} s of the laser on "
+                                           f"({self.pointer.repoints} time(s) off and on again)")
+            return click
         finally:
-            self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=False))
+            self.pointer.off()
 
     def click_error_m(self, click: Click, target_world: np.ndarray) -> tuple[float, float | None]:
         """The click's error against the point aimed at, and against the true spot at the
@@ -82,8 +91,8 @@ class SimUser:
         return aim, spot
 
 
-async def snapshot(bus: Bus, out: Path, name: str) -> list[str]:
-    """A chase-camera picture of the scene now, as ``out/<name>_chase.png``. The sim writes
+async def snapshot(bus: Bus, out: Path, name: str, cameras: tuple[str, ...] = ("chase",)) -> list[str]:
+    """A chase-camera picture of the scene now (or of ``cameras``), as ``out/<name>_<camera>.png``. The sim writes
     snapshots only into the stack's run folder (the secure stack's confinement): asked for there,
     copied here."""
     import shutil
@@ -93,7 +102,7 @@ async def snapshot(bus: Bus, out: Path, name: str) -> list[str]:
 
     st = await bus.query(bus.keys.supervisor("status"), Empty(), StackStatus, timeout=5)
     rep = await bus.query(bus.keys.sim_snapshot, SnapshotRequest(out_dir=str(Path(st.run_dir) / "snapshots" / name),
-                                                                 cameras=["chase"]), SnapshotReply, timeout=60)
+                                                                 cameras=list(cameras)), SnapshotReply, timeout=60)
     return [str(shutil.copy2(p, out / f"{name}_{Path(p).name}")) for p in rep.paths]
 
 
@@ -162,12 +171,17 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
     for stp in res.steps:
         n.info(f"    {stp.started_s - res.steps[0].started_s:6.1f} s  {stp.name:28s} {stp.outcome} {stp.detail}")
     await snapshot(bus, out, "2_grasped")
+    # lifted when the grasp step ended (the carry that follows the back-away lowers the held phone
+    # below the table top, away from the table), between both fingers now
     t = user.truth.latest
-    ph = next(o for o in t.objects if o.name == phone.name)
-    lifted = ph.pose.position_m[2] - phone.pose.position_m[2]
+    grasp_end = next((st.ended_s for st in res.steps if st.name == "grasp" and st.ended_s is not None), None)
+    t_lift = user.truth.at(grasp_end) if grasp_end is not None else t
+    ph_lift = next(o for o in t_lift.objects if o.name == phone.name)
+    lifted = ph_lift.pose.position_m[2] - phone.pose.position_m[2]
     held = {c.finger for c in t.gripper_contacts if c.body == phone.name} >= {"left", "right"}
     n.check(res.behaviour == "Grasp_On_Table" and res.outcome == "succeeded", "the robot chose Grasp_On_Table and succeeded")
-    n.check(lifted > 0.05 and held, f"truth: the phone is off the table ({lifted * 100:.0f} cm up) and between the fingers")
+    n.check(lifted > 0.05 and held, f"truth: the phone was lifted off the table ({lifted * 100:.0f} cm up when the grasp "
+                                    "ended) and is between the fingers")
     if res.outcome != "succeeded":
         _write(out, timelines, forces)
         return
@@ -175,7 +189,16 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
     chest = person_point_world(scenario.person, SELF_LOCAL_M)
     n.step("the user points the laser at the floor at their feet (the human button, radius t_f around their face)")
     await states.wait_for(lambda s: s.mode == "waiting", 30)
-    c3 = await user.point_at(chest)
+
+    async def missed() -> None:
+        # what the robot's omni views and the chase camera saw with the laser on (the demo fails)
+        try:
+            paths = await snapshot(bus, out, "missed_click", ("chase", "omni", "omni_left", "omni_right"))
+            n.info(f"no click: pictures of the laser on {', '.join(Path(p).name for p in paths)}")
+        except Exception as e:  # noqa: BLE001 - a picture is not a verdict
+            n.info(f"no click, and no pictures: {e}")
+
+    c3 = await user.point_at(chest, on_missed=missed)
     e, s3 = user.click_error_m(c3, chest)
     n.info(f"click {c3.id}: ({c3.point_m[0]:.2f}, {c3.point_m[1]:.2f}, {c3.point_m[2]:.2f}) m in base, {e * 100:.1f} cm from "
            "the floor point at the user's feet they aimed at" + (f", {s3 * 100:.1f} cm from the true spot at its time" if s3 is not None else ""))

@@ -29,6 +29,7 @@ import numpy as np
 from eval.harness.core import REPO, TRUTH_HZ, Aim, compose_for_eval, human_button_world, spot_note, spot_on_aim
 from schemas.click import Click, ClickRequest
 from schemas.common import Empty
+from schemas.interface import InterfaceState
 from schemas.sim import LaserPointerCmd, ResetRequest, SnapshotReply, SnapshotRequest, Truth
 from schemas.supervisor import StackStatus
 from services.common.bus import Bus, BusOptions, Fifo, Latest, QueryError
@@ -69,6 +70,85 @@ class TruthLog:
         self.samples.clear()
 
 
+# How a person uses the pointer (ours, not the papers'): the interface sees a spot by its *appearing*
+# (002 sec 4.1; services/interface/spot.py), so a spot already on when the robot begins to watch, or
+# when its view changes and it re-learns the background (the carriage moving the arm through the omni
+# image), is part of the background and never clicks. A person points when the robot shows it is
+# ready, and when nothing happens turns the laser off and on again.
+READY_TIMEOUT_S = 10.0    # wall s to wait for the robot's "ready" (watching, a frame seen); then points anyway
+REPOINT_AFTER_S = 10.0    # robot s of the laser on, the robot watching, no click: off and on again
+LASER_OFF_S = 1.0         # robot s the laser stays off before it comes back
+
+
+class Pointer:
+    """The user's hand on the laser pointer: on, off, wait for the robot's ready, re-point."""
+
+    def __init__(self, bus: Bus, truth: TruthLog) -> None:
+        self.bus, self.truth = bus, truth
+        self.state = bus.subscribe(bus.keys.interface_state, InterfaceState, Latest())
+        self.repoints = 0   # times the user turned the laser off and on again for want of a click
+
+    def on(self, target_world_m) -> None:
+        self.bus.publish(self.bus.keys.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target_world_m)))
+
+    def off(self) -> None:
+        self.bus.publish(self.bus.keys.sim_laser_pointer, LaserPointerCmd(on=False))
+
+    def _robot_now(self) -> float | None:
+        t = self.truth.latest
+        return None if t is None else t.header.stamp_s
+
+    def _watching(self) -> bool:
+        st = self.state.latest
+        return st is not None and st.listening and st.mode == "watching"
+
+    async def ready(self, timeout_s: float = READY_TIMEOUT_S) -> bool:
+        """Until the interface watches and has fed a frame to its detectors since (so a spot that
+        appears now rises over a background); False after ``timeout_s`` wall (the user points anyway)."""
+        t_end = time.monotonic() + timeout_s
+        frames0 = None
+        while time.monotonic() < t_end:
+            st = self.state.latest
+            if st is not None and st.listening:
+                if frames0 is None:
+                    frames0 = st.omni_frames_watched
+                elif st.omni_frames_watched > frames0:
+                    return True
+            else:
+                frames0 = None
+            await asyncio.sleep(0.05)
+        return False
+
+    async def wait_click(self, clicks, target_world_m, timeout_s: float, accept=None) -> Click | None:
+        """The next click ``accept`` takes (any, by default) within ``timeout_s`` wall, the laser on
+        at the target; after `REPOINT_AFTER_S` of robot time watched without one, off for
+        `LASER_OFF_S` and on again. None at the timeout (the laser is left on: the caller's pictures)."""
+        t_end = time.monotonic() + timeout_s
+        t_on = self._robot_now()
+        while (left := t_end - time.monotonic()) > 0:
+            try:
+                click = await clicks.get(timeout=min(0.25, left))
+                if accept is None or accept(click):
+                    return click
+                continue
+            except asyncio.TimeoutError:
+                pass
+            now = self._robot_now()
+            if now is None or t_on is None:
+                t_on = now
+                continue
+            if now - t_on >= REPOINT_AFTER_S and self._watching():
+                self.off()
+                try:
+                    await self.truth.wait(lambda t, t0=now: t.header.stamp_s >= t0 + LASER_OFF_S, min(10.0, max(0.1, left)), "the laser off")
+                except asyncio.TimeoutError:
+                    pass
+                self.on(target_world_m)
+                self.repoints += 1
+                t_on = self._robot_now()
+        return None
+
+
 class User:
     """The simulated user: aims the laser at what a trial names, until the robot takes the click."""
 
@@ -81,6 +161,7 @@ class User:
         self.missed = 0
         self.pictures: list[str] = []
         self.clicks = bus.subscribe(bus.keys.click, Click, Fifo(16))
+        self.pointer = Pointer(bus, truth)
 
     async def _spot_now(self, settle_s: float = 0.1, timeout_s: float = 2.0):
         """The true laser spot in a Truth sample at least ``settle_s`` of robot time after now."""
@@ -120,7 +201,7 @@ class User:
 
     def _point_at(self, target) -> None:
         """The laser on, at a world point."""
-        self.bus.publish(self.bus.keys.sim_laser_pointer, LaserPointerCmd(on=True, target_world_m=tuple(float(v) for v in target)))
+        self.pointer.on(target)
 
     def target_world(self, aim: Aim, scenario) -> np.ndarray:
         """Where the user aims: an object's centre (its bottom centre + half its height), a point,
@@ -160,18 +241,21 @@ class User:
         target = self.target_world(aim, scenario)
         if ask:
             self.bus.publish(k.click_request, ClickRequest(reason="the evaluation's user points", timeout_s=timeout_s))
-            await asyncio.sleep(0.1)
+        t_end = time.monotonic() + timeout_s
+        repoints0 = self.pointer.repoints
+        await self.pointer.ready(min(READY_TIMEOUT_S, timeout_s))
         self._point_at(target)
-        if aim.alternatives_m:
-            target = await self._visible(target, aim.alternatives_m)
         try:
-            click = await self.clicks.get(timeout=timeout_s)
-            return click, target, ""
-        except asyncio.TimeoutError:
+            if aim.alternatives_m:
+                target = await self._visible(target, aim.alternatives_m)
+            click = await self.pointer.wait_click(self.clicks, target, max(1.0, t_end - time.monotonic()))
+            if click is not None:
+                return click, target, ""
             await self._picture_missed()
-            return None, target, f"no click within {timeout_s:.0f} s of the laser on" + spot_note(None if self.truth.latest is None else self.truth.latest.laser_spot_world_m, target)
+            return None, target, (f"no click within {timeout_s:.0f} s of the laser on ({self.pointer.repoints - repoints0} time(s) "
+                                  "off and on again)") + spot_note(None if self.truth.latest is None else self.truth.latest.laser_spot_world_m, target)
         finally:
-            self.bus.publish(k.sim_laser_pointer, LaserPointerCmd(on=False))
+            self.pointer.off()
 
 
 class EvalStack:

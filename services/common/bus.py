@@ -176,6 +176,7 @@ class BusCounters:
     big_out: int = 0  # big puts sent with congestion control BLOCK
     refused_queries: int = 0  # queries refused by admission (too large, too many in flight)
     link_losses: int = 0  # transports to the router (or a peer) closed under this session (see Bus._on_transport)
+    closed_out: int = 0  # puts after the bus began to close (a callback still running at shutdown): dropped
     decode_errors_by_key: dict[str, int] = field(default_factory=lambda: collections.defaultdict(int))
 
 
@@ -419,7 +420,12 @@ class Publisher(Generic[M]):
         self.put_bytes(encode(msg))
 
     def put_bytes(self, payload: bytes) -> None:
-        """Publish already-encoded bytes (benchmarks, bad-payload tests)."""
+        """Publish already-encoded bytes (benchmarks, bad-payload tests). After the bus began to
+        close (a liveliness callback or a timer still running at shutdown) the put is dropped and
+        counted, not raised from an undeclared publisher."""
+        if self.bus.closing:
+            self.bus.counters.closed_out += 1
+            return
         if len(payload) >= BIG_PAYLOAD_BYTES:
             self.bus._put_big(self.key, payload, self.model.zenoh_encoding())
             return
@@ -465,6 +471,7 @@ class Bus:
         self.keys = Keys(self.options.namespace)
         self.counters = BusCounters()
         self.session: Any = None
+        self.closing = False  # close() has begun: puts are dropped (counters.closed_out)
         self.loop: asyncio.AbstractEventLoop | None = None
         self._subs: set[Subscription] = set()
         self._declared: list[Any] = []
@@ -501,6 +508,7 @@ class Bus:
     # -- lifecycle ----------------------------------------------------------------------------
     async def open(self) -> "Bus":
         self.loop = asyncio.get_running_loop()
+        self.closing = False
         conf = self.options.zenoh_config()
         # zenoh.open blocks while it connects; keep the loop responsive meanwhile
         self.session = await asyncio.to_thread(zenoh.open, conf)
@@ -529,6 +537,7 @@ class Bus:
                             "Zenoh makes it again", zid[:16], self.counters.link_losses)
 
     async def close(self) -> None:
+        self.closing = True
         listener, self._transport_listener = self._transport_listener, None
         if listener is not None:
             try:

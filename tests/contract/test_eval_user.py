@@ -1,6 +1,8 @@
 """The evaluation's simulated user on a loopback bus, against a stand-in for the sim's pointer:
 a user who sees their spot land on something else (the robot, after it drove closer) points at
-another point of the same table top, as a person would; a spot that lands where they aim is kept."""
+another point of the same table top, as a person would; a spot that lands where they aim is kept.
+The user points when the interface says it watches, and turns the laser off and on again when the
+robot, watching, takes no click (the detector sees a spot by its appearing)."""
 
 from __future__ import annotations
 
@@ -10,8 +12,9 @@ import math
 import numpy as np
 
 from eval.harness.core import Aim
-from eval.harness.stack import TruthLog, User
+from eval.harness.stack import LASER_OFF_S, REPOINT_AFTER_S, Pointer, TruthLog, User
 from schemas.common import Header, Pose2D
+from schemas.interface import InterfaceState
 from schemas.sim import LaserPointerCmd, Truth
 from services.common.bus import Fifo, Latest
 
@@ -104,3 +107,51 @@ async def test_the_next_trial_stops_a_behaviour_the_last_one_left_running(router
         assert await stack.settle_executive(timeout_s=5) and stops2.get_nowait() is None
         done.set()
         await task
+
+
+async def _interface(bus, listening: bool, stop: asyncio.Event) -> None:
+    """An interface's state at 20 Hz: watching (a frame fed to the detectors each time) or idle."""
+    frames = 0
+    while not stop.is_set():
+        frames += listening
+        bus.publish(bus.keys.interface_state, InterfaceState(mode="watching" if listening else "idle", listening=listening,
+                                                            omni_frames_watched=frames))
+        await asyncio.sleep(0.05)
+
+
+async def test_the_user_waits_for_the_robot_to_watch_before_pointing(router, namespace):
+    async with router.bus(namespace) as bus:
+        truth = TruthLog(bus)
+        stop = asyncio.Event()
+        idle = asyncio.create_task(_interface(bus, False, stop))
+        assert not await Pointer(bus, truth).ready(timeout_s=1.0)
+        stop.set()
+        await idle
+        stop.clear()
+        watching = asyncio.create_task(_interface(bus, True, stop))
+        assert await Pointer(bus, truth).ready(timeout_s=5.0)
+        stop.set()
+        await watching
+
+
+async def test_a_spot_the_watching_robot_does_not_take_is_turned_off_and_on_again(router, namespace):
+    async with router.bus(namespace) as bus:
+        stop = asyncio.Event()
+        tasks = [asyncio.create_task(_pointer(bus, set(), stop)), asyncio.create_task(_interface(bus, True, stop))]
+        truth = TruthLog(bus)
+        await truth.wait(lambda t: True, 10, "a first truth sample")
+        got = []   # (on, robot time when the command was heard)
+        bus.subscribe(bus.keys.sim_laser_pointer, LaserPointerCmd, Fifo(64),
+                      callback=lambda c: got.append((c.on, truth.latest.header.stamp_s)))
+        user = User(bus, truth)
+        # the stand-in sim runs at ~2x: 10 s of robot time are ~5 s of wall
+        click, _aimed, why = await user.click(Aim("point", point_m=AIM), None, ask=False, timeout_s=9.0)
+        stop.set()
+        for t in tasks:
+            await t
+        assert click is None and user.pointer.repoints >= 1 and "off and on again" in why, why
+        ons = [on for on, _ in got]
+        assert ons[:3] == [True, False, True] and ons[-1] is False, ons   # on, off, on again; off at the end
+        (_, t_on), (_, t_off), (_, t_on2) = got[:3]
+        assert REPOINT_AFTER_S - 0.3 <= t_off - t_on <= REPOINT_AFTER_S + 1.0, got
+        assert LASER_OFF_S - 0.1 <= t_on2 - t_off <= LASER_OFF_S + 1.0, got

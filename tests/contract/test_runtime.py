@@ -14,7 +14,7 @@ from schemas.click import Click
 from schemas.common import Empty
 from schemas.sim import Clock
 from services.common.actions import ActionClient
-from services.common.bus import Fifo, Latest, QueryError, QueryTimeout
+from services.common.bus import Bus, Fifo, Latest, QueryError, QueryTimeout
 from services.common.clock import Clock as RobotClock
 from tests.harness import ServiceUnderTest, bad_payload_sweep, heartbeat
 from tests.helpers.echo_service import CountGoal, count_spec
@@ -43,6 +43,18 @@ async def test_pubsub_fifo_and_latest(router, namespace):
         assert [c.point_m[0] for c in got] == list(range(10))
         last = await latest.wait_for(lambda c: c.point_m[0] == 9.0, 2)
         assert last.point_m == (9.0, 0.0, 0.0)
+
+
+async def test_a_put_while_the_bus_closes_is_dropped_and_counted_not_raised(router, namespace):
+    # a liveliness callback that publishes while its service shuts down (the executive's stop
+    # command, seen as "zenoh.ZError: Undeclared publisher" in a stack log) must not raise
+    a = await Bus(router.options(namespace), name="test").open()
+    pub = a.publisher(a.keys.service("t", "late"), Click)
+    pub.put(Click(point_m=(0, 0, 0), source="test"))
+    before = a.counters.msgs_out
+    await a.close()
+    pub.put(Click(point_m=(1, 0, 0), source="test"))
+    assert a.counters.closed_out == 1 and a.counters.msgs_out == before
 
 
 async def test_fifo_overflow_drops_oldest_and_counts(router, namespace):

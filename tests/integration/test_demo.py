@@ -19,7 +19,7 @@ def test_fetch_demo_grasps_the_phone_and_hands_it_over(tmp_path):
                          text=True, timeout=600, env=dict(os.environ, PYTHONPATH=str(REPO)), stdin=subprocess.DEVNULL)
     assert res.returncode == 0, res.stdout[-5000:] + res.stderr[-2000:]
     for line in ("ok   the robot chose Grasp_On_Table and succeeded",
-                 "ok   truth: the phone is off the table",
+                 "ok   truth: the phone was lifted off the table",
                  "ok   the robot chose Deliver_To_Person and succeeded",
                  "ok   truth: the phone was held out in the person's hand zone",
                  "demo passed"):
