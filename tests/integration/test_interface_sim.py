@@ -21,10 +21,10 @@ SIM_ENV = dict(env={"MUJOCO_GL": "egl"}, start_timeout_s=60)
 
 
 @contextlib.asynccontextmanager
-async def stack(router, namespace, scenario: str, speed="max"):
+async def stack(router, namespace, scenario: str, speed="max", interface: dict | None = None):
     async with router.bus(namespace) as bus, \
             ServiceUnderTest("sim", router, namespace, config={"speed": speed, "scenario": scenario}, **SIM_ENV), \
-            ServiceUnderTest("interface", router, namespace):
+            ServiceUnderTest("interface", router, namespace, config=interface):
         yield bus
 
 
@@ -84,12 +84,14 @@ async def test_a_spot_beside_the_robot_is_seen_by_a_side_view(router, namespace)
 
 
 # 60 s of robot time with the three omni views rendered in lockstep: 70 s wall alone on this machine,
-# past the default 120 s bound beside another worker (fresh clone at 7b2848f)
+# past the default 120 s bound beside another worker (fresh clone at 7b2848f) and past its own 240 s
+# wait for the frames (fresh clone at ea77b7d); so the front view only, a third of the renders
 @pytest.mark.timeout(300)
 async def test_no_click_in_60_s_without_the_laser_nor_from_a_green_object(router, namespace):
     """60 s of sim time listening, no laser, a laser-green toy block in the omni view: no click.
-    Then the laser on the phone still gives one (the block does not confuse the detector)."""
-    async with stack(router, namespace, "green_distractor") as bus:
+    Then the laser on the phone still gives one (the block does not confuse the detector). The
+    front omni view only: the block and the phone are in front of the robot."""
+    async with stack(router, namespace, "green_distractor", interface={"omni_cameras": ["omni"]}) as bus:
         clicks = bus.subscribe(bus.keys.click, Click, Fifo(8))
         clock = bus.subscribe(bus.keys.sim_clock, Clock, Latest())
         state = bus.subscribe(bus.keys.interface_state, InterfaceState, Latest())
