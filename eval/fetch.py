@@ -66,7 +66,7 @@ class SimUser:
         ``on_missed()`` is awaited with the laser still on (pictures of what the robot saw), then
         the timeout is raised."""
         t_end = time.monotonic() + timeout_s
-        await self.pointer.ready(min(10.0, timeout_s))
+        await self.pointer.ready(timeout_s)
         self.pointer.on(target_world)
         try:
             click = await self.pointer.wait_click(self.clicks, target_world, max(1.0, t_end - time.monotonic()),

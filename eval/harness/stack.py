@@ -104,8 +104,9 @@ class Pointer:
 
     async def ready(self, timeout_s: float = READY_TIMEOUT_S) -> bool:
         """Until the interface watches and has fed a frame to its detectors since (so a spot that
-        appears now rises over a background); False after ``timeout_s`` wall (the user points anyway)."""
-        t_end = time.monotonic() + timeout_s
+        appears now rises over a background); False after ``timeout_s`` wall, at most
+        `READY_TIMEOUT_S` (the user points anyway)."""
+        t_end = time.monotonic() + min(READY_TIMEOUT_S, timeout_s)
         frames0 = None
         while time.monotonic() < t_end:
             st = self.state.latest
@@ -243,7 +244,7 @@ class User:
             self.bus.publish(k.click_request, ClickRequest(reason="the evaluation's user points", timeout_s=timeout_s))
         t_end = time.monotonic() + timeout_s
         repoints0 = self.pointer.repoints
-        await self.pointer.ready(min(READY_TIMEOUT_S, timeout_s))
+        await self.pointer.ready(timeout_s)
         self._point_at(target)
         try:
             if aim.alternatives_m:
