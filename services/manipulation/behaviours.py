@@ -18,12 +18,13 @@ from schemas.manipulation import (
 from schemas.perception import HandSegmentRequest
 from schemas.specs import PERCEPTION_HAND_SEGMENT
 from services.common.actions import ActionFailed, GoalContext
+from services.common.kinematics import fk_tcp_in_arm_base
 from services.manipulation.arm import (
     Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid,
 )
 from services.manipulation.grasp import OverheadGrasp, Readings
 from services.manipulation.kinematics import (
-    OutsideWorkspace, fingertips_in_base, plan_overhead, solve_camera_over, solve_overhead, tips_z_in_base,
+    OutsideWorkspace, fingertips_in_base, plan_overhead, roll_near, solve_camera_over, solve_overhead, tips_z_in_base,
     workspace_check,
 )
 from services.manipulation.touch import TouchContact, TouchHold, joint_path_lead_m, plan_touch
@@ -132,7 +133,7 @@ class Behaviours:
                                                self.svc.io.snapshot().carriage_m, rd)
                         await sess.move_joints(start.q_rad, "approach")
                     step = "descend"
-                    machine = await self._run_grasp_machine(sess, ctx, xy, yaw, plan.surface_m, gcfg)
+                    machine, xy = await self._run_grasp_machine(sess, ctx, xy, yaw, plan.surface_m, gcfg)
                     o = machine.outcome
                     sess.watch = False
                     res = GraspResult(header=self.svc.header("base"), outcome=o.outcome, reason=o.reason, step=o.step,
@@ -152,12 +153,19 @@ class Behaviours:
                 self.svc.session = None
 
     async def _run_grasp_machine(self, sess: ArmSession, ctx: GoalContext, xy, yaw: float, surface_m: float,
-                                 gcfg) -> OverheadGrasp:
+                                 gcfg) -> tuple[OverheadGrasp, np.ndarray]:
         """The grasp machine (`grasp.py`) from where the gripper is, at rest above ``xy``: descend,
-        close (and raise), lift, check; readings in at the control rate, set-points out."""
+        (recentre,) close (and raise), lift, check; readings in at the control rate, set-points out.
+        Returns the machine and where the fingertips went down (``xy`` moved by its recentres)."""
         rd = self.rd
         s = await sess.wait(0.3, "approach")  # at rest: the machine's tare
         machine = OverheadGrasp(gcfg, surface_m, rd.gripper.max_aperture_m, self.cfg.motion.rate_hz)
+        # the left finger's side (the TCP's +y, the closing axis) in base, for the machine's sideways
+        # set-point (a recentre); the wrist roll kept continuous when the shifted point turns the arm
+        xy = np.asarray(xy, dtype=float)
+        left = fk_tcp_in_arm_base(s.q_rad, rd.arm)[:3, 1][:2]
+        left = left / max(float(np.linalg.norm(left)), 1e-9)
+        q_prev = np.asarray(s.q_rad, dtype=float)
         sess.start_motion(True)
         seen = 0
         while machine.outcome is None:
@@ -174,15 +182,17 @@ class Behaviours:
             step = machine.phase
             sess.expect(sp.expect_contact)
             try:
-                pose = solve_overhead(xy, sp.tips_z_m, yaw, s.carriage_m, rd)
+                pose = solve_overhead(xy + sp.shift_m * left, sp.tips_z_m, yaw, s.carriage_m, rd)
             except OutsideWorkspace as exc:
                 raise Abort("failed", exc.reason, step) from None
-            sess.stream_to(pose.q_rad)
+            q = roll_near(pose.q_rad, q_prev, rd)
+            q_prev = q
+            sess.stream_to(q)
             sess.gripper_to(sp.aperture_m, sp.effort_n)
             if machine.outcome is not None:
                 break
             s = await sess.tick(step)
-        return machine
+        return machine, xy + machine.outcome.shift_m * left
 
     # -- the 2008 eye-in-hand grasp (002 sec 4.4) ----------------------------------------------------
     async def _eye_in_hand_view(self, goal: GraspGoal, ctx: GoalContext, sess: ArmSession, plan, look):

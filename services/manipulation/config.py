@@ -56,6 +56,20 @@ class GraspConfig(_Frozen):
     forceplate_contact_n: float = Field(4.0, gt=0, description="the force plate 'detects a contact' (001 sec 4.4.1 gives "
                                                                 "no number): its vertical deviation from the collision-free "
                                                                 "table above the collision threshold of 001 sec 4.6.3, 4 N")
+    finger_on_top: Literal["close", "recentre"] = Field(
+        "recentre", description="what a descent ended by ONE finger's vertical contact with nothing between the fingers "
+        "(the palm IR dark) does. 'close' (literal 001 sec 4.4.1): close where it stopped; a finger standing on a cup's "
+        "rim then pinches the rim's top edge and lifts nothing. 'recentre' (not in the papers): the object's edge is under "
+        "that finger, so the gripper rises `recentre_rise_m`, moves `recentre_shift_m` toward that finger along the "
+        "closing axis and descends again (at most `max_recentres` times; both fingers on top, or the shifted point out "
+        "of reach, close as 001)")
+    recentre_shift_m: float = Field(_GRIP.pad_thickness_m + 0.004 + 0.010, gt=0, description="not in the papers: the "
+                                    "sideways move of a recentre: the finger's own width across the closing axis (its "
+                                    "6 mm pad and 4 mm strip, robot description: the edge it met is under it) and 1 cm, "
+                                    "the overhead grasp point's median error (`elle bench grasp-point`: 0.8 cm)")
+    recentre_rise_m: float = Field(0.01, gt=0, description="not in the papers: up this far above the finger's contact "
+                                                            "before the sideways move, so the finger clears the edge")
+    max_recentres: int = Field(1, ge=0, description="not in the papers: recentre at most this often per grasp")
     close_effort_n: float = Field(10.0, gt=0, le=_GRIP.max_effort_n,
                                   description="not in the papers: the finger effort cap while closing, above the 8 N stop")
     stop_force_n: float = Field(_GRIP.grasp_stop_force_n, gt=0, description="001 sec 4.4.1: close until a finger > 8 N")

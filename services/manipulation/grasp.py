@@ -6,6 +6,9 @@ the commanded yaw (the service moves it there: step ``approach``). Then:
 1. ``descend``: lower the fingertips until the palm IR sees something between the fingers, the
    force plate feels a contact, or a finger feels more than 1.0 N in the vertical direction
    (finger x, along the fingers); or until it has descended too far (``bottom``).
+   ``recentre`` (not in the papers, ``finger_on_top="recentre"``): when ONE finger's vertical
+   force ended the descent and the palm IR saw nothing, that finger stands on the object's edge
+   (a cup's rim): rise, move toward that finger along the closing axis, descend again.
 2. ``close``: close the gripper until it presses against the object or the surface; if neither
    finger feels more than 8 N and the fingers did not reach their minimum gap, ``raise`` by a
    small amount and close again, repeatedly. The 8 N is read across the fingers by default
@@ -47,6 +50,7 @@ class Setpoint:
     aperture_m: float
     effort_n: float
     expect_contact: bool
+    shift_m: float = 0.0    # the fingertips' midpoint this far from the grasp point toward the LEFT finger
 
 
 @dataclass
@@ -58,6 +62,7 @@ class Outcome:
     right_n: float
     aperture_m: float
     lifted_m: float = 0.0
+    shift_m: float = 0.0    # where it went down: this far from the grasp point toward the left finger
 
 
 @dataclass
@@ -91,6 +96,9 @@ class OverheadGrasp:
         self._t_last: float | None = None
         self._v = 0.0
         self._bottom_z = self.surface_m - self.cfg.descend_below_surface_m
+        self._shift = 0.0           # the set-point's sideways offset (toward the left finger), m
+        self._shift_goal = 0.0
+        self._recentres = 0
 
     # -- helpers --------------------------------------------------------------------------------
     def _enter(self, r: Readings, phase: str, text: str) -> None:
@@ -108,13 +116,23 @@ class OverheadGrasp:
 
     def _finish(self, r: Readings, outcome: str, reason: str, lifted: float = 0.0) -> Setpoint:
         lf, rf = self._mags(r)
-        self.outcome = Outcome(outcome, self.phase, reason, lf, rf, r.aperture_m, lifted)
+        self.outcome = Outcome(outcome, self.phase, reason, lf, rf, r.aperture_m, lifted, self._shift)
         self.events.append(Event(r.t_s, "done", f"{outcome}: {reason}"))
         return Setpoint(r.tips_z_m, r.aperture_m if outcome == "failed" else self.cfg.min_aperture_m,
-                        self.cfg.close_effort_n, True)
+                        self.cfg.close_effort_n, True, self._shift)
 
     def _close_sp(self, z: float, expect: bool = True) -> Setpoint:
-        return Setpoint(z, self.cfg.min_aperture_m, self.cfg.close_effort_n, expect)
+        return Setpoint(z, self.cfg.min_aperture_m, self.cfg.close_effort_n, expect, self._shift)
+
+    def _on_top(self, lt: np.ndarray, rt: np.ndarray) -> str:
+        """'left' / 'right' when that finger alone feels the vertical contact (the other below
+        half the contact threshold), else ''."""
+        lv, rv, c = abs(float(lt[0])), abs(float(rt[0])), self.cfg.finger_contact_n
+        if lv > c and rv < c / 2:
+            return "left"
+        if rv > c and lv < c / 2:
+            return "right"
+        return ""
 
     # -- the machine ----------------------------------------------------------------------------
     def step(self, r: Readings) -> Setpoint:
@@ -128,7 +146,7 @@ class OverheadGrasp:
             self._z_cmd = r.tips_z_m
             self._enter(r, "descend", f"descending from {100 * (r.tips_z_m - self.surface_m):.1f} cm above the surface")
         if self.outcome is not None:
-            return Setpoint(self._z_cmd, r.aperture_m, c.close_effort_n, True)
+            return Setpoint(self._z_cmd, r.aperture_m, c.close_effort_n, True, self._shift)
         lt, rt = self._tared(r)
 
         if self.phase == "descend":
@@ -147,6 +165,19 @@ class OverheadGrasp:
             elif r.tips_z_m <= self._bottom_z + 0.002 or (self._z_cmd <= self._bottom_z and
                                                            r.t_s - self._phase_t0 > 20.0):
                 why, self.contact = "descended to the lowest point without a contact", "bottom"
+            side = self._on_top(lt, rt) if self.contact == "finger" and self._ir_z is None else ""
+            if (why and side and c.finger_on_top == "recentre" and self._recentres < c.max_recentres):
+                self._recentres += 1
+                sgn = 1.0 if side == "left" else -1.0
+                self._shift_goal = self._shift + sgn * c.recentre_shift_m
+                self._z_cmd = r.tips_z_m + c.recentre_rise_m
+                self._enter(r, "recentre", f"contact: {why}, the {side} finger alone with nothing between the fingers: "
+                                           f"its edge is under it; up {100 * c.recentre_rise_m:.0f} cm, "
+                                           f"{100 * c.recentre_shift_m:.1f} cm toward the {side} finger, descending again "
+                                           f"({self._recentres}/{c.max_recentres})")
+                self._sub = "rise"
+                self.contact = ""
+                return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
             if why:
                 self._z_cmd = r.tips_z_m  # stop where it is
                 self._z_closed = r.tips_z_m
@@ -155,7 +186,22 @@ class OverheadGrasp:
             floor = self._bottom_z if self._ir_z is None else max(self._bottom_z, self._ir_z - c.palm_ir_follow_m)
             self._v = min(c.descend_speed_mps, self._v + c.accel_mps2 * dt)
             self._z_cmd = max(floor, self._z_cmd - self._v * dt)
-            return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True)  # the descent seeks contact
+            return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)  # seeks contact
+
+        if self.phase == "recentre":  # rise, then sideways at the descent's speed, then settle, then descend
+            if self._sub == "rise":
+                if abs(r.tips_z_m - self._z_cmd) < 0.002 or r.t_s - self._phase_t0 > 1.0:
+                    self._sub, self._phase_t0 = "shift", r.t_s
+            elif self._sub == "shift":
+                d = self._shift_goal - self._shift
+                self._shift += float(np.clip(d, -c.descend_speed_mps * dt, c.descend_speed_mps * dt))
+                if abs(self._shift_goal - self._shift) < 1e-6:
+                    self._sub, self._phase_t0 = "settle", r.t_s
+            elif r.t_s - self._phase_t0 >= 0.3:  # the arm caught up with the sideways set-point
+                self._v = 0.0
+                self._z_cmd = r.tips_z_m
+                self._enter(r, "descend", f"descending again {100 * self._shift:+.1f} cm toward the left finger")
+            return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
 
         if self.phase == "close":
             if c.close_stop_force == "squeeze":  # across the fingers: what the closing produces (config)
@@ -205,11 +251,11 @@ class OverheadGrasp:
                 if max(lf, rf) < c.detect_force_n:
                     self.outcome = Outcome("failed", "check", f"both fingers read less than {c.detect_force_n:.1f} N "
                                                               f"({lf:.2f}, {rf:.2f} N): nothing in the grasp (001 sec 4.4.1)",
-                                           float(lf), float(rf), r.aperture_m, lifted)
+                                           float(lf), float(rf), r.aperture_m, lifted, self._shift)
                 else:
                     self.outcome = Outcome("succeeded", "check", f"holding: {lf:.2f} / {rf:.2f} N at "
                                                                  f"{100 * r.aperture_m:.1f} cm", float(lf), float(rf),
-                                           r.aperture_m, lifted)
+                                           r.aperture_m, lifted, self._shift)
                 self.events.append(Event(r.t_s, "done", f"{self.outcome.outcome}: {self.outcome.reason}"))
             return self._close_sp(self._z_cmd)
         raise AssertionError(self.phase)

@@ -88,6 +88,19 @@ def solve_overhead(xy_base_m, tips_z_m: float, finger_yaw_base_rad: float, carri
     return ArmPose(float(carriage_m), q)
 
 
+def roll_near(q_rad, q_ref_rad, rd: RobotDescription) -> np.ndarray:
+    """``q_rad`` with its wrist roll turned by pi (the same overhead pose: the fingers are symmetric)
+    when that is nearer ``q_ref_rad``'s roll and within the joint's limits. `solve_overhead` keeps
+    the roll in [-pi/2, pi/2], so a small move of the point can flip it by pi near the ends."""
+    q = np.array(q_rad, dtype=float)
+    ref = float(np.asarray(q_ref_rad, dtype=float)[4])
+    lo, hi = rd.arm.q_min_rad[4], rd.arm.q_max_rad[4]
+    for alt in (q[4] - math.pi, q[4] + math.pi):
+        if lo <= alt <= hi and abs(alt - ref) < abs(q[4] - ref):
+            q[4] = alt
+    return q
+
+
 def reach_carriage(tips_z_m: float, rd: RobotDescription) -> float:
     """The carriage height for a horizontal reach at ``tips_z_m``: the shoulder at that height
     (the two links then reach farthest), clamped to the zenither's travel."""

@@ -131,3 +131,66 @@ async def test_the_eye_in_hand_grasp_finds_the_phone_and_holds_it(router, namesp
         assert p[2] > TABLE_1 + 0.02, f"the phone is at {p[2]:.3f} m, not lifted"
         assert {c.finger for c in world.gripper_contacts if c.body == "cellphone"} == {"left", "right"}
         await grasp.close()
+
+
+CUP_SCENE = """
+name = "cup_in_reach"
+description = "a cup 10 cm behind rect_table_1's edge, straight ahead; the robot at the fine-navigation pose"
+seed = 3
+floor = "tile"
+
+[robot]
+x_m = 0.0
+y_m = 0.0
+yaw_deg = 0.0
+carriage_height_m = 0.815
+
+[[surfaces]]
+name = "table"
+kind = "rect_table_1"
+x_m = 0.81
+y_m = 0.0
+
+[[objects]]
+kind = "cup"
+on = "table"
+behind_edge_m = 0.10
+lateral_m = 0.0
+yaw_deg = 0.0
+"""
+
+
+async def test_a_finger_on_the_cups_rim_recentres_and_the_cup_is_grasped(router, namespace, tmp_path):
+    """The grasp point 2.5 cm off the cup's centre along the closing axis (the clickable trial 43's
+    miss): one finger comes down on the rim with the palm IR dark; the grasp rises, moves 2 cm toward
+    that finger and descends again (``grasp.finger_on_top = recentre``) and holds the cup by contact
+    physics. With 001's close there (``close``) the same goal lifted nothing (trial 43, the unit
+    plant). Refereed from the sim's truth."""
+    scene = tmp_path / "cup_in_reach.toml"
+    scene.write_text(CUP_SCENE)
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": "max", "scenario": str(scene)}, **SIM), \
+            ServiceUnderTest("manipulation", router, namespace) as manip:
+        bus.clock = Clock(bus)
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        world = await truth.get(timeout=10)
+        cup = next(o for o in world.objects if o.category == "cup")
+        c = np.asarray(world.world_to_base(cup.pose.position_m), float)
+        yaw = math.pi / 2                                      # the fingers close along base y
+        goal_xy = (float(c[0]), float(c[1]) + 0.025)           # 2.5 cm toward one finger
+        grasp = ActionClient(bus, MANIP_GRASP)
+        res = await grasp.run(GraspGoal(grasp_m=(*goal_xy, TABLE_1), finger_yaw_rad=yaw, surface_height_m=TABLE_1),
+                              timeout_s=120)
+        log = manip.read_output()
+        assert res.state == "succeeded", (res.reason, log[-3000:])
+        assert "recentre: contact" in log, log[-3000:]
+        r = res.result
+        # it went down 2 cm nearer the cup's centre than the goal
+        moved = math.hypot(r.grasped_m[0] - goal_xy[0], r.grasped_m[1] - goal_xy[1])
+        assert abs(moved - 0.02) < 0.002 and abs(r.grasped_m[1] - c[1]) < 0.01, (r.grasped_m, c)
+        t_lift = bus.clock.now()
+        world = await truth.wait_for(lambda w: w.header.stamp_s > t_lift + 2.0, 20)
+        z = next(o for o in world.objects if o.category == "cup").pose.position_m[2]
+        assert z > cup.pose.position_m[2] + 0.08, f"the cup is at {z:.3f} m, not lifted"
+        assert {f.finger for f in world.gripper_contacts if f.body == "cup"} == {"left", "right"}, world.gripper_contacts
+        await grasp.close()

@@ -151,7 +151,7 @@ def test_the_descents_axial_press_does_not_end_the_close(rule, phase_after):
     begins. Read across the fingers (``squeeze``, the default), that is not the close's 8 N: the
     fingers go on closing. Read whole (``magnitude``, literal), the close ends before the fingers
     move and the grasp lifts nothing (three demo/test runs on 2026-12-15)."""
-    cfg = CFG.model_copy(update={"close_stop_force": rule})
+    cfg = CFG.model_copy(update={"close_stop_force": rule, "finger_on_top": "close"})  # one finger pressing: no recentre
     m = OverheadGrasp(cfg, SURFACE, 0.12, 50.0)
     rest = np.array([0.3, 0.0, 0.0])
     m.step(Readings(0.0, SURFACE + 0.2, 0.12, 0.0, rest, rest, False, 32.0))
@@ -164,3 +164,102 @@ def test_the_descents_axial_press_does_not_end_the_close(rule, phase_after):
         grip = np.array([0.3 + 12.0, 9.0, 0.0])
         m.step(Readings(0.06, SURFACE + 0.008, 0.05, 0.0, grip, rest, False, 32.0))
         assert m.phase == "lift"
+
+
+class CupPlant:
+    """A cup (outer radius 4 cm, 6 mm wall, 9.5 cm tall, hollow: the palm IR's beam down the middle
+    meets only its 6 mm bottom) whose centre is ``offset`` from the grasp point along the closing
+    axis (+ = toward the left finger). A finger's pad (inner face at +-aperture/2 from the fingertips'
+    midpoint, 1 cm wide outward) standing on the rim feels it vertically; the fingers grip the cup
+    only when both are outside it below the rim."""
+
+    R, WALL, H, BOTTOM, PAD = 0.04, 0.006, 0.095, 0.006, 0.010
+
+    def __init__(self, offset: float):
+        self.c = offset
+        self.z = SURFACE + CFG.start_above_surface_m
+        self.ap, self.ap_v, self.t, self.shift = 0.12, 0.0, 0.0, 0.0
+        self.held = self.around = False
+
+    def _on(self, sgn: float) -> bool:
+        """The finger on side ``sgn`` (+1 left) overlaps the rim from above."""
+        lo, hi = sorted((self.shift + sgn * self.ap / 2, self.shift + sgn * (self.ap / 2 + self.PAD)))
+        rims = [(self.c + self.R - self.WALL, self.c + self.R), (self.c - self.R, self.c - self.R + self.WALL)]
+        return any(lo < b and a < hi for a, b in rims)
+
+    def _straddles(self) -> bool:
+        return self.shift - self.ap / 2 < self.c - self.R and self.shift + self.ap / 2 > self.c + self.R
+
+    def readings(self):
+        top = SURFACE + self.H
+        fz = {s: (1000.0 * (top - self.z) if self.z < top and self._on(s) else 0.0) + 1000.0 * max(SURFACE - self.z, 0.0)
+              for s in (1.0, -1.0)}
+        grip = 10.0 if self.held else 0.0
+        ir = abs(self.shift - self.c) < self.R and self.z < SURFACE + self.BOTTOM
+        return Readings(self.t, self.z, self.ap, self.ap_v, np.array([0.3 + fz[1.0], grip, 0.0]),
+                        np.array([0.3 + fz[-1.0], -grip, 0.0]), ir, 32.0)
+
+    def apply(self, sp, dt=0.02):
+        self.t += dt
+        self.shift += (sp.shift_m - self.shift) * min(1.0, dt / 0.05)
+        top = SURFACE + self.H
+        # a finger that came down onto the rim cannot go lower
+        z_min = top if (self.z >= top - 0.001 and (self._on(1.0) or self._on(-1.0))) else SURFACE
+        self.z = max(z_min - 0.003, self.z + (sp.tips_z_m - self.z) * min(1.0, dt / 0.05))
+        if self.ap > 0.11:  # open: are the fingers either side of the cup? (closing, they push it to the middle)
+            self.around = self._straddles()
+        lo = 2 * self.R if (self.around and self.z < top - 0.01) else 0.002
+        tgt = max(sp.aperture_m, lo if not self.held else 2 * self.R)
+        new = self.ap + np.clip(tgt - self.ap, -0.1 * dt, 0.1 * dt)
+        self.ap_v, self.ap = (new - self.ap) / dt, new
+        if self.around and self.ap <= 2 * self.R + 1e-4 and self.z < top - 0.01:
+            self.held = True
+
+
+def _run_cup(offset: float, rule: str):
+    p = CupPlant(offset)
+    m = OverheadGrasp(CFG.model_copy(update={"finger_on_top": rule}), SURFACE, 0.12, 50.0)
+    while m.outcome is None and p.t < 40:
+        p.apply(m.step(p.readings()))
+    return m, p
+
+
+@pytest.mark.parametrize("offset", [0.025, -0.025, 0.03])
+def test_a_finger_on_a_cups_rim_recentres_toward_it_and_grasps(offset):
+    """The grasp point 2.5-3 cm off a cup's centre: one finger lands on the rim with the palm IR dark
+    (clickable trial 43, a cup on the kitchen counter). 001's close there pinches the rim's edge and
+    lifts nothing; the recentre rises, moves 2 cm toward that finger and descends again, past the rim."""
+    m, p = _run_cup(offset, "close")
+    assert m.outcome.outcome == "failed" and m.contact == "finger" and not any(e.step == "recentre" for e in m.events)
+    m, p = _run_cup(offset, "recentre")
+    rec = [e for e in m.events if e.step == "recentre"]
+    assert len(rec) == 1 and ("left" if offset > 0 else "right") in rec[0].text, m.events
+    assert m.outcome.outcome == "succeeded", m.events
+    assert m.outcome.shift_m == pytest.approx(np.sign(offset) * CFG.recentre_shift_m)
+    assert p.held
+
+
+def test_a_centred_cup_needs_no_recentre():
+    m, p = _run_cup(0.0, "recentre")
+    assert m.outcome.outcome == "succeeded" and not any(e.step == "recentre" for e in m.events)
+    assert m.outcome.shift_m == 0.0
+
+
+def test_both_fingers_on_top_close_as_001_and_recentres_are_capped():
+    """Both fingers pressing on a top wider than the gripper: 001's close, no recentre. One finger
+    on an edge that the shift does not clear: one recentre (max_recentres), then the close."""
+    m = OverheadGrasp(CFG, SURFACE, 0.12, 50.0)
+    rest, press = np.array([0.3, 0.0, 0.0]), np.array([2.3, 0.0, 0.0])
+    m.step(Readings(0.0, SURFACE + 0.1, 0.12, 0.0, rest, rest, False, 32.0))
+    m.step(Readings(0.02, SURFACE + 0.09, 0.12, 0.0, press, press, False, 32.0))
+    assert m.phase == "close" and m.contact == "finger"
+
+    m = OverheadGrasp(CFG, SURFACE, 0.12, 50.0)
+    t, z = 0.0, SURFACE + 0.1
+    m.step(Readings(t, z, 0.12, 0.0, rest, rest, False, 32.0))
+    while m.phase != "close" and t < 20:
+        t += 0.02
+        sp = m.step(Readings(t, z, 0.12, 0.0, press if z <= SURFACE + 0.05 else rest, rest, False, 32.0))
+        z = max(SURFACE + 0.05, sp.tips_z_m)
+    assert [e.step for e in m.events].count("recentre") == CFG.max_recentres == 1
+    assert m.phase == "close" and sp.shift_m == pytest.approx(CFG.recentre_shift_m)

@@ -14,7 +14,7 @@ from services.common.kinematics import fk_tcp_in_arm_base, finger_yaw_rad
 from services.common.robot import RobotDescription
 from services.manipulation.config import ManipulationConfig
 from services.manipulation.kinematics import (
-    OutsideWorkspace, carriage_for_surface, fingertips_in_base, plan_overhead, solve_overhead, tip_offset_m,
+    OutsideWorkspace, carriage_for_surface, fingertips_in_base, plan_overhead, roll_near, solve_overhead, tip_offset_m,
 )
 
 RD = RobotDescription.default()
@@ -118,3 +118,24 @@ def test_the_hand_camera_refuses_a_point_out_of_reach():
         solve_camera_over((1.5, 0.0), 0.30, 0.0, 0.10, rd)
     with pytest.raises(OutsideWorkspace, match="not a number"):
         solve_camera_over((float("nan"), 0.0), 0.30, 0.0, 0.10, rd)
+
+
+def test_a_recentre_near_the_rolls_end_keeps_the_wrist_from_flipping():
+    """The closing axis nearly radial puts the overhead roll near +-pi/2, where `solve_overhead`
+    wraps it: a 2 cm sideways move of the point (a recentre) would turn the wrist by pi mid-grasp.
+    `roll_near` keeps the roll nearest the last one, the same fingertips and closing axis."""
+    ab = RD.arm_base_in_base(0.5)[:3, 3]
+    xy = np.array([ab[0] + 0.25, ab[1]])
+    yaw = 0.0                                  # the closing axis along the arm's radial direction
+    a = solve_overhead(xy, 0.75, yaw, 0.5, RD).q_rad
+    flipped = None
+    for dy in np.linspace(-0.02, 0.02, 9):
+        b = solve_overhead(xy + (0.0, dy), 0.75, yaw, 0.5, RD).q_rad
+        if abs(b[4] - a[4]) > math.pi / 2:
+            flipped = b
+            near = roll_near(b, a, RD)
+            assert abs(near[4] - a[4]) < 0.3
+            assert np.allclose(fingertips_in_base(near, 0.5, RD), fingertips_in_base(b, 0.5, RD), atol=1e-9)
+            assert finger_yaw_rad(near) == pytest.approx(finger_yaw_rad(b), abs=1e-9)
+    assert flipped is not None, "the raw solution should flip somewhere along the 4 cm"
+    assert np.array_equal(roll_near(a, a, RD), a)
