@@ -193,17 +193,22 @@ async def run_executive(ctx: TrialContext, timeout_s: float) -> dict[str, Any] |
 
 def watch_nav_results(ctx: TrialContext) -> list:
     """Listen to Medium and Fine Navigation's published results (any goal id, the executive's too):
-    ``ctx.nav_results`` gets (action name, robot time, result dict) for each that succeeded, so the
-    referee can judge the surface height the robot estimated (a harness is a bus client like any)."""
+    ``ctx.nav_results`` gets (action name, robot time, result dict) for each, so the referee can
+    judge the surface height the robot estimated (a harness is a bus client like any); and to
+    manipulation's grasp results (``ctx.grasp_results``): where the gripper went down, for the
+    grasp point's distance from the object."""
     from schemas.action import Result
     from schemas.specs import NAV_FINE, NAV_MEDIUM
 
+    from schemas.specs import MANIP_GRASP
+
     ctx.nav_results = []
+    ctx.grasp_results = []   # manipulation's grasp results, any outcome: where the gripper went down
     subs = []
-    for spec in (NAV_MEDIUM, NAV_FINE):
-        def on_result(msg, name=spec.name) -> None:
+    for spec, out in ((NAV_MEDIUM, ctx.nav_results), (NAV_FINE, ctx.nav_results), (MANIP_GRASP, ctx.grasp_results)):
+        def on_result(msg, name=spec.name, out=out) -> None:
             if msg.result is not None:
-                ctx.nav_results.append((name, msg.header.stamp_s, msg.result.model_dump()))
+                out.append((name, msg.header.stamp_s, msg.result.model_dump()))
         subs.append(ctx.bus.subscribe(spec.key(ctx.bus.keys, "result", "*"), Result[spec.Result], Fifo(16), on_result))
     return subs
 

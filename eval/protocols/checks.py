@@ -91,16 +91,35 @@ def grasp(ctx, outcomes):
     if s.get("outcome") == "cancelled":    # the executive stopped it (a monitor's fault, a stop): not the grasp's verdict
         return None, f"the grasp step was cancelled (truth: {how})", "", {}
     said = s.get("outcome") == "done"
+    where, values = grasp_point(ctx, s)
     if held and said:
-        return True, f"truth: {how}", "", {}
+        return True, f"truth: {how}{where}", "", values
     if held != said:
-        return False, f"truth: {how}; the grasp step {s.get('outcome')}", "grasp: false verdict", {}
+        return False, f"truth: {how}; the grasp step {s.get('outcome')}{where}", "grasp: false verdict", values
     if s.get("outcome") in ("failed",) and is_software(classify_text(s.get("detail", ""), "grasp")):
-        return None, s.get("detail", ""), "", {}     # not tried: the stack could not (not available / running / built)
+        return None, s.get("detail", ""), "", values     # not tried: the stack could not (not available / running / built)
     tr = ctx.truth.latest
     o = ctx.object_truth(ctx.spec.target, tr)
     moved = math.dist(o.pose.position_m[:2], _start_xy(ctx))
-    return False, f"truth: {how}", "grasp: slip" if moved > 0.03 else "grasp: miss", {}
+    return False, f"truth: {how}{where}", "grasp: slip" if moved > 0.03 else "grasp: miss", values
+
+
+def grasp_point(ctx, step: dict) -> tuple[str, dict[str, Any]]:
+    """Where the gripper went down (manipulation's published grasp result during the grasp step,
+    ``grasped_m`` in base; drivers.watch_nav_results) against the target's true centre where it lay,
+    by truth at the result's time: ("; went down N cm from the object's centre", values)."""
+    t0, t1 = step.get("started_s"), step.get("ended_s")
+    res = [(t, r) for _, t, r in getattr(ctx, "grasp_results", [])
+           if r.get("grasped_m") is not None and (t0 is None or t >= t0 - 1.0) and (t1 is None or t <= t1 + 1.0)]
+    if not res or not hasattr(ctx, "start_xy"):
+        return "", {}
+    t, r = res[-1]
+    tr = ctx.truth.at(t) or ctx.truth.latest
+    x, y, th = tr.robot.x_m, tr.robot.y_m, tr.robot.theta_rad
+    g = r["grasped_m"]
+    gw = (x + math.cos(th) * g[0] - math.sin(th) * g[1], y + math.sin(th) * g[0] + math.cos(th) * g[1])
+    err = math.dist(gw, _start_xy(ctx))
+    return f"; went down {err * 100:.1f} cm from the object's centre", {"grasp_point_error_m": err}
 
 
 def _start_xy(ctx) -> tuple[float, float]:

@@ -509,6 +509,30 @@ def test_a_grasp_is_judged_when_its_behaviour_ended_not_after_the_delivery_let_g
     assert ok is False and failure == "grasp: false verdict", (detail, failure)
 
 
+def test_the_grasp_stage_says_how_far_from_the_objects_centre_the_gripper_went_down():
+    """Manipulation's published grasp result (``grasped_m``, base) during the grasp step, against
+    the target's true centre where it lay, through the robot's true pose at the result's time."""
+    from types import SimpleNamespace
+
+    from eval.protocols import checks
+
+    robot = SimpleNamespace(x_m=1.0, y_m=2.0, theta_rad=math.pi / 2)   # base x = world +y
+    tr = SimpleNamespace(robot=robot, objects=[SimpleNamespace(name="cup", pose=SimpleNamespace(position_m=(0.97, 2.5, 0.75)))])
+    ctx = SimpleNamespace(spec=SimpleNamespace(target="cup"), start_z={"cup": 0.75}, start_xy={"cup": (0.97, 2.5)},
+                          truth=SimpleNamespace(at=lambda t: tr, latest=tr), held=lambda *a, **k: (False, "lifted 0.0 cm"),
+                          object_truth=lambda name, t=None: tr.objects[0],
+                          grasp_results=[("grasp", 5.0, {"grasped_m": (0.5, 0.0, 0.75)}),       # an earlier grasp
+                                         ("grasp", 101.0, {"grasped_m": (0.5, 0.0, 0.75)})])    # world (1.0, 2.5)
+    out = {"behaviour": "Grasp_On_Table", "outcome": "failed", "header": {"stamp_s": 110.0},
+           "steps": [{"name": "grasp", "outcome": "failed", "started_s": 70.0, "ended_s": 101.0,
+                      "detail": "failed: both fingers read less than 1.5 N (0.30, 0.28 N): nothing in the grasp"}]}
+    ok, detail, failure, values = checks.grasp(ctx, [out])
+    assert ok is False and failure == "grasp: miss"
+    assert values["grasp_point_error_m"] == pytest.approx(0.03) and "went down 3.0 cm from the object's centre" in detail
+    ctx.grasp_results = ctx.grasp_results[:1]     # none during the step: nothing said
+    assert "went down" not in checks.grasp(ctx, [out])[1]
+
+
 def test_a_user_who_cannot_see_the_target_is_placed_again_and_the_others_are_unchanged():
     """The generator redraws the user's place (same rules, its own stream) when the ``sees`` check
     says their laser cannot reach the first target; a scene the check passes is the first draw."""
