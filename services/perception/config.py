@@ -261,6 +261,12 @@ class GraspConfig(_Frozen):
     """001 sec 4.4.2-4.4.3 and 4.5."""
 
     image_cell_m: float = Field(0.01, gt=0, description="4.4.2: 1 cm top-down binary image")
+    image_min_cell_fraction: float = Field(
+        0.0, ge=0, lt=1, description="not in the paper at > 0: a cell of the 1 cm image is occupied when it holds at least "
+        "this fraction of the median occupied cell's returns (0: the paper's binary image, any return). The laser's range "
+        "noise spills a few returns of an object's top into the cells beyond its edges, and the binary image keeps every "
+        "one: a 10 cm hand towel measures 12.0-12.5 cm across from the returns that truly hit it, so 001's rule takes the "
+        "raised-point grasp (`elle bench grasp-point`)")
     gripper_opening_m: float = Field(0.12, gt=0, description="4.4.2: 12 cm between the fingers")
     raised_band_m: float = Field(0.005, gt=0, description="4.4.2: points < 5 mm below the max height")
     flat_band_m: float = Field(0.10, gt=0, description="4.4.3: [z_top-0.1, z_top+0.1]")

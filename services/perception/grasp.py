@@ -68,8 +68,11 @@ def grasp_feature(object_points_base: np.ndarray, manipulator_xy: tuple[float, f
     lo = ij.min(axis=0)
     ij -= lo
     shape = ij.max(axis=0) + 1
-    image = np.zeros(tuple(shape), dtype=bool)
-    image[ij[:, 0], ij[:, 1]] = True
+    counts = np.zeros(tuple(shape), dtype=np.int64)
+    np.add.at(counts, (ij[:, 0], ij[:, 1]), 1)
+    image = counts > 0
+    if config.image_min_cell_fraction > 0:  # not in the paper: cells holding only a few spilled returns are empty
+        image = counts >= max(1.0, config.image_min_cell_fraction * float(np.median(counts[image])))
     occ = np.argwhere(image)
     origin = lo * cell
     centres = origin + (occ + 0.5) * cell
