@@ -262,11 +262,14 @@ class GraspConfig(_Frozen):
 
     image_cell_m: float = Field(0.01, gt=0, description="4.4.2: 1 cm top-down binary image")
     image_min_cell_fraction: float = Field(
-        0.0, ge=0, lt=1, description="not in the paper at > 0: a cell of the 1 cm image is occupied when it holds at least "
-        "this fraction of the median occupied cell's returns (0: the paper's binary image, any return). The laser's range "
-        "noise spills a few returns of an object's top into the cells beyond its edges, and the binary image keeps every "
-        "one: a 10 cm hand towel measures 12.0-12.5 cm across from the returns that truly hit it, so 001's rule takes the "
-        "raised-point grasp (`elle bench grasp-point`)")
+        0.25, ge=0, lt=1, description="not in the paper at > 0: a cell of the 1 cm image is occupied when it holds at least "
+        "this fraction of the median occupied cell's returns (a cell the object covers by about a quarter at the local "
+        "density); 0: the paper's binary image, any return. The laser's range noise spills a few returns of an object's "
+        "top into the cells beyond its edges and the binary image keeps every one: a 10 cm hand towel measured 12.5-14.2 "
+        "cm across, so 001's rule took the raised-point grasp at its corner (`elle bench grasp-point`, 25 objects x "
+        "table/floor x 2 seeds: the grasp point's median distance from the centre 0.79 cm with 0, 0.35 cm with 0.25; "
+        "over 2 cm in 15 and 9 of 55; the towel and the slipper 7 of 8 raised-point corners with 0, none with 0.25; "
+        "the bowl, book and plate raised either way)")
     gripper_opening_m: float = Field(0.12, gt=0, description="4.4.2: 12 cm between the fingers")
     raised_band_m: float = Field(0.005, gt=0, description="4.4.2: points < 5 mm below the max height")
     flat_band_m: float = Field(0.10, gt=0, description="4.4.3: [z_top-0.1, z_top+0.1]")

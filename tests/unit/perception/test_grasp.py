@@ -79,6 +79,32 @@ def test_gripper_opening_is_the_threshold():
     assert grasp_feature(pts, (0, 0), GraspConfig(gripper_opening_m=0.09)).rule == "raised_point"
 
 
+def _spilled_towel(center_xy=(0.35, 0.0), length_m=0.16, width_m=0.10, z0=0.70, height_m=0.03, n=6000, spill=0.03):
+    """A 16 x 10 cm towel's top as the laser sees it: the returns on the top, and ``spill`` of them
+    spread 1-2 cm past its long edges (the range noise along steep beams: a few per cell)."""
+    u = RNG.uniform(-0.5, 0.5, (n, 2)) * [length_m, width_m]
+    k = int(spill * n)
+    side = RNG.choice([-1.0, 1.0], k)
+    u[:k, 1] = side * (width_m / 2 + RNG.uniform(0.0, 0.02, k))
+    z = z0 + height_m + RNG.normal(0.0, 0.003, n)
+    return np.column_stack([u[:, 0] + center_xy[0], u[:, 1] + center_xy[1], z]).astype(np.float32)
+
+
+def test_cells_of_a_few_spilled_returns_do_not_widen_the_object():
+    """001's binary image marks any cell with a return: the 10 cm towel's spilled returns make it
+    12 cm or more across, the raised-point rule, a corner. With ``image_min_cell_fraction`` (0.25, the
+    default) those sparse cells are empty: the centroid rule, across the towel's 10 cm."""
+    pts = _spilled_towel()
+    paper = grasp_feature(pts, (0.0, 0.0), GraspConfig(image_min_cell_fraction=0.0))
+    assert paper.width_minor_m >= 0.12 and paper.rule == "raised_point"
+    g = grasp_feature(pts, (0.0, 0.0))
+    assert GraspConfig().image_min_cell_fraction == 0.25
+    assert g.rule == "centroid" and 0.095 <= g.width_minor_m <= 0.115, g.width_minor_m
+    np.testing.assert_allclose(g.position_base[:2], [0.35, 0.0], atol=0.005)
+    # a cell counts by its share of the median cell's returns, so a sparser scan is the same image
+    assert grasp_feature(pts[::4], (0.0, 0.0)).rule == "centroid"
+
+
 @pytest.fixture(scope="module")
 def table_and_wall_scans():
     h = 0.735
