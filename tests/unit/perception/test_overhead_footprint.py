@@ -72,3 +72,34 @@ def test_the_mixed_pixels_behind_a_tall_object_are_its_own_but_an_obstacle_behin
     with_cube = pipeline.plan_grasp(_tall_object_scene(rng, laser, True), click, (0.0, 0.0), PerceptionConfig(),
                                     origins_base=laser)
     assert with_cube.feature is not None and not with_cube.overhead.is_clear
+
+
+def _fringed_scene(rng) -> np.ndarray:
+    """A table and an 8 x 8 x 6 cm box top; its near edge's returns spill 2 cm toward the robot, a
+    few per cell (the range noise along the beam); and over that fringe, 2.5 cm above the top, a
+    handful of strays the segmentation leaves out (not connected to the box)."""
+    h, top = 0.735, 0.735 + 0.06
+    table = np.column_stack([rng.uniform(0.2, 0.8, 30000), rng.uniform(-0.3, 0.3, 30000), rng.normal(h, 0.002, 30000)])
+    table = table[~((table[:, 0] > 0.48) & (table[:, 0] < 0.58) & (np.abs(table[:, 1]) < 0.04))]
+    gx, gy = np.meshgrid(np.arange(0.50, 0.58, 0.002), np.arange(-0.04, 0.04, 0.002))
+    box = np.column_stack([gx.ravel(), gy.ravel(), rng.normal(top, 0.002, gx.size)])
+    fringe = np.column_stack([rng.uniform(0.48, 0.50, 60), rng.uniform(-0.04, 0.04, 60), rng.normal(top, 0.002, 60)])
+    strays = np.column_stack([rng.uniform(0.481, 0.489, 8), rng.uniform(-0.01, 0.01, 8), np.full(8, top + 0.025)])
+    return np.concatenate([table, box, fringe, strays]).astype(np.float32)
+
+
+def test_the_footprint_is_every_returns_cell_whatever_the_grasp_image_leaves_out():
+    """`grasp.image_min_cell_fraction` thins the grasp feature's image (the fringe's sparse cells are
+    not the object's width); the overhead check's footprint stays 001's binary image of all the
+    target's returns, so the strays over the fringe are the object's, not an obstacle (clickable
+    trial 36 at a3c207b: a cup vetoed by the overhead check when the footprint was the thinned image)."""
+    rng = np.random.default_rng(5)
+    pts = _fringed_scene(rng)
+    click = np.array([0.54, 0.0, 0.80])
+    cfg = PerceptionConfig()
+    assert cfg.grasp.image_min_cell_fraction > 0
+    plan = pipeline.plan_grasp(pts, click, (0.0, 0.0), cfg)
+    assert plan.feature is not None and plan.overhead.is_clear, plan.overhead.occupied_cells
+    # the grasp image itself did leave the fringe out
+    assert plan.feature.image.sum() < pipeline.grasp_feature(plan.scene.target_points(), (0.0, 0.0),
+                                                              cfg.grasp.model_copy(update={"image_min_cell_fraction": 0.0})).image.sum()
