@@ -165,11 +165,13 @@ async def test_a_finger_on_the_cups_rim_recentres_and_the_cup_is_grasped(router,
     miss): one finger comes down on the rim with the palm IR dark; the grasp rises, moves 2 cm toward
     that finger and descends again (``grasp.finger_on_top = recentre``) and holds the cup by contact
     physics. With 001's close there (``close``) the same goal lifted nothing (trial 43, the unit
-    plant). Refereed from the sim's truth."""
+    plant). Refereed from the sim's truth. At sim speed 2, as the stacks run: at speed max beside
+    another test worker a late control tick let the descent press on the rim until the force plate's
+    4 N ended it first, a contact that names no finger (a fresh-clone make test)."""
     scene = tmp_path / "cup_in_reach.toml"
     scene.write_text(CUP_SCENE)
     async with router.bus(namespace) as bus, \
-            ServiceUnderTest("sim", router, namespace, config={"speed": "max", "scenario": str(scene)}, **SIM), \
+            ServiceUnderTest("sim", router, namespace, config={"speed": "2", "scenario": str(scene)}, **SIM), \
             ServiceUnderTest("manipulation", router, namespace) as manip:
         bus.clock = Clock(bus)
         truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
