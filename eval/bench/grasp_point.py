@@ -18,6 +18,7 @@ overhead check (001 sec 4.4.3, with the laser origins the service passes) vetoes
 
     elle bench grasp-point --json            # 25 kinds x table/floor x 2 seeds (~5 min)
     elle bench grasp-point --kinds cup,pill_bottle --seeds 4
+    elle bench grasp-point --image-min-cell-fraction 0    # 001's binary image (the default leaves sparse cells out)
 """
 
 from __future__ import annotations
@@ -109,8 +110,12 @@ def run(argv: list[str] | None = None) -> dict:
     ap.add_argument("--kinds", default=",".join(TABLE3_CATEGORIES))
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--image-min-cell-fraction", type=float, default=None,
+                    help="perception's grasp.image_min_cell_fraction (default: the config's, 0.25; 0 = 001's binary image)")
     args = ap.parse_args(argv or [])
     cfg = PerceptionConfig()
+    if args.image_min_cell_fraction is not None:
+        cfg = cfg.model_copy(update={"grasp": cfg.grasp.model_copy(update={"image_min_cell_fraction": args.image_min_cell_fraction})})
     t0 = time.monotonic()
     trials = []
     for kind in args.kinds.split(","):
@@ -126,7 +131,7 @@ def run(argv: list[str] | None = None) -> dict:
     narrow = [t for t in seg if t["graspable"] and t["kind"] != "bowl"]
     res = {"trials": len(trials), "segmented": len(seg), "narrow": len(narrow),
            "veil_filter_default": cfg.grasp.veil_filter, "veil_min_angle_deg": cfg.grasp.veil_min_angle_deg,
-           "veil_neighbour_px": cfg.grasp.veil_neighbour_px,
+           "veil_neighbour_px": cfg.grasp.veil_neighbour_px, "image_min_cell_fraction": cfg.grasp.image_min_cell_fraction,
            "error": {v: _stats([t[v]["error_cm"] for t in narrow]) for v in VARIANTS},
            "mean_dx_cm": {v: round(float(np.mean([t[v]["dx_cm"] for t in narrow])), 2) if narrow else None for v in VARIANTS},
            "rule_flips": {v: sum(t[v]["rule"] != t["truth"]["rule"] for t in seg) for v in ("none", "shadows")},
