@@ -53,8 +53,9 @@ class GraspFeature:
     variance_minor_m2: float
     width_minor_m: float  # sqrt(12 var_minor + cell^2): the size compared with the gripper
     extent_minor_m: float  # extreme extent of the image along the minor axis (for reference)
-    image: np.ndarray  # bool[nx, ny], the 1 cm binary image
+    image: np.ndarray  # bool[nx, ny], the 1 cm image the features come from (`image_min_cell_fraction`)
     image_origin_xy: np.ndarray  # float64[2], lower corner of cell [0, 0]
+    returns_image: np.ndarray  # bool[nx, ny], 001's binary image: every cell with a return (the footprint)
 
 
 def grasp_feature(object_points_base: np.ndarray, manipulator_xy: tuple[float, float] | np.ndarray,
@@ -70,9 +71,10 @@ def grasp_feature(object_points_base: np.ndarray, manipulator_xy: tuple[float, f
     shape = ij.max(axis=0) + 1
     counts = np.zeros(tuple(shape), dtype=np.int64)
     np.add.at(counts, (ij[:, 0], ij[:, 1]), 1)
-    image = counts > 0
+    returns_image = counts > 0
+    image = returns_image
     if config.image_min_cell_fraction > 0:  # not in the paper: cells holding only a few spilled returns are empty
-        image = counts >= max(1.0, config.image_min_cell_fraction * float(np.median(counts[image])))
+        image = counts >= max(1.0, config.image_min_cell_fraction * float(np.median(counts[returns_image])))
     occ = np.argwhere(image)
     origin = lo * cell
     centres = origin + (occ + 0.5) * cell
@@ -117,6 +119,7 @@ def grasp_feature(object_points_base: np.ndarray, manipulator_xy: tuple[float, f
         extent_minor_m=extent_minor,
         image=image,
         image_origin_xy=origin,
+        returns_image=returns_image,
     )
 
 
@@ -269,7 +272,9 @@ def overhead_collision_check(points_base: np.ndarray, grasp_xy: np.ndarray, mani
 
 def footprint_mask(points_base: np.ndarray, feature: GraspFeature, config: GraspConfig = GraspConfig(),
                    dilate_cells: int = 1) -> np.ndarray:
-    """bool[M]: points whose (x, y) fall in the object's 1 cm top-down image (dilated by a cell).
+    """bool[M]: points whose (x, y) fall in the object's 1 cm top-down image of all its returns
+    (``feature.returns_image``, 001's binary image, whatever the features' image leaves out),
+    dilated by a cell.
 
     The overhead check must not count the object being grasped as an obstacle (001 sec 4.4.3);
     its segmented points are not all of its returns: range noise puts some of them above the
@@ -278,7 +283,7 @@ def footprint_mask(points_base: np.ndarray, feature: GraspFeature, config: Grasp
     """
     import scipy.ndimage as ndi
 
-    img = ndi.binary_dilation(feature.image, iterations=dilate_cells) if dilate_cells else feature.image
+    img = ndi.binary_dilation(feature.returns_image, iterations=dilate_cells) if dilate_cells else feature.returns_image
     ij = np.floor((np.asarray(points_base, np.float64)[:, :2] - feature.image_origin_xy) / config.image_cell_m).astype(np.int64)
     ok = (ij[:, 0] >= 0) & (ij[:, 0] < img.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < img.shape[1])
     out = np.zeros(len(ij), dtype=bool)

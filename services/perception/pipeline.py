@@ -111,10 +111,9 @@ def plan_grasp(points_base: np.ndarray, click_base: np.ndarray, manipulator_xy,
         pts = points_base if overhead_points_base is None else overhead_points_base
         # the object is not an obstacle: its segmented points, and whatever lies over its footprint
         # (all its returns, its veil too: the veil is the object's as far as the arm is concerned)
-        # (the footprint is 001's binary image, every return's cell: the grasp feature's image may
+        # (the footprint is every return's cell, `GraspFeature.returns_image`: the features' image may
         # leave sparse cells out, `grasp.image_min_cell_fraction`, and their returns are the object's)
-        binary = cfg.grasp.model_copy(update={"image_min_cell_fraction": 0.0})
-        whole = feat if (grasp_pts is obj and cfg.grasp.image_min_cell_fraction == 0) else grasp_feature(obj, manipulator_xy, binary)
+        whole = feat if grasp_pts is obj else grasp_feature(obj, manipulator_xy, cfg.grasp)
         ignore = footprint_mask(pts, whole, cfg.grasp)
         if overhead_points_base is None:
             ignore |= sc.target_mask()
