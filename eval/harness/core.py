@@ -310,6 +310,13 @@ def world_to_base(robot_xyt: tuple[float, float, float], p_world) -> tuple[float
     return (c * dx + s * dy, -s * dx + c * dy, float(p_world[2]))
 
 
+def base_to_world(robot_xyt: tuple[float, float, float], p_base) -> tuple[float, float, float]:
+    """`world_to_base`'s inverse: a point in the robot's ``base`` (at pose ``robot_xyt``) in world."""
+    x, y, th = robot_xyt
+    c, s = math.cos(th), math.sin(th)
+    return (x + c * p_base[0] - s * p_base[1], y + s * p_base[0] + c * p_base[1], float(p_base[2]))
+
+
 def in_workspace(target_base_xy, manip_x_m: float, r_min_m: float, r_max_m: float, half_angle_deg: float) -> tuple[bool, float, float]:
     """001 Fig. 8: the target 10-35 cm from the manipulator, within +-45 deg of straight ahead."""
     rx, ry = target_base_xy[0] - manip_x_m, target_base_xy[1]

@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from eval.harness.core import (
-    SOFTWARE_PREFIX, Stage, TrialResult, TrialSpec, classify_outcome, classify_text, finish, in_workspace, is_software,
-    world_to_base,
+    SOFTWARE_PREFIX, Stage, TrialResult, TrialSpec, base_to_world, classify_outcome, classify_text, finish, in_workspace,
+    is_software, world_to_base,
 )
 from eval.harness.stack import EvalStack, TruthLog, User
 from schemas.click import Click, ClickRequest, ClickStatus
@@ -84,10 +84,7 @@ def referee_click(ctx: TrialContext, click: Click, aimed_world: np.ndarray) -> t
     tr = ctx.truth.at(click.header.stamp_s)
     if tr is None or tr.laser_spot_world_m is None:
         return False, math.nan, "no true laser spot at the click's time"
-    th = tr.robot.theta_rad
-    c, s = math.cos(th), math.sin(th)
-    p = click.point_m
-    click_world = np.array([tr.robot.x_m + c * p[0] - s * p[1], tr.robot.y_m + s * p[0] + c * p[1], p[2]])
+    click_world = np.array(base_to_world((tr.robot.x_m, tr.robot.y_m, tr.robot.theta_rad), click.point_m))
     err = float(np.linalg.norm(click_world - np.asarray(tr.laser_spot_world_m)))
     gap = abs(tr.header.stamp_s - click.header.stamp_s)
     aim_err = float(np.linalg.norm(click_world - aimed_world))
@@ -198,9 +195,7 @@ def watch_nav_results(ctx: TrialContext) -> list:
     manipulation's grasp results (``ctx.grasp_results``): where the gripper went down, for the
     grasp point's distance from the object."""
     from schemas.action import Result
-    from schemas.specs import NAV_FINE, NAV_MEDIUM
-
-    from schemas.specs import MANIP_GRASP
+    from schemas.specs import MANIP_GRASP, NAV_FINE, NAV_MEDIUM
 
     ctx.nav_results = []
     ctx.grasp_results = []   # manipulation's grasp results, any outcome: where the gripper went down
@@ -326,9 +321,7 @@ async def run_stages(ctx: TrialContext, timeout_s: float) -> None:
                   target_radius_m=r, target_angle_deg=math.degrees(a), robot_says_inside=env.result.in_workspace)
         # the click in base now (odometry), for the features on the grasp scan
         o = odom.latest.pose
-        dx, dy = click_odom[0] - o.x_m, click_odom[1] - o.y_m
-        c, s = math.cos(o.theta_rad), math.sin(o.theta_rad)
-        click_base = (c * dx + s * dy, -s * dx + c * dy, click_odom[2])
+        click_base = world_to_base((o.x_m, o.y_m, o.theta_rad), click_odom)   # (odom as the world here)
         req = FeatureRequest(click_m=click_base, scan_id=scan_id)
         q = bus.keys.query
         try:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from eval.harness.core import classify_text, is_software, world_to_base
+from eval.harness.core import base_to_world, classify_text, is_software, world_to_base
 from eval.protocols.base import DROVE_INSTEAD, step_any, step_done
 
 
@@ -115,10 +115,8 @@ def grasp_point(ctx, step: dict) -> tuple[str, dict[str, Any]]:
         return "", {}
     t, r = res[-1]
     tr = ctx.truth.at(t) or ctx.truth.latest
-    x, y, th = tr.robot.x_m, tr.robot.y_m, tr.robot.theta_rad
-    g = r["grasped_m"]
-    gw = (x + math.cos(th) * g[0] - math.sin(th) * g[1], y + math.sin(th) * g[0] + math.cos(th) * g[1])
-    err = math.dist(gw, _start_xy(ctx))
+    gw = base_to_world((tr.robot.x_m, tr.robot.y_m, tr.robot.theta_rad), r["grasped_m"])
+    err = math.dist(gw[:2], _start_xy(ctx))
     return f"; went down {err * 100:.1f} cm from the object's centre", {"grasp_point_error_m": err}
 
 
