@@ -61,8 +61,8 @@ class GraspConfig(_Frozen):
         "(the palm IR dark) does. 'close' (literal 001 sec 4.4.1): close where it stopped; a finger standing on a cup's "
         "rim then pinches the rim's top edge and lifts nothing. 'recentre' (not in the papers): the object's edge is under "
         "that finger, so the gripper rises `recentre_rise_m`, moves `recentre_shift_m` toward that finger along the "
-        "closing axis and descends again (at most `max_recentres` times; both fingers on top, or the shifted point out "
-        "of reach, close as 001)")
+        "closing axis and descends again (at most `max_recentres` times; both fingers on top close as 001; a shifted "
+        "point the arm cannot reach fails the grasp with that reason)")
     recentre_shift_m: float = Field(_GRIP.pad_thickness_m + 0.004 + 0.010, gt=0, description="not in the papers: the "
                                     "sideways move of a recentre: the finger's own width across the closing axis (its "
                                     "6 mm pad and 4 mm strip, robot description: the edge it met is under it) and 1 cm, "

@@ -99,6 +99,7 @@ class OverheadGrasp:
         self._shift = 0.0           # the set-point's sideways offset (toward the left finger), m
         self._shift_goal = 0.0
         self._recentres = 0
+        self._sub = ""              # the recentre's sub-step: rise, shift, settle
 
     # -- helpers --------------------------------------------------------------------------------
     def _enter(self, r: Readings, phase: str, text: str) -> None:
