@@ -248,7 +248,7 @@ def _env_failure(env, spec) -> str:
         return f"{SOFTWARE_PREFIX}service hung (a monitor stopped the robot: {text.split('stop by ')[-1][:80].strip()})"
     if "is stale" in text or "stale_input" in text:
         return f"{SOFTWARE_PREFIX}stale input"
-    if env.state == "rejected" and ("no reply within" in reason or "unknown action" in reason):
+    if env.state == "rejected" and ("no reply within" in reason or "nothing answered" in reason or "unknown action" in reason):
         return f"{SOFTWARE_PREFIX}{spec.title} not available"
     if env.state == "timed_out":
         return "navigation: timeout" if spec.service == "navigation" else f"{SOFTWARE_PREFIX}timeout"

@@ -63,7 +63,7 @@ from schemas.common import Header
 from schemas.specs import ActionSpec
 
 from services.common.aio import within
-from services.common.bus import Bus, Fifo, QueryError, RequestError
+from services.common.bus import Bus, Fifo, QueryError, QueryTimeout, RequestError
 from services.common.clock import Clock, DeadlineExceeded
 
 log = logging.getLogger("elle.actions")
@@ -73,6 +73,9 @@ R = TypeVar("R", bound=BaseModel)
 
 CLEANUP_TIMEOUT_S = 5.0
 """Default bound (robot time) on a cancelled goal's clean-up, children included."""
+DEATH_GRACE_S = 0.5
+"""After a server's liveliness token vanished, how long (wall seconds) its goals' results may
+still arrive before the goals fail as lost with it."""
 RESULT_POLL_S = 1.0
 """While waiting for a result, the client asks the server for it this often (wall seconds)."""
 
@@ -185,6 +188,7 @@ class ActionServer(Generic[G, F, R]):
             bus.serve(spec.key(k, "cancel"), CancelRequest, GoalResponse, self._on_cancel),
             bus.serve(spec.key(k, "get_result"), ResultRequest, self.ResultMsg, self._on_get_result),
         ]
+        bus.action_servers.append(self)
 
     def _header(self) -> Header:
         return Header(stamp_s=self.clock.now())
@@ -299,6 +303,8 @@ class ActionServer(Generic[G, F, R]):
 
     async def close(self) -> None:
         await self.cancel_all()
+        if self in self.bus.action_servers:
+            self.bus.action_servers.remove(self)
         for e in self._entities:
             self.bus.undeclare(e)
         self._status_pub.close()
@@ -391,6 +397,7 @@ class ActionClient(Generic[G, F, R]):
         self.cleanup_timeout_s = cleanup_timeout_s
         self.GoalReq, self.FeedbackMsg, self.ResultMsg = _envelopes(spec)
         self._handles: dict[str, GoalHandle] = {}
+        self._death_tasks: set[asyncio.Task] = set()
         self.server_alive = False
         self._closed = False
         self._live_sub = bus.watch_liveliness(bus.keys.live(spec.service), self._on_liveliness)
@@ -400,8 +407,20 @@ class ActionClient(Generic[G, F, R]):
         self.server_alive = alive
         if not alive:
             for handle in list(self._handles.values()):
-                handle._finish(self.ResultMsg(goal_id=handle.goal_id, state="failed",
-                                              reason=f"server {self.service} died (liveliness token gone)"))
+                if not handle.done():
+                    task = asyncio.ensure_future(self._fail_unless_ended(handle))
+                    self._death_tasks.add(task)
+                    task.add_done_callback(self._death_tasks.discard)
+
+    async def _fail_unless_ended(self, handle: GoalHandle) -> None:
+        """The server's token vanished: its goals are lost, unless their results are still on their
+        way. A service stopping ends its goals and publishes their results before its session
+        closes, but the token's loss and the data come on separate paths and the loss can come
+        first: wait ``DEATH_GRACE_S`` (wall) for a result, then fail the goal."""
+        with contextlib.suppress(asyncio.TimeoutError):
+            await within(asyncio.shield(handle._done), DEATH_GRACE_S)
+        handle._finish(self.ResultMsg(goal_id=handle.goal_id, state="failed",
+                                      reason=f"server {self.service} died (liveliness token gone)"))
 
     def _on_status(self, st: ActionStatus) -> None:
         h = self._handles.get(st.goal_id)
@@ -440,17 +459,18 @@ class ActionClient(Generic[G, F, R]):
         try:
             resp = await self.bus.query(self.spec.key(k, "goal"), self.GoalReq(goal_id=gid, timeout_s=timeout_s, goal=goal),
                                         GoalResponse, timeout=accept_timeout_s)
+        except QueryTimeout as exc:  # nobody took it: say whom (the reason reaches the user)
+            handle._finish(self.ResultMsg(goal_id=gid, state="rejected", reason=f"{self.service} did not take the goal: {exc.reason}"))
+            return handle
         except QueryError as exc:
             handle._finish(self.ResultMsg(goal_id=gid, state="rejected", reason=exc.reason))
             return handle
         except BaseException:
             # cancelled while the server decided: it may have accepted the goal, which would then
             # run on with nobody to stop it (a stop pressed just after a goal was sent) — cancel
-            # it by its id, shielded, before the cancellation goes on
-            handle._finish(self.ResultMsg(goal_id=gid, state="rejected", reason="sending was cancelled"))
+            # it by its id and wait for its clean-up, shielded, before the cancellation goes on
             with contextlib.suppress(BaseException):
-                await asyncio.shield(self.bus.query(self.spec.key(k, "cancel"), CancelRequest(goal_id=gid), GoalResponse,
-                                                    timeout=2.0))
+                await asyncio.shield(self._cancel_unanswered(handle))
             raise
         if not resp.accepted:
             handle._finish(self.ResultMsg(goal_id=gid, state="rejected", reason=resp.reason))
@@ -458,6 +478,29 @@ class ActionClient(Generic[G, F, R]):
         if not handle.done():
             handle._watcher = asyncio.ensure_future(self._watch(handle))
         return handle
+
+    async def _cancel_unanswered(self, handle: GoalHandle) -> None:
+        """Cancel a goal whose sending was cancelled before the server's answer came. If the
+        server had accepted it (the cancel finds it running), wait (robot time, bounded by
+        ``cleanup_timeout_s``) for its terminal result like any cancelled goal: a parent cancelled
+        just after it started a child must not end before the child's clean-up (the contract
+        test's race, CI at 85aa0c0). A goal the server never ran ends ``rejected``."""
+        try:
+            resp = await self.bus.query(self.spec.key(self.bus.keys, "cancel"), CancelRequest(goal_id=handle.goal_id),
+                                        GoalResponse, timeout=2.0)
+        except QueryError as exc:
+            log.warning("cancel of %s (sending was cancelled): %s", handle.goal_id, exc)
+            resp = None
+        if resp is not None and resp.accepted:
+            try:
+                await self.clock.wait_for(asyncio.shield(handle._done), self.cleanup_timeout_s,
+                                          f"clean-up of goal {handle.goal_id}")
+            except asyncio.TimeoutError:
+                if await self._fetch_result(handle) is None:
+                    log.warning("goal %s did not end within %.1f s of its cancel", handle.goal_id, self.cleanup_timeout_s)
+        elif resp is not None:  # not running: it may have ended already (its result is kept), or never started
+            await self._fetch_result(handle)
+        handle._finish(self.ResultMsg(goal_id=handle.goal_id, state="rejected", reason="sending was cancelled"))
 
     async def _watch(self, handle: GoalHandle) -> None:
         """Until the goal ends: fetch its result when the status says it ended (or every

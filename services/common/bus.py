@@ -475,6 +475,7 @@ class Bus:
         self.loop: asyncio.AbstractEventLoop | None = None
         self._subs: set[Subscription] = set()
         self._declared: list[Any] = []
+        self._tokens: list[Any] = []  # liveliness tokens (also in _declared): close() leaves them to the session's close
         self._transport_listener: Any = None
         self._tasks: set[asyncio.Task] = set()
         self._decode_log_at: dict[str, float] = {}
@@ -483,6 +484,7 @@ class Bus:
         self.io: Any = None  # the owner's services.common.io.ServiceIO: keys outside it are refused / logged
         self.io_strict = False
         self.undeclared: set[str] = set()
+        self.action_servers: list[Any] = []  # services.common.actions.ActionServer on this bus: the owner ends their goals before it closes
 
     def _check_io(self, kind: str, key: str) -> None:
         """Keys a service touches must be in its declaration (services.common.io)."""
@@ -549,11 +551,17 @@ class Bus:
         for task in list(self._tasks):
             task.cancel()
         for entity in reversed(self._declared):
+            if entity in self._tokens:
+                continue
             try:
                 entity.undeclare()
             except Exception:
                 pass
         self._declared.clear()
+        # the liveliness tokens go with the session, after what it still has to send: undeclared
+        # on their own they overtook the data in flight (a declaration's priority), and a client
+        # heard "died" before the last result of a goal the service ended on its way out
+        self._tokens.clear()
         if self.session is not None:
             session, self.session = self.session, None
             await asyncio.to_thread(session.close)
@@ -576,6 +584,8 @@ class Bus:
             self._declared.remove(entity)
         except ValueError:
             pass
+        if entity in self._tokens:
+            self._tokens.remove(entity)
 
     def resources(self) -> dict[str, int]:
         """What this bus holds now: subscriptions, declared entities, tasks (leak tests)."""
@@ -644,6 +654,9 @@ class Bus:
         """One-off put (for a stream, declare a `publisher`)."""
         self._check_io("out", key)
         _check_key(key)
+        if self.closing or self.session is None:  # as Publisher.put_bytes: dropped and counted, not raised
+            self.counters.closed_out += 1
+            return
         payload = encode(msg)
         if len(payload) >= BIG_PAYLOAD_BYTES:
             self._put_big(key, payload, type(msg).zenoh_encoding())
@@ -737,11 +750,15 @@ class Bus:
         timeout: float = 5.0,
     ) -> P:
         """Ask the queryable on ``key``; the first good reply wins. `ErrorReply` -> `QueryError`."""
+        t0 = time.monotonic()
         replies = await self._get(key, request, timeout)
         if not replies:
             hint = "is the service running?"
             if self.options.credentials is not None:  # the secure stack's router drops what an identity may not ask
                 hint = f"is the service running, and may identity {self.options.credentials.identity!r} call it?"
+            waited_s = time.monotonic() - t0
+            if waited_s < 0.5 * timeout:  # the query ended with no answer: nothing serves the key (any more)
+                raise QueryTimeout(key, f"nothing answered (after {waited_s:.2f} s; {hint})")
             raise QueryTimeout(key, f"no reply within {timeout:.1f} s ({hint})")
         last_error = "no valid reply"
         for rkey, enc, data, is_err in replies:
@@ -898,6 +915,7 @@ class Bus:
     def declare_token(self, key: str) -> Any:
         token = self.session.liveliness().declare_token(key)
         self._declared.append(token)
+        self._tokens.append(token)
         return token
 
     def watch_liveliness(self, key_expr: str, on_change: Callable[[str, bool], Any]) -> Any:

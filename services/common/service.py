@@ -214,6 +214,13 @@ class Service:
             await self.teardown()
         except Exception:
             self.log.exception("teardown failed")
+        # goals a teardown left running end canceled, their clean-up done and their result
+        # published while the session is still open (their clients stop waiting at once)
+        for server in list(self.bus.action_servers):
+            try:
+                await server.cancel_all()
+            except Exception:
+                self.log.exception("ending the goals of %s failed", server.spec.title)
         for task in list(self._tasks):
             task.cancel()
         if self._tasks:

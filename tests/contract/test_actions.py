@@ -175,3 +175,57 @@ async def test_a_goal_cancelled_before_its_handler_starts_still_ends_canceled(ro
         ended = await status.wait_for(lambda s: s.goal_id == "g0" and s.state == "canceled", 5)
         assert ended.reason
         await server.close()
+
+
+async def test_a_sender_cancelled_before_the_servers_answer_waits_for_the_goals_clean_up(router, namespace):
+    """The race of CI at 85aa0c0: the server accepted and started a goal, and the sender was
+    cancelled before the acceptance reached it (a parent cancelled just after it started a child).
+    The sender's cancellation must go on only after the goal's clean-up, as for a goal it knew was
+    running — else the parent ends while its child still moves. The answer is held back here so the
+    cancellation lands in that window every time."""
+    async with router.bus(namespace) as bus, echo(router, namespace, "echo_d"):
+        cleanups = bus.subscribe(bus.keys.service("echo_d", "cleanup"), CleanupDone, Fifo(8))
+        status = bus.subscribe(count_spec("echo_d").key(bus.keys, "status"), ActionStatus, Fifo(64))
+        answered = asyncio.Event()
+        real_query = bus.query
+
+        async def held_back_query(key, request, model, timeout=5.0):
+            reply = await real_query(key, request, model, timeout=timeout)
+            if key.endswith("/goal"):
+                answered.set()
+                await asyncio.Event().wait()  # the answer never reaches the sender: it is cancelled first
+            return reply
+
+        bus.query = held_back_query
+        client = ActionClient(bus, count_spec("echo_d"))
+        send = asyncio.ensure_future(client.send(CountGoal(n=100_000, step_s=0.02, cleanup_s=0.3), timeout_s=60))
+        await asyncio.wait_for(answered.wait(), 10)
+        started = await status.wait_for(lambda s: s.state == "executing", 10)
+        send.cancel()
+        try:
+            await asyncio.wait_for(send, 15)
+        except asyncio.CancelledError:
+            pass
+        done = cleanups.get_nowait()
+        assert done is not None and done.goal_id == started.goal_id, \
+            "the sender's cancellation went on before the goal's clean-up"
+        ended = await status.wait_for(lambda s: s.goal_id == started.goal_id and s.state in ("canceled", "succeeded", "failed"), 5)
+        assert ended.state == "canceled"
+        await client.close()
+
+
+async def test_a_service_stopping_ends_its_running_goals_canceled_and_says_so(router, namespace):
+    """A service stopped while one of its goals runs (the echo has no teardown of its own): the
+    runtime cancels the goal, lets its clean-up run and publishes its result before the session
+    closes — the client hears "canceled", not the liveliness loss, and nothing is raised."""
+    async with router.bus(namespace) as bus:
+        cleanups = bus.subscribe(bus.keys.service("echo_e", "cleanup"), CleanupDone, Fifo(8))
+        async with echo(router, namespace, "echo_e") as svc:
+            client = ActionClient(bus, count_spec("echo_e"))
+            handle = await client.send(CountGoal(n=100_000, step_s=0.02, cleanup_s=0.2), timeout_s=60)
+            await asyncio.wait_for(handle.feedback.get(), 10)
+        res = await asyncio.wait_for(handle.result(), 15)
+        assert res.state == "canceled", res
+        assert (await cleanups.get(timeout=5)).goal_id == handle.goal_id
+        assert "Task exception was never retrieved" not in svc.output and "Traceback" not in svc.output, svc.output[-2000:]
+        await client.close()

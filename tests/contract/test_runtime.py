@@ -55,6 +55,9 @@ async def test_a_put_while_the_bus_closes_is_dropped_and_counted_not_raised(rout
     await a.close()
     pub.put(Click(point_m=(1, 0, 0), source="test"))
     assert a.counters.closed_out == 1 and a.counters.msgs_out == before
+    # a one-off put (an action's result from a goal still ending at shutdown: CI at 85aa0c0)
+    a.publish(a.keys.service("t", "late"), Click(point_m=(2, 0, 0), source="test"))
+    assert a.counters.closed_out == 2 and a.counters.msgs_out == before
 
 
 async def test_fifo_overflow_drops_oldest_and_counts(router, namespace):
@@ -105,7 +108,7 @@ async def test_service_pubsub_query_and_clean_stop(router, namespace):
 
 async def test_query_errors_are_readable(router, namespace):
     async with router.bus(namespace) as bus, ServiceUnderTest(ECHO, router, namespace, name="echo"):
-        with pytest.raises(QueryTimeout, match="no reply"):
+        with pytest.raises(QueryTimeout, match="nothing answered|no reply"):
             await bus.query(bus.keys.query("echo", "nobody-here"), Empty(), Clock, timeout=0.5)
         # a request of the wrong schema is answered with the reason, not silence
         with pytest.raises(QueryError, match="extra|wrong schema"):
