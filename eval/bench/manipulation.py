@@ -14,7 +14,9 @@ failures). A held object is then placed 10 cm to the side on the same surface (0
 success = resting upright (< 15 deg) within 3 cm of the goal. Every collision stop during these
 collision-free trials is a false alarm (001 sec 4.6.3). Collision trials put a wall segment in the
 arm's sweep to a grasp point: detected = the action ended ``collision``; the peak is the
-monitor's reading. Touch trials (003 sec IV-A, Fig. 9) put a wall where navigation's align_wall
+monitor's reading. Held-collision trials (``--held-collisions N``) grasp an object on the floor and
+place it through that wall (the collision with something in the hand; the squeeze on a soft
+object must not hide it, nor be taken for one). Touch trials (003 sec IV-A, Fig. 9) put a wall where navigation's align_wall
 leaves the robot (the manipulator's mount 45 cm from it, with a seeded alignment error of up to
 3 cm and 3 deg) and a Post-it at 0.7-1.1 m, up to 8 cm to the side; the touch gets the Post-it's
 centre as the click and the wall's normal with a 1 deg (sd) fit error. Success by truth (003
@@ -24,6 +26,7 @@ retract; the contact-point error is the truth contacts' distance from the click.
     elle bench manipulation --json
     elle bench manipulation --objects cellphone,tv_remote --surfaces table --trials 2 --collisions 3
     elle bench manipulation --objects "" --collisions 0 --touches 20 --json     # touch trials only
+    elle bench manipulation --objects hand_towel,slipper --collisions 0 --touches 0 --held-collisions 4
     elle bench manipulation --objects straw,plastic_fork --set perception.algorithms.segmentation.noise_filter=none
 """
 
@@ -252,6 +255,48 @@ async def _collision_trial(bus, clients, events, seed, tmp: Path) -> dict:
             "peak": max((e.value for e in ev), default=0.0), "kind": ev[0].kind if ev else ""}
 
 
+async def _held_collision_trial(bus, clients, truth, events, kind: str, seed, tmp: Path) -> dict:
+    """A collision while holding: ``kind`` on the floor 28 cm out at 0 deg from the manipulator,
+    the collision trials' wall at +20 deg; grasp it (perception's feature, as the grasp trials),
+    then place it at +40 deg: the transfer carries it into the wall. Detected = the place ended
+    ``collision``; which check saw it first is the monitor event's kind."""
+    grasp, place, stow, scan = clients
+    ab = RD.arm_base_in_base(0.2)[:3, 3]
+    xy = (float(ab[0] + 0.28), float(ab[1]))
+    path = tmp / f"held_collision_{seed}.toml"
+    path.write_text(_scenario(kind, "floor", xy, 90.0, seed, wall=True))
+    await _reset(bus, str(path), seed)
+    out: dict = {"seed": seed, "object": kind, "held": False, "detected": False, "peak": 0.0, "kind": ""}
+    world = await _truth_after(bus, truth, 0.5)
+    p0, _ = _obj(world, kind)
+    click = (float(p0[0]), float(p0[1]), 0.01)
+    sc = await scan.run(ScanGoal(preset="grasp", carriage_height_m=0.20, tilt_center_deg=RD.scan_tilt_centre_deg(0.20, click)),
+                        timeout_s=120)
+    if sc.state != "succeeded":
+        return {**out, "reason": f"scan: {sc.reason}"}
+    g = await bus.ask(_grasp_spec(), FeatureRequest(click_m=click, scan_id=sc.result.scan_id), timeout=20)
+    if g.grasp_m is None or g.finger_yaw_rad is None:
+        return {**out, "reason": f"grasp feature: {g.reason}"}
+    res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad, surface_height_m=g.surface_height_m,
+                                    rule=g.rule or "centroid"), timeout_s=180)
+    if res.result is None or res.result.outcome != "succeeded":
+        await stow.run(StowGoal(), timeout_s=120)
+        return {**out, "reason": f"grasp: {res.reason}"}
+    out["held"] = True
+    n = len(events)
+    a = math.radians(40.0)
+    goal = (float(ab[0] + 0.28 * math.cos(a)), float(ab[1] + 0.28 * math.sin(a)))
+    pres = await place.run(PlaceGoal(place_m=(*goal, g.surface_height_m), surface_height_m=g.surface_height_m), timeout_s=180)
+    ev = events[n:]
+    r = pres.result
+    out.update(detected=bool(r is not None and r.outcome == "collision"), outcome=r.outcome if r is not None else pres.state,
+               reason=pres.reason, peak=max((e.value for e in ev), default=0.0), kind=ev[0].kind if ev else "")
+    world = await _truth_after(bus, truth, 0.3)
+    out["wall_contact_at_end"] = any(c.body.startswith("wall") for c in world.gripper_contacts)
+    await stow.run(StowGoal(), timeout_s=120)
+    return out
+
+
 def _touch_scenario(rng, seed: int) -> tuple[str, np.ndarray, np.ndarray]:
     """A wall where align_wall leaves the robot (seeded alignment error) and a Post-it on it:
     (the scenario, the Post-it's centre in world = base, the wall's true unit normal)."""
@@ -324,7 +369,7 @@ async def _main(args) -> dict:
     rng = np.random.default_rng(args.seed)
     objects = [o for o in args.objects.split(",") if o]
     surfaces = [s for s in args.surfaces.split(",") if s]
-    trials, collisions, touches = [], [], []
+    trials, collisions, touches, held_collisions = [], [], [], []
     t_wall = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench-manip-") as tmpd:
         tmp = Path(tmpd)
@@ -358,6 +403,17 @@ async def _main(args) -> dict:
                 collisions.append(await _collision_trial(bus, clients, events, seed, tmp))
                 if not args.quiet:
                     print(f"  collision trial {i + 1}: {collisions[-1]}", flush=True)
+            held_kinds = [o for o in args.held_collision_objects.split(",") if o]
+            for i in range(args.held_collisions):
+                seed += 1
+                kind = held_kinds[i % len(held_kinds)]
+                try:
+                    held_collisions.append(await _held_collision_trial(bus, clients, truth, events, kind, seed, tmp))
+                except Exception as exc:  # a trial that broke is reported, not hidden
+                    held_collisions.append({"seed": seed, "object": kind, "held": False, "detected": False, "peak": 0.0,
+                                            "kind": "", "reason": f"bench error: {exc!r}"})
+                if not args.quiet:
+                    print(f"  held collision trial {i + 1}: {held_collisions[-1]}", flush=True)
             for c in clients:
                 await c.close()
         if args.touches:
@@ -390,7 +446,12 @@ async def _main(args) -> dict:
                 for c in clients:
                     if c is not None:
                         await c.close()
-    return _summary(trials, collisions, time.monotonic() - t_wall, args, touches)
+    out = _summary(trials, collisions, time.monotonic() - t_wall, args, touches)
+    held = [c for c in held_collisions if c["held"]]
+    out.update(held_collision_trials=len(held), held_collision_detected=sum(c["detected"] for c in held),
+               held_collision_kinds=[c["kind"] for c in held], held_collision_peak=[round(c["peak"], 2) for c in held],
+               held_collision_log=held_collisions)
+    return out
 
 
 def _line(t: dict) -> str:
@@ -477,7 +538,10 @@ def report(r: dict) -> str:
              f"success {100 * r['grasp_success_rate']:.0f} % (truth), verdict agreement {100 * r['verdict_agreement']:.0f} % "
              f"({r['false_successes']} false successes, {r['false_failures']} false failures)",
              f"place {100 * r['place_success_rate']:.0f} % of {r['place_trials']}; collisions detected "
-             f"{r['collision_detected']}/{r['collision_trials']} (peaks {r['collision_peak_deviation']}); false alarms "
+             f"{r['collision_detected']}/{r['collision_trials']} (peaks {r['collision_peak_deviation']})"
+             + (f", while holding {r['held_collision_detected']}/{r['held_collision_trials']} (first check "
+                f"{r['held_collision_kinds']}, peaks {r['held_collision_peak']})" if r.get("held_collision_trials") else "")
+             + "; false alarms "
              f"{r['false_alarms']} over {r['false_alarm_motions']} motions; grasp p50 {r['grasp_time_p50_s']} s robot, "
              f"{r['grasp_wall_p50_s']} s wall; {r['wall_s']} s in all",
              f"touch {100 * r['touch_success_rate']:.0f} % of {r['touch_trials']} (truth: pressed within the Post-it; "
@@ -496,6 +560,10 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--surfaces", default="floor,table")
     ap.add_argument("--trials", type=int, default=1, help="per object and surface")
     ap.add_argument("--collisions", type=int, default=3)
+    ap.add_argument("--held-collisions", type=int, default=0,
+                    help="collision trials while holding: grasp an object, then place it through a wall")
+    ap.add_argument("--held-collision-objects", default="hand_towel,tv_remote",
+                    help="what the held-collision trials hold (in turn)")
     ap.add_argument("--touches", type=int, default=10, help="touch trials (003 sec IV-A)")
     ap.add_argument("--touch-speed", type=float, default=2.0, help="the sim's speed for the touch trials")
     ap.add_argument("--seed", type=int, default=11)

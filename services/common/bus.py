@@ -475,7 +475,6 @@ class Bus:
         self.loop: asyncio.AbstractEventLoop | None = None
         self._subs: set[Subscription] = set()
         self._declared: list[Any] = []
-        self._tokens: list[Any] = []  # liveliness tokens (also in _declared): close() leaves them to the session's close
         self._transport_listener: Any = None
         self._tasks: set[asyncio.Task] = set()
         self._decode_log_at: dict[str, float] = {}
@@ -550,18 +549,16 @@ class Bus:
             sub.close()
         for task in list(self._tasks):
             task.cancel()
+        # reverse order: a service's liveliness token (declared after its setup) goes first, so its
+        # clients and monitors hear of the stop before its queryables vanish. The token's loss can
+        # overtake the last results the service published on its way out (a declaration's path):
+        # an ActionClient waits DEATH_GRACE_S for them before it fails a goal as died.
         for entity in reversed(self._declared):
-            if entity in self._tokens:
-                continue
             try:
                 entity.undeclare()
             except Exception:
                 pass
         self._declared.clear()
-        # the liveliness tokens go with the session, after what it still has to send: undeclared
-        # on their own they overtook the data in flight (a declaration's priority), and a client
-        # heard "died" before the last result of a goal the service ended on its way out
-        self._tokens.clear()
         if self.session is not None:
             session, self.session = self.session, None
             await asyncio.to_thread(session.close)
@@ -584,8 +581,6 @@ class Bus:
             self._declared.remove(entity)
         except ValueError:
             pass
-        if entity in self._tokens:
-            self._tokens.remove(entity)
 
     def resources(self) -> dict[str, int]:
         """What this bus holds now: subscriptions, declared entities, tasks (leak tests)."""
@@ -915,7 +910,6 @@ class Bus:
     def declare_token(self, key: str) -> Any:
         token = self.session.liveliness().declare_token(key)
         self._declared.append(token)
-        self._tokens.append(token)
         return token
 
     def watch_liveliness(self, key_expr: str, on_change: Callable[[str, bool], Any]) -> Any:

@@ -187,6 +187,12 @@ class MonitorConfig(_Frozen):
     """Collision detection with the force sensors (001 sec 4.6.3), at sensor rate in every motion."""
 
     finger_jump_n: float = Field(2.5, gt=0, description="001 sec 4.6.3: a change of the finger force's magnitude > 2.5 N")
+    finger_signal: Literal["magnitude", "net_when_holding"] = Field(
+        "magnitude", description="'magnitude' = 001 sec 4.6.3: each finger's force magnitude. 'net_when_holding' (not in "
+                                 "the papers): while both fingers squeeze something (>= the grasp's 1.5 N at the "
+                                 "motion's start), the change of the two sensors' vector sum: the squeeze on a held "
+                                 "object cancels in it (a soft object's varies by 3-5 N as the arm moves), a contact "
+                                 "with the world does not")
     forceplate_force_n: float = Field(4.0, gt=0, description="001 sec 4.6.3: deviation from the collision-free wrench > 4 N")
     forceplate_torque_nm: float = Field(2.0, gt=0, description="001 sec 4.6.3: ... or > 2 Nm")
     table_path: str = Field("services/manipulation/data/forceplate_table.json",

@@ -38,29 +38,57 @@ class Collision:
     reason: str
 
 
-class FingerJumpMonitor:
-    """001 sec 4.6.3: |f| changing by more than ``jump_n`` since the reference = a collision."""
+FINGER_SIGNALS = ("magnitude", "net_when_holding")
 
-    def __init__(self, jump_n: float, window: int = 3):
+
+class FingerJumpMonitor:
+    """001 sec 4.6.3: |f| changing by more than ``jump_n`` since the reference = a collision.
+
+    ``signal="magnitude"`` is 001's: each finger's force magnitude. ``"net_when_holding"`` (not in
+    the papers): when the reference shows both fingers squeezing (each >= ``holding_n``, 001 sec
+    4.4.1's 1.5 N: something is held), the change of the *net* finger force (the vector sum of the
+    two sensors; their frames are parallel, both the hand's) is compared instead. The squeeze on
+    the held object is internal to fingers + object and cancels in the sum, a contact with the
+    world does not: a soft object's squeeze varying by 3-5 N as the arm moves (the towel and the
+    slipper, session 12's bench) is no collision, a push on the object or a finger still is. With
+    an empty gripper both signals are the same test."""
+
+    def __init__(self, jump_n: float, window: int = 3, signal: str = "magnitude", holding_n: float = 1.5):
+        if signal not in FINGER_SIGNALS:
+            raise ValueError(f"finger signal {signal!r}: one of {FINGER_SIGNALS}")
         self.jump_n = jump_n
         self.window = window
+        self.signal = signal
+        self.holding_n = holding_n
         self._hist: deque[np.ndarray] = deque(maxlen=window)
         self.reference: np.ndarray | None = None
+        self.holding = False  # the reference was taken with both fingers squeezing (net_when_holding)
 
     def rebase(self) -> None:
         """An expected contact ended (or a motion starts): the next samples are the reference."""
         self.reference = None
+        self.holding = False
         self._hist.clear()
 
     def update(self, left_f: np.ndarray, right_f: np.ndarray, expect_contact: bool = False) -> Collision | None:
-        mags = np.array([float(np.linalg.norm(np.asarray(left_f)[:3])), float(np.linalg.norm(np.asarray(right_f)[:3]))])
-        self._hist.append(mags)
+        lf, rf = np.asarray(left_f, float)[:3], np.asarray(right_f, float)[:3]
+        # one row per sample: [|left|, |right|, net x, net y, net z]
+        self._hist.append(np.concatenate([[np.linalg.norm(lf), np.linalg.norm(rf)], lf + rf]))
         m = np.median(np.array(self._hist), axis=0)
         if expect_contact or self.reference is None:
             if len(self._hist) >= self.window or expect_contact:
                 self.reference = m
+                self.holding = self.signal == "net_when_holding" and bool(np.all(m[:2] >= self.holding_n))
             return None
-        d = np.abs(m - self.reference)
+        if self.holding:
+            d_net = float(np.linalg.norm(m[2:] - self.reference[2:]))
+            if d_net > self.jump_n:
+                return Collision("finger_force_jump", d_net, self.jump_n,
+                                 f"the net force on the fingers holding the object changed by {d_net:.2f} N "
+                                 f"(> {self.jump_n:.1f} N) in a motion that expected no contact (001 sec 4.6.3's "
+                                 f"threshold on the two sensors' sum: the squeeze cancels in it)")
+            return None
+        d = np.abs(m[:2] - self.reference[:2])
         i = int(np.argmax(d))
         if d[i] > self.jump_n:
             side = ("left", "right")[i]

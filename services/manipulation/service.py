@@ -84,7 +84,8 @@ class ManipulationService(Service):
         m = self.config.monitor
         plate = None if self.table is None else ForcePlateMonitor(self.table, m.forceplate_force_n, m.forceplate_torque_nm,
                                                                   m.tare, m.smoothing, m.neighbours)
-        return CollisionMonitor(FingerJumpMonitor(m.finger_jump_n, m.smoothing), plate)
+        return CollisionMonitor(FingerJumpMonitor(m.finger_jump_n, m.smoothing, m.finger_signal,
+                                                  self.config.gripper.holding_force_n), plate)
 
     def publish_monitor_event(self, ev: ArmMonitorEvent) -> None:
         self.pub_monitor.put(ev)

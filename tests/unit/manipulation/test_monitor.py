@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from services.manipulation.monitor import (
-    CalibrationRecorder, CollisionMonitor, FingerJumpMonitor, ForcePlateMonitor, ForcePlateTable, workspace_grid,
+    FINGER_SIGNALS, CalibrationRecorder, CollisionMonitor, FingerJumpMonitor, ForcePlateMonitor, ForcePlateTable,
+    workspace_grid,
 )
 
 RNG = np.random.default_rng(3)
@@ -176,3 +177,46 @@ def test_the_median_of_k_neighbours_outvotes_a_calibration_sample_taken_in_a_tra
     assert hit is not None and hit.kind == "forceplate_force"        # a real push still stops the arm
     ref, d = noisy.lookup(q, 7)
     assert d == pytest.approx(0.0) and ref[0] == pytest.approx(0.0)
+
+
+def _y(x):
+    return np.array([0.0, x, 0.0])
+
+
+def test_net_when_holding_ignores_a_squeeze_change_and_still_sees_a_push():
+    """A held soft object: the squeeze (+y on the left sensor, -y on the right: the frames are the
+    hand's) varies by 4 N as the arm moves — 001's magnitude test calls it a collision, the net
+    force's does not; a push on the held object (3 N along x on one finger) is one for both."""
+    squeeze = [(_y(10.0), _y(-10.0))] * 4 + [(_y(14.0), _y(-14.0))] * 4
+    for signal, expect_hit in (("magnitude", True), ("net_when_holding", False)):
+        m = FingerJumpMonitor(2.5, window=3, signal=signal, holding_n=1.5)
+        hits = [m.update(lf, rf) for lf, rf in squeeze]
+        assert any(hits) == expect_hit, signal
+        if signal == "net_when_holding":
+            assert m.holding
+    # a 3 N push on the held object: across the squeeze (x) only the net force sees it (the left
+    # finger's magnitude changes by 0.44 N), along it (y, on the right finger) both do
+    for push, seen_by in ((( _f(3.0), 0), ("net_when_holding",)), ((_y(-3.0), 1), FINGER_SIGNALS)):
+        for signal in FINGER_SIGNALS:
+            m = FingerJumpMonitor(2.5, window=3, signal=signal, holding_n=1.5)
+            for _ in range(4):
+                assert m.update(_y(10.0), _y(-10.0)) is None
+            hit = None
+            f, side = push
+            for _ in range(3):
+                lf, rf = _y(10.0) + (f if side == 0 else 0), _y(-10.0) + (f if side == 1 else 0)
+                hit = hit or m.update(lf, rf)
+            assert (hit is not None) == (signal in seen_by), (signal, push)
+
+
+def test_net_when_holding_is_001s_test_with_an_empty_gripper():
+    m = FingerJumpMonitor(2.5, window=3, signal="net_when_holding", holding_n=1.5)
+    for _ in range(4):
+        assert m.update(_f(0.3), _f(0.3)) is None
+    assert not m.holding
+    hit = None
+    for _ in range(3):
+        hit = hit or m.update(_f(0.3), _f(-2.9))  # the right finger's force changes by 2.6 N (net by 3.2)
+    assert hit is not None and "right" in hit.reason
+    with pytest.raises(ValueError):
+        FingerJumpMonitor(2.5, signal="sum")
