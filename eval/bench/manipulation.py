@@ -256,13 +256,15 @@ async def _collision_trial(bus, clients, events, seed, tmp: Path) -> dict:
 
 
 async def _held_collision_trial(bus, clients, truth, events, kind: str, seed, tmp: Path) -> dict:
-    """A collision while holding: ``kind`` on the floor 28 cm out at 0 deg from the manipulator,
-    the collision trials' wall at +20 deg; grasp it (perception's feature, as the grasp trials),
-    then place it at +40 deg: the transfer carries it into the wall. Detected = the place ended
+    """A collision while holding: ``kind`` on the floor 28 cm out at -20 deg from the manipulator
+    (clear of the open gripper's 20 cm), the collision trials' wall at +20 deg; grasp it
+    (perception's feature, as the grasp trials), then place it at +40 deg: the transfer carries it
+    into the wall. Detected = the place ended
     ``collision``; which check saw it first is the monitor event's kind."""
     grasp, place, stow, scan = clients
     ab = RD.arm_base_in_base(0.2)[:3, 3]
-    xy = (float(ab[0] + 0.28), float(ab[1]))
+    a0 = math.radians(-20.0)
+    xy = (float(ab[0] + 0.28 * math.cos(a0)), float(ab[1] + 0.28 * math.sin(a0)))
     path = tmp / f"held_collision_{seed}.toml"
     path.write_text(_scenario(kind, "floor", xy, 90.0, seed, wall=True))
     await _reset(bus, str(path), seed)

@@ -71,9 +71,10 @@ def carry_view_points(distances_m, bearings_deg, heights_m) -> list[tuple[float,
 class BehaviourFailed(Exception):
     """A step did not reach its post-condition: ``reason`` is for the user, ``detail`` for logs."""
 
-    def __init__(self, reason: str, detail: str = "", outcome: str = "failed"):
+    def __init__(self, reason: str, detail: str = "", outcome: str = "failed", child_outcome: str = ""):
         super().__init__(reason)
         self.reason, self.detail, self.outcome = reason, detail, outcome
+        self.child_outcome = child_outcome  # the failed child action's own outcome ("blocked", "collision", ...)
 
 
 # the words a user reads for each way a step can end
@@ -154,10 +155,12 @@ class ClickRun:
             raise BehaviourFailed(f"I could not {what}: {spec.title} is not available", env.reason)
         if env.state != "succeeded" or env.result is None:
             raise BehaviourFailed(_user_reason(what, env), f"{spec.title}: {env.state}: {env.reason}",
-                                  outcome="cancelled" if env.state == "cancelled" else "failed")
+                                  outcome="cancelled" if env.state == "cancelled" else "failed",
+                                  child_outcome=str(getattr(env.result, "outcome", "") or ""))
         outcome = getattr(env.result, "outcome", "reached")
         if outcome not in ("reached", "succeeded", "obstacle", "second_click"):
-            raise BehaviourFailed(_user_reason(what, env), f"{spec.title}: {outcome}: {getattr(env.result, 'reason', '')}")
+            raise BehaviourFailed(_user_reason(what, env), f"{spec.title}: {outcome}: {getattr(env.result, 'reason', '')}",
+                                  child_outcome=str(outcome))
         return env.result
 
     async def ask(self, spec: Any, req: Any, what: str) -> Any:
@@ -367,9 +370,20 @@ class ClickRun:
         if not res.holding or not await self.svc.confirm_robot_state("Object_In_Gripper"):
             raise BehaviourFailed("I tried to grasp the object but I am not holding it", res.reason)
         if self.svc.config.back_away_after_grasp:
-            await self.step("back away and turn", 0.9,
-                            self.action(NAV_BACK_AWAY, BackAwayGoal(), self.svc.config.timeouts.navigation_s,
-                                        "back away from the surface"))
+            try:
+                await self.step("back away and turn", 0.9,
+                                self.action(NAV_BACK_AWAY, BackAwayGoal(), self.svc.config.timeouts.navigation_s,
+                                            "back away from the surface"))
+            except BehaviourFailed as exc:
+                # the safety screen stopped the back-away (something inside the turning circle): the
+                # robot stands, stopped, holding the object — the grasp is done, and the user's next
+                # click (a place, a delivery) drives from here. The step stays in the record as
+                # failed; the carry view is skipped (the floor ahead of the arm is not known free).
+                if exc.child_outcome != "blocked" or not await self.svc.confirm_robot_state("Object_In_Gripper"):
+                    raise
+                self.svc.log.warning("click %s: the grasp is done but %s; holding the object here",
+                                     self.click.id, exc.reason)
+                return
             if self.svc.config.carry_view == "clear":
                 await self.carry_view(0.95)
 

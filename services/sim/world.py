@@ -37,6 +37,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict
 
 from services.common.robot import RobotDescription
@@ -62,6 +64,8 @@ class SimConfig(BaseModel):
     finger_integral_gain: float = 100.0    # 1/s: set-point wind-up per metre of blocked error
     finger_overdrive_m: float = 0.02       # furthest the wound-up set-point goes past the command
     finger_blocked_speed_mps: float = 0.005  # a finger slower than this at its set-point is blocked
+    noslip_iterations: int = 3             # MuJoCo's noslip solver after the main one (0 = off): soft objects crept out of the grip (README)
+    noslip_scope: Literal["soft_objects", "all"] = "soft_objects"  # only in a scene with a soft object (the creep's cause), or always
     laser: LaserConfig = LaserConfig()
     cameras: CameraConfig = CameraConfig()
 
@@ -119,6 +123,8 @@ class SimWorld:
             self.cameras.close()
         self.built: BuiltWorld = build_world(sc, self.rd, self.cfg.timestep_s)
         m = self.m = self.built.model
+        soft = any(o.object_spec().soft for o in self.built.objects)
+        m.opt.noslip_iterations = int(self.cfg.noslip_iterations) if (soft or self.cfg.noslip_scope == "all") else 0
         self.d = mujoco.MjData(m)
         self.d.qpos[:] = self.built.home_qpos
         mujoco.mj_forward(m, self.d)

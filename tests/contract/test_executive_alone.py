@@ -339,3 +339,25 @@ async def test_carry_view_as_is_leaves_the_carriage_after_the_back_away(router, 
         out = await w.outcome()
         assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
         assert robot.calls[-2:] == ["manipulation/grasp", "navigation/back_away"], robot.calls
+
+
+async def test_a_back_away_stopped_by_the_screen_leaves_the_grasp_done_and_the_object_held(router, namespace):
+    """The back-away after a grasp blocked by the safety screen (Table 3 trial 16: "obstacle within
+    the turning circle"): the object is in the gripper, so the grasp behaviour succeeds, holding it
+    where the robot stopped; the step is recorded as failed and the carry view is skipped."""
+    from schemas.navigation import NavBehaviourResult
+
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive"):
+        robot.results["navigation/back_away"] = lambda goal: NavBehaviourResult(
+            outcome="blocked", reason="turning: stop by safety_screen: obstacle within the turning circle (0.67 m)")
+        w = Watch(bus)
+        await w.ready()
+        w.click((0.8, 0.1, 0.72))
+        out = await w.outcome()
+        assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
+        assert robot.calls[-2:] == ["manipulation/grasp", "navigation/back_away"], robot.calls
+        back = next(s for s in out.steps if s.name == "back away and turn")
+        assert back.outcome == "failed" and "turning circle" in back.detail, back
+        assert out.robot_state_after == "Object_In_Gripper"
+        assert "manipulation/carry" not in robot.calls
