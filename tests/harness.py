@@ -217,6 +217,8 @@ async def bad_payload_sweep(bus: Bus, svc: ServiceUnderTest, keys: Iterable[str]
             f"{svc.name} counted {last.decode_errors - before.decode_errors} decode errors for {sent} bad payloads on {keys}"
         ) from None
     assert svc.alive, f"{svc.name} died under bad payloads:\n{svc.read_output()[-3000:]}"
-    alive = await bus.alive(bus.keys.live(svc.name), timeout=1.0)
+    # the get returns once the router has answered; 5 s only bounds a busy link (the big garbage
+    # payloads just sent are put with congestion control BLOCK): 1 s failed twice on 2026-12-24
+    alive = await bus.alive(bus.keys.live(svc.name), timeout=5.0)
     assert alive, f"{svc.name}'s liveliness token is gone after bad payloads"
     return {"sent": sent, "decode_errors": after.decode_errors - before.decode_errors}

@@ -36,11 +36,11 @@ def _phone(world: Truth):
 
 
 @contextlib.asynccontextmanager
-async def _stack(router, namespace):
-    """The sim (``manip_table_to_table``, speed max), perception and manipulation; a bus with the
-    robot clock; yields (bus, the manipulation service under test)."""
+async def _stack(router, namespace, speed: str = "max"):
+    """The sim (``manip_table_to_table``, speed max unless said), perception and manipulation; a
+    bus with the robot clock; yields (bus, the manipulation service under test)."""
     async with router.bus(namespace) as bus, \
-            ServiceUnderTest("sim", router, namespace, config={"speed": "max", "scenario": "manip_table_to_table"}, **SIM), \
+            ServiceUnderTest("sim", router, namespace, config={"speed": speed, "scenario": "manip_table_to_table"}, **SIM), \
             ServiceUnderTest("perception", router, namespace), \
             ServiceUnderTest("manipulation", router, namespace) as manip:
         bus.clock = Clock(bus)
@@ -102,7 +102,10 @@ async def test_grasp_the_phone_and_place_it_on_another_table(router, namespace):
 
 
 async def test_the_eye_in_hand_grasp_finds_the_phone_and_holds_it(router, namespace):
-    async with _stack(router, namespace) as (bus, manip):
+    # at sim speed 4: at speed max on a loaded machine (the fresh-clone make test of session 13) the
+    # manipulation service's arm state was 0.24 s of robot time old (bound 0.2 s) and the grasp
+    # failed closed, as it should; 4x still outruns the wall
+    async with _stack(router, namespace, speed="4") as (bus, manip):
         truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
         world = await truth.get(timeout=10)
         phone0, quat0 = _phone(world)
