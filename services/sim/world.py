@@ -65,7 +65,7 @@ class SimConfig(BaseModel):
     finger_overdrive_m: float = 0.02       # furthest the wound-up set-point goes past the command
     finger_blocked_speed_mps: float = 0.005  # a finger slower than this at its set-point is blocked
     noslip_iterations: int = 3             # MuJoCo's noslip solver after the main one (0 = off): soft objects crept out of the grip (README)
-    noslip_scope: Literal["soft_objects", "all"] = "soft_objects"  # only in a scene with a soft object (the creep's cause), or always
+    noslip_scope: Literal["soft_grip", "soft_objects", "all"] = "soft_grip"  # while a finger touches a soft object / in a scene with one / always
     laser: LaserConfig = LaserConfig()
     cameras: CameraConfig = CameraConfig()
 
@@ -124,7 +124,8 @@ class SimWorld:
         self.built: BuiltWorld = build_world(sc, self.rd, self.cfg.timestep_s)
         m = self.m = self.built.model
         soft = any(o.object_spec().soft for o in self.built.objects)
-        m.opt.noslip_iterations = int(self.cfg.noslip_iterations) if (soft or self.cfg.noslip_scope == "all") else 0
+        scope = self.cfg.noslip_scope
+        m.opt.noslip_iterations = int(self.cfg.noslip_iterations) if (scope == "all" or (soft and scope == "soft_objects")) else 0
         self.d = mujoco.MjData(m)
         self.d.qpos[:] = self.built.home_qpos
         mujoco.mj_forward(m, self.d)
@@ -148,6 +149,14 @@ class SimWorld:
         self._obj_body = {o.name: m.body(o.name).id for o in self.built.objects}
         self._finger_geoms = {m.geom("finger_left_pad").id: "left", m.geom("finger_left_strip").id: "left",
                               m.geom("finger_right_pad").id: "right", m.geom("finger_right_strip").id: "right"}
+        # "soft_grip": the noslip solver runs while a finger touches a soft object (checked every control tick)
+        self._soft_grip_watch = scope == "soft_grip" and soft and self.cfg.noslip_iterations > 0
+        self._is_finger_geom = np.zeros(m.ngeom, bool)
+        self._is_finger_geom[list(self._finger_geoms)] = True
+        self._is_soft_geom = np.zeros(m.ngeom, bool)
+        for o in self.built.objects:
+            if o.object_spec().soft:
+                self._is_soft_geom[m.geom_bodyid == m.body(o.name).id] = True
         q = self.d.qpos
         # targets (what was commanded) and setpoints (rate-limited, fed to the servos)
         self._v_cmd = self._w_cmd = 0.0
@@ -194,10 +203,21 @@ class SimWorld:
         while n > 0:
             if self._substep == 0:
                 self._control()
+                if self._soft_grip_watch:
+                    m.opt.noslip_iterations = self.cfg.noslip_iterations if self.fingers_touch_soft() else 0
             k = min(n, self._steps_per_tick - self._substep)
             mujoco.mj_step(m, d, k)
             self._substep = (self._substep + k) % self._steps_per_tick
             n -= k
+
+    def fingers_touch_soft(self) -> bool:
+        """A finger geom is in contact with a soft object's geom (the towel, the slipper)."""
+        nc = self.d.ncon
+        if nc == 0:
+            return False
+        g = self.d.contact.geom[:nc]
+        a, b = g[:, 0], g[:, 1]
+        return bool(np.any((self._is_finger_geom[a] & self._is_soft_geom[b]) | (self._is_finger_geom[b] & self._is_soft_geom[a])))
 
     def step_for(self, seconds: float) -> None:
         self.step(max(1, round(seconds / self.m.opt.timestep)))

@@ -83,9 +83,10 @@ def test_a_squeezed_soft_object_does_not_creep_out_of_the_grip_with_the_engines_
     assert np.linalg.norm(slip) < 0.005, f"the soft object moved {np.round(100 * slip, 2)} cm in the hand"
 
 
-def test_the_noslip_solver_runs_in_scenes_with_a_soft_object_only(tmp_path):
-    """Its cost (+40-50 % of a contact-rich step) is paid where the creep happens: a scene with a
-    towel or a slipper; ``noslip_scope = "all"`` runs it everywhere."""
+def test_the_noslip_solver_runs_where_the_scope_says(tmp_path):
+    """Its cost (+40-50 % of a contact-rich step) is paid where the creep matters: by default
+    (``"soft_grip"``) only while a finger touches a soft object — off in a scene with a slipper
+    lying untouched; ``"soft_objects"``: in any scene with a towel or a slipper; ``"all"``: always."""
     from services.sim.world import SimWorld
 
     def scene(kind: str) -> str:
@@ -94,10 +95,14 @@ def test_the_noslip_solver_runs_in_scenes_with_a_soft_object_only(tmp_path):
                      'xyz_m = [0.8, 0.0, 0.0]\nyaw_deg = 0.0\n')
         return str(p)
 
-    for kind, scope, want in (("slipper", "soft_objects", SimConfig().noslip_iterations), ("cellphone", "soft_objects", 0),
-                              ("cellphone", "all", SimConfig().noslip_iterations)):
+    n = SimConfig().noslip_iterations
+    assert SimConfig().noslip_scope == "soft_grip"
+    for kind, scope, want in (("slipper", "soft_grip", 0), ("slipper", "soft_objects", n), ("cellphone", "soft_objects", 0),
+                              ("cellphone", "all", n)):
         w = SimWorld(scene(kind), cfg=SimConfig(noslip_scope=scope))
         try:
+            w.step(20)
+            assert not w.fingers_touch_soft()
             assert w.m.opt.noslip_iterations == want, (kind, scope)
         finally:
             w.close()
