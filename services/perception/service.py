@@ -649,7 +649,3 @@ class PerceptionService(Service):
                                 center_px=_v2(v.center_px), major_axis_angle_px_rad=v.major_axis_angle_px_rad,
                                 center_m=_v3(e.center_m), major_axis_yaw_rad=e.major_axis_yaw_rad,
                                 sigma_major_m=e.sigma_major_m, sigma_minor_m=e.sigma_minor_m, area_px=v.area_px)
-
-    async def teardown(self) -> None:
-        await self.sweep_server.cancel_all()
-        await self.scan_server.cancel_all()

@@ -48,6 +48,8 @@ POPUP_SLOTS = 4                # sim-only pop-up boxes (SIM_SPAWN): mocap bodies
 
 ARM_KP = (150.0, 400.0, 300.0, 80.0, 30.0)    # position servo gains, N m / rad
 ARM_DAMPING = (6.0, 12.0, 8.0, 2.5, 1.0)       # joint damping, N m s / rad
+PAD_CONTACT_XML = 'condim="4" priority="1" friction="1.2 0.02 0.002" solref="0.005 1" solimp="0.95 0.999 0.002"'
+"""The finger pads' contact attributes (the ``pad`` default class; tests build a gripper replica from it)."""
 FINGER_KP = 1000.0                             # N / m; force is capped by the commanded effort
 BASE_KV_LIN = 3000.0                           # N / (m/s)
 BASE_KV_YAW = 150.0                            # N m / (rad/s)
@@ -335,8 +337,8 @@ def build_world(sc: Scenario, rd: RobotDescription | None = None, timestep_s: fl
            time constant (2.5 steps) and dmax 0.999 keep even a 0.6 g pill from being squeezed
            through (MuJoCo's contact stiffness scales with the light object's mass); the pads
            then give ~1.5 mm at 10 N, like foam -->
-      <default class="pad"><geom contype="2" conaffinity="1" group="0" density="0" condim="4" priority="1"
-        friction="1.2 0.02 0.002" solref="0.005 1" solimp="0.95 0.999 0.002" rgba="0.15 0.15 0.15 1"/></default>
+      <default class="pad"><geom contype="2" conaffinity="1" group="0" density="0" {PAD_CONTACT_XML}
+        rgba="0.15 0.15 0.15 1"/></default>
     </default>
   </default>
   <asset>

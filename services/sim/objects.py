@@ -153,6 +153,8 @@ EXPERIMENT_2008: tuple[str, ...] = ("light_bulb", "football", "medicine_box", "v
 # MuJoCo's defaults.
 SOFT_SOLREF = "-1000 -40"
 SOFT_SOLIMP = "0.5 0.5 0.001"
+# priority 2 beats the finger pads' priority 1, so the soft object's contact softness is used
+SOFT_CONTACT_XML = f'solref="{SOFT_SOLREF}" solimp="{SOFT_SOLIMP}" priority="2" friction="1.0 0.02 0.002"'
 
 
 def object_body_xml(reg: Registry, instance: str, spec: ObjectSpec, pos, quat) -> str:
@@ -160,8 +162,7 @@ def object_body_xml(reg: Registry, instance: str, spec: ObjectSpec, pos, quat) -
     vol = sum(volume(p.type, p.size) for p in spec.parts)
     density = spec.mass_kg / vol
     lines = [f'<body name="{instance}" pos="{fmt(*pos)}" quat="{fmt(*quat)}">', f'  <freejoint name="{instance}_free"/>']
-    # priority 2 beats the finger pads' priority 1, so the soft object's contact softness is used
-    soft = f' solref="{SOFT_SOLREF}" solimp="{SOFT_SOLIMP}" priority="2" friction="1.0 0.02 0.002"' if spec.soft else ""
+    soft = f" {SOFT_CONTACT_XML}" if spec.soft else ""
     for i, p in enumerate(spec.parts):
         mat = p.material if p.material is not None else spec.material
         rgba = spec.rgba if p.material is None else ((0.1, 0.1, 0.1, 1) if mat == Material.DARK else spec.rgba)

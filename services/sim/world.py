@@ -123,7 +123,11 @@ class SimWorld:
             self.cameras.close()
         self.built: BuiltWorld = build_world(sc, self.rd, self.cfg.timestep_s)
         m = self.m = self.built.model
-        soft = any(o.object_spec().soft for o in self.built.objects)
+        self._is_soft_geom = np.zeros(m.ngeom, bool)  # the geoms of the soft objects (towel, slipper)
+        for o in self.built.objects:
+            if o.object_spec().soft:
+                self._is_soft_geom[m.geom_bodyid == m.body(o.name).id] = True
+        soft = bool(self._is_soft_geom.any())
         scope = self.cfg.noslip_scope
         m.opt.noslip_iterations = int(self.cfg.noslip_iterations) if (scope == "all" or (soft and scope == "soft_objects")) else 0
         self.d = mujoco.MjData(m)
@@ -153,10 +157,6 @@ class SimWorld:
         self._soft_grip_watch = scope == "soft_grip" and soft and self.cfg.noslip_iterations > 0
         self._is_finger_geom = np.zeros(m.ngeom, bool)
         self._is_finger_geom[list(self._finger_geoms)] = True
-        self._is_soft_geom = np.zeros(m.ngeom, bool)
-        for o in self.built.objects:
-            if o.object_spec().soft:
-                self._is_soft_geom[m.geom_bodyid == m.body(o.name).id] = True
         q = self.d.qpos
         # targets (what was commanded) and setpoints (rate-limited, fed to the servos)
         self._v_cmd = self._w_cmd = 0.0

@@ -1,6 +1,6 @@
 """A soft object stays in a constant squeeze (session 13): MuJoCo's soft constraints creep in
-friction, so with the sim's soft-object contacts (``services.sim.objects``' SOFT_SOLREF /
-SOFT_SOLIMP, priority over the pads) a squeezed towel or slipper slid out of the gripper while the
+friction, so with the sim's soft-object contacts (``services.sim.objects.SOFT_CONTACT_XML``,
+priority over the pads) a squeezed towel or slipper slid out of the gripper while the
 arm carried it (the manipulation bench: 0 of 4 towel places within 3 cm, the finger monitor's
 stops). The engine's ``noslip_iterations`` (MuJoCo's noslip solver) removes the creep. A replica
 of EL-E's gripper: a hand with two position-servoed slide fingers (the finger actuators' 1000 N/m
@@ -13,14 +13,13 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from services.sim.model import FINGER_KP, TIMESTEP_S
-from services.sim.objects import OBJECTS, SOFT_SOLIMP, SOFT_SOLREF
+from services.sim.model import FINGER_KP, PAD_CONTACT_XML, TIMESTEP_S
+from services.sim.objects import OBJECTS, SOFT_CONTACT_XML
 from services.sim.world import SimConfig
 
 
 def _replica(noslip: int, mass_kg: float, half_m: tuple[float, float, float]) -> str:
-    pad = 'condim="4" priority="1" friction="1.2 0.02 0.002" solref="0.005 1" solimp="0.95 0.999 0.002"'
-    soft = f'solref="{SOFT_SOLREF}" solimp="{SOFT_SOLIMP}" priority="2" friction="1.0 0.02 0.002"'
+    pad, soft = PAD_CONTACT_XML, SOFT_CONTACT_XML
     z = half_m[2]
     return f"""<mujoco><option timestep="{TIMESTEP_S}" integrator="implicitfast" cone="elliptic" impratio="10"
   noslip_iterations="{noslip}"/>
