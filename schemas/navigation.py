@@ -106,6 +106,9 @@ class DriveResult(Message):
     distance_to_goal_m: Finite = 0.0
     heading_error_rad: Finite = 0.0
     travelled_m: Finite = 0.0
+    turn_clear_backup_m: Finite = Field(0.0, ge=0.0, description=(
+        "not in the papers: how far the base backed straight up (blind) because the safety screen stopped a turn "
+        "in place with an obstacle inside the turning circle, all of it ahead (`motion.turn_clear_backups`)"))
 
 
 # -- the 001 behaviours (001 sec 4.3.1-4.3.3) -----------------------------------------------------------

@@ -66,12 +66,13 @@ class Behaviours:
         await self.scan_client.close()
 
     async def drive(self, ctx: GoalContext[BehaviourFeedback], goal: DriveGoal, text: str, control=None,
-                    bound_s: float | None = None) -> DriveResult:
+                    bound_s: float | None = None, max_backup_m: float | None = None) -> DriveResult:
         """A drive inside a behaviour; a drive that does not reach its goal returns its result
-        (outcome and reason) rather than raising. ``control``/``bound_s``: `NavigationService._drive_to`."""
+        (outcome and reason) rather than raising. ``control``/``bound_s``/``max_backup_m``:
+        `NavigationService._drive_to`."""
         sub = _DriveContext(ctx, text)
         try:
-            return await self.svc._drive_to(goal, sub, control, bound_s)  # noqa: SLF001 - the service's own drive
+            return await self.svc._drive_to(goal, sub, control, bound_s, max_backup_m)  # noqa: SLF001 - the service's own drive
         except ActionFailed as exc:
             if isinstance(exc.result, DriveResult):
                 return exc.result

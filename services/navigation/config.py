@@ -69,6 +69,11 @@ class MotionConfig(BaseModel):
     max_reverse_m: float = Field(0.50, gt=0, description="not in the papers: the longest backward drive; the laser looks "
                                                           "ahead, so backing up is blind (002 sec 4.5 backs away 40 cm)")
     reverse_speed_mps: float = Field(0.20, gt=0, description="not in the papers: the speed cap backing up (blind)")
+    turn_clear_backups: int = Field(1, ge=0, le=3, description=(
+        "not in the papers (001's robot stops): a drive the safety screen stopped turning in place, with an obstacle "
+        "inside the turning circle and all of it ahead (a table edge, a counter), backs straight up just enough that "
+        "the turn clears it (the screen's memory, `screen.reverse_to_turn_m`; blind, within max_reverse_m in all) and "
+        "drives on to its goal; this many times per drive; 0 = the papers' stop"))
     timeout_margin_s: float = Field(10.0, gt=0, description="a drive's own time bound is its profile's duration plus this")
 
 

@@ -158,3 +158,64 @@ def stopping_distance_m(speed_mps: float, accel_mps2: float, latency_s: float) -
     constant deceleration."""
     v = abs(speed_mps)
     return v * latency_s + v * v / (2.0 * accel_mps2)
+
+
+@dataclass(frozen=True)
+class TurnClearPlan:
+    """Back straight up ``distance_m`` (``backup``, in ``odom``), drive to ``retry``, then (when
+    ``straight_m`` > 0) straight ahead that far along the heading the base has there."""
+
+    backup: MotionGoal
+    retry: MotionGoal
+    distance_m: float
+    straight_m: float = 0.0
+
+
+def turn_clear_plan(pose: tuple[float, float, float], goal: MotionGoal, need_m: float, need_at_goal_m: float,
+                    backed_m: float, backups: int, cfg: MotionConfig, max_backup_m: float | None = None) -> TurnClearPlan | str:
+    """Not in the papers: the recovery of a drive the safety screen stopped turning in place
+    (an obstacle inside the turning circle: a table edge, a counter). ``need_m`` is how much
+    farther straight back the base must be for a turn in place to clear every remembered
+    obstacle (the screen's `reverse_to_turn_m`: inf when some of it is not ahead);
+    ``need_at_goal_m`` the same at the goal pose (the goal's heading; 0 without one);
+    ``backed_m`` and ``backups`` what this drive has backed already. Returns the plan, or why
+    there is none (the drive stays blocked).
+
+    The backup is blind (the laser looks ahead): at most ``cfg.max_reverse_m`` in all (or
+    ``max_backup_m``, what a behaviour that backed up already has left), with the drive's
+    position tolerance added (the backup ends within it). Then:
+
+    - a goal that only turned in place (its position within the tolerance of where the base
+      stood: Medium's "face the click") turns at the backed position;
+    - a goal whose own pose has the obstacle inside its turning circle (Fine Navigation's, the
+      manipulator 17 cm from the object) is approached along its heading: the base turns to it
+      ``need_at_goal_m`` (plus the tolerance) short of the goal, where the turn is clear, and
+      drives the rest straight (no turn at the goal; the heading within the drive's tolerance);
+    - any other goal is driven to as it was."""
+    if backups >= cfg.turn_clear_backups:
+        return (f"motion.turn_clear_backups = {cfg.turn_clear_backups}" if cfg.turn_clear_backups == 0 else
+                f"backed up {backups} time(s) already (motion.turn_clear_backups = {cfg.turn_clear_backups})")
+    if goal.reverse:
+        return "a reverse drive does not back up to turn"
+    if not math.isfinite(need_m):
+        return "part of what is inside the turning circle is not ahead: backing up would not clear it"
+    if need_m <= 0.0:
+        return "the turning circle is clear now"
+    tol = cfg.position_tolerance_m
+    d = need_m + tol
+    limit = cfg.max_reverse_m if max_backup_m is None else min(cfg.max_reverse_m, max_backup_m)
+    if backed_m + d > limit:
+        return (f"backing {backed_m + d:.2f} m would exceed the {limit:.2f} m left of motion.max_reverse_m = "
+                f"{cfg.max_reverse_m:.2f} m (blind)")
+    x, y, th = pose
+    bx, by = x - d * math.cos(th), y - d * math.sin(th)
+    backup = MotionGoal(bx, by, th, reverse=True)
+    if math.hypot(goal.x_m - x, goal.y_m - y) <= tol:
+        return TurnClearPlan(backup, replace(goal, x_m=bx, y_m=by), d)
+    if goal.theta_rad is not None and need_at_goal_m > 0.0:
+        if not math.isfinite(need_at_goal_m):
+            return "at the goal, part of what would be inside the turning circle is not ahead: no turn there clears it"
+        s = need_at_goal_m + tol
+        pre = MotionGoal(goal.x_m - s * math.cos(goal.theta_rad), goal.y_m - s * math.sin(goal.theta_rad), goal.theta_rad)
+        return TurnClearPlan(backup, pre, d, s)
+    return TurnClearPlan(backup, goal, d)

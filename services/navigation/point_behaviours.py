@@ -184,13 +184,18 @@ class PointBehaviours:
                 run.info["extra_reverse_m"] = need
                 o = self._pose()
             turn = goal.turn_rad
+            # what is left of the blind budget, should the turn still meet the surface (the drive's backup)
+            left_m = max(0.0, self.svc.config.motion.max_reverse_m - goal.distance_m - run.info.get("extra_reverse_m", 0.0))
             ctx.feedback(BehaviourFeedback(phase="face", text=f"turning {math.degrees(turn):.0f} deg"))
             # the motion primitive turns the short way; a turn past 180 deg goes in two halves
             steps = max(1, math.ceil(abs(turn) / (math.pi - 0.05)))
             for k in range(1, steps + 1):
-                d = await self.b.drive(ctx, DriveGoal(x_m=o.x_m, y_m=o.y_m, theta_rad=wrap(o.theta_rad + turn * k / steps),
-                                                      frame="odom"), f"turn {math.degrees(turn):.0f} deg")
+                here = self._pose()  # where the base stands (a half's turn-clear backup moved it)
+                d = await self.b.drive(ctx, DriveGoal(x_m=here.x_m, y_m=here.y_m, theta_rad=wrap(o.theta_rad + turn * k / steps),
+                                                      frame="odom"), f"turn {math.degrees(turn):.0f} deg",
+                                  max_backup_m=left_m)
                 run.check(d, "turning")
+                left_m -= d.turn_clear_backup_m
         return run.result("reached")
 
     # -- the delivery approach (002 sec 4.5) --------------------------------------------------------------

@@ -39,6 +39,8 @@ from services.common.robot import RobotDescription
 from services.navigation.config import ScreenConfig
 from services.navigation.motion import stopping_distance_m
 
+TURNING_CIRCLE = "within the turning circle"  # the stop's words for a turn in place (the drive's turn-clear backup reads them)
+
 VerdictKind = Literal["clear", "slow", "stop"]
 
 
@@ -276,7 +278,7 @@ def assess(obstacles_base: np.ndarray, drops_base: np.ndarray, linear_mps: float
             radius = _turning_radius(front, half_w, cfg)
             inside = np.hypot(x, y) <= radius
             if np.any(inside):
-                return Verdict("stop", f"{what} within the turning circle ({float(radius[inside].min()):.2f} m)", closest)
+                return Verdict("stop", f"{what} {TURNING_CIRCLE} ({float(radius[inside].min()):.2f} m)", closest)
         if linear_mps > 0.0 and closest <= stop_d:
             return Verdict("stop", f"{what} {closest:.2f} m ahead of the front, inside the stopping "
                                    f"envelope {stop_d:.2f} m", closest)

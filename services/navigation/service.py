@@ -46,9 +46,9 @@ from services.navigation.behaviours2008 import Behaviours2008
 from services.navigation.config import NavigationConfig
 from services.navigation.gate import BaseGate, GateOutput
 from services.navigation.io import IO
-from services.navigation.motion import MotionGoal, MotionState, step, wrap
+from services.navigation.motion import MotionGoal, MotionState, step, turn_clear_plan, wrap
 from services.navigation.point_behaviours import PointBehaviours
-from services.navigation.screen import SafetyScreen, Verdict, screened_motion
+from services.navigation.screen import TURNING_CIRCLE, SafetyScreen, Verdict, screened_motion
 
 SOURCE = "navigation"
 """The gate source of this service's own behaviours (its priority is in ``gate.sources``)."""
@@ -146,12 +146,14 @@ class NavigationService(Service):
         return p.x_m, p.y_m, p.theta_rad
 
     async def _drive_to(self, goal: DriveGoal, ctx: GoalContext[DriveFeedback], control=None,
-                        bound_s: float | None = None) -> DriveResult:
+                        bound_s: float | None = None, max_backup_m: float | None = None) -> DriveResult:
         """The drive action (and every behaviour's drive). In-process callers may replace the
         turn-drive-turn controller by ``control(pose_odom, dt) -> cmd`` (``linear_mps``,
         ``angular_radps``, ``phase``, ``distance_m``, ``done``: the 2008 potential field, the
         docking servo) with its own bound ``bound_s``; the gate, the screen (or the logged
-        contact permission), the stale-input rules and the result stay the same."""
+        contact permission), the stale-input rules and the result stay the same. ``max_backup_m``:
+        what is left of ``motion.max_reverse_m`` for the turn-clear backup (`_drive_turning_clear`)
+        to a behaviour that backed up already."""
         mcfg = self.config.motion
         try:
             odom = self._odom.fresh()
@@ -186,7 +188,10 @@ class NavigationService(Service):
         cfg = mcfg.model_copy(update={"speed_mps": speed})
         lease = self.lease
         async with self._screen_session(goal, ctx.goal_id):
-            drive = self._drive_loop(goal, ctx, cfg, odom, target, (gx, gy, gth), start, control, bound_s)
+            if control is None and not goal.contact_permitted:
+                drive = self._drive_turning_clear(goal, ctx, cfg, odom, target, (gx, gy, gth), start, max_backup_m)
+            else:
+                drive = self._drive_loop(goal, ctx, cfg, odom, target, (gx, gy, gth), start, control, bound_s)
             if lease is None or not lease.held:  # the gate reports the missing lease; the drive ends stale or blocked
                 return await drive
             try:  # the base's driver gone (a dead or restarting sim): the drive fails at once, with why
@@ -194,6 +199,79 @@ class NavigationService(Service):
             except LeaseLost as exc:
                 reason = f"the base was lost mid-drive: {exc.reason}"
                 raise ActionFailed(reason, DriveResult(outcome="blocked", reason=reason, pose=odom.pose, goal=target)) from None
+
+    async def _drive_turning_clear(self, goal: DriveGoal, ctx: GoalContext[DriveFeedback], cfg, odom: Odometry,
+                                   target: Pose2D, g: tuple, start: tuple, max_backup_m: float | None = None) -> DriveResult:
+        """The turn-drive-turn drive with its recovery (not in the papers, `motion.turn_clear_plan`):
+        stopped by the screen turning in place with an obstacle inside the turning circle, all of
+        it ahead, the base backs straight up until the turn clears it (the screen's memory), then
+        drives on to the goal (along the goal's heading, the last of it straight, when the goal
+        itself has the obstacle inside its turning circle), within ``motion.turn_clear_backups``
+        and ``motion.max_reverse_m``. Every other ending is the drive's own."""
+        mcfg = self.config.motion
+        backed, backups, straight_m = 0.0, 0, 0.0
+        heading = g[2] is not None
+        legs_m = 0.0  # travelled on the legs before this one
+        while True:
+            try:
+                res = await self._drive_loop(goal, ctx, cfg, odom, target, g, start)
+            except ActionFailed as exc:
+                leg = exc.result
+                if not isinstance(leg, DriveResult):
+                    raise
+                res = self._as_asked(leg, target, heading, backed, legs_m)
+                stop_words = f"stop by {SCREEN}: "
+                if res.outcome != "blocked" or not res.reason.startswith(stop_words) or "; " in res.reason \
+                        or TURNING_CIRCLE not in res.reason:
+                    raise ActionFailed(str(exc), res) from None
+                pose = (res.pose.x_m, res.pose.y_m, res.pose.theta_rad)
+                need = self.screen.reverse_to_turn_m(pose, goal.known_top_m)
+                gx, gy, gth = target.x_m, target.y_m, (target.theta_rad if heading else None)
+                need_goal = 0.0 if gth is None else self.screen.reverse_to_turn_m((gx, gy, gth), goal.known_top_m)
+                plan = turn_clear_plan(pose, MotionGoal(gx, gy, gth, reverse=goal.reverse), need, need_goal, backed,
+                                       backups, mcfg, max_backup_m)
+                if isinstance(plan, str):
+                    self.log.info("drive_to %s: blocked turning, no backup: %s", ctx.goal_id, plan)
+                    raise ActionFailed(str(exc), res) from None
+                self.log.info("drive_to %s: %s; backing %.2f m to turn clear, then to (%.3f, %.3f)%s", ctx.goal_id,
+                              res.reason, plan.distance_m, plan.retry.x_m, plan.retry.y_m,
+                              f" and {plan.straight_m:.2f} m straight on" if plan.straight_m else "")
+                back_goal = goal.model_copy(update={"x_m": plan.backup.x_m, "y_m": plan.backup.y_m,
+                                                    "theta_rad": plan.backup.theta_rad, "frame": "odom", "reverse": True})
+                back_cfg = cfg.model_copy(update={"speed_mps": min(cfg.speed_mps, mcfg.reverse_speed_mps)})
+                try:
+                    back = await self._drive_loop(back_goal, ctx, back_cfg, odom, target,
+                                                  (plan.backup.x_m, plan.backup.y_m, plan.backup.theta_rad), pose)
+                except ActionFailed as back_exc:
+                    why = f"{res.reason}; backing {plan.distance_m:.2f} m to turn clear failed: {back_exc.result.reason}"
+                    raise ActionFailed(f"blocked: {why}", res.model_copy(update={"reason": why})) from None
+                backed += plan.distance_m
+                backups += 1
+                legs_m += leg.travelled_m + back.travelled_m
+                if plan.retry.x_m != gx or plan.retry.y_m != gy:
+                    if not plan.straight_m:  # a turn in place: it happens where the backup ended
+                        target = target.model_copy(update={"x_m": plan.retry.x_m, "y_m": plan.retry.y_m})
+                g, straight_m = (plan.retry.x_m, plan.retry.y_m, plan.retry.theta_rad), plan.straight_m
+                start = (back.pose.x_m, back.pose.y_m, back.pose.theta_rad)
+                continue
+            if straight_m > 0.0:  # the last of the approach along the goal's heading, no turn at the goal
+                p = res.pose
+                g = (p.x_m + straight_m * math.cos(p.theta_rad), p.y_m + straight_m * math.sin(p.theta_rad), None)
+                start, straight_m = (p.x_m, p.y_m, p.theta_rad), 0.0
+                legs_m += res.travelled_m
+                continue
+            return self._as_asked(res, target, heading, backed, legs_m)
+
+    @staticmethod
+    def _as_asked(res: DriveResult, target: Pose2D, heading: bool, backed_m: float, legs_m: float) -> DriveResult:
+        """A leg's result, said of the drive's own goal (``target``) after a turn-clear backup."""
+        if not backed_m:
+            return res
+        herr = wrap(target.theta_rad - res.pose.theta_rad) if heading else 0.0
+        return res.model_copy(update={"goal": target, "turn_clear_backup_m": backed_m, "heading_error_rad": herr,
+                                      "travelled_m": legs_m + res.travelled_m,
+                                      "distance_to_goal_m": math.hypot(target.x_m - res.pose.x_m,
+                                                                       target.y_m - res.pose.y_m)})
 
     async def _drive_loop(self, goal: DriveGoal, ctx: GoalContext[DriveFeedback], cfg, odom: Odometry, target: Pose2D,
                           g: tuple, start: tuple, control=None, bound_s: float | None = None) -> DriveResult:

@@ -105,3 +105,43 @@ async def test_the_safety_screen_stops_the_base_before_a_chair_in_its_path(route
         assert front_x < 1.98, f"the robot's front reached x = {front_x:.3f} m (the chair starts at 1.98 m)"
         assert res.result.travelled_m > 1.0, "it drove toward the chair before it stopped"
         await client.close()
+
+
+async def test_a_turn_with_the_table_edge_inside_the_turning_circle_backs_up_and_drives_on(router, namespace):
+    """Not in the papers (`motion.turn_clear_backups`): the base stands 30 cm from rect_table_1's
+    edge (dock_table; at the top's height the body's turning circle is 0.33 m), and a drive 30 cm
+    to the left must turn 90 deg there. The screen stops that turn; the drive backs straight up
+    until the turn clears the edge, goes to a point short of the goal on the goal's heading and
+    drives the rest straight: the base ends on the goal (truth), the table's phone and cup
+    untouched. Without the backup (the papers' robot) the drive ends blocked at the first turn."""
+    from schemas.sim import Truth
+
+    top = 0.715
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": 1.0, "scenario": "dock_table"}, **SIM), \
+            ServiceUnderTest("navigation", router, namespace):
+        bus.clock = RobotClock(bus)
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        status = bus.subscribe(bus.keys.base_gate_status, BaseGateStatus, Latest())
+        await status.wait_for(lambda s: s.lease_held, 20)
+        client = ActionClient(bus, NAV_DRIVE_TO)
+        t0 = await truth.get(timeout=5)
+        # odom starts at the world origin with the robot (dock_table: the robot at (0, 0, 0))
+        res = await client.run(DriveGoal(x_m=0.70, y_m=0.0, theta_rad=0.0, known_top_m=top), timeout_s=60)
+        assert res.state == "succeeded", res.reason
+        assert res.result.turn_clear_backup_m == 0.0
+        res = await client.run(DriveGoal(x_m=0.70, y_m=0.30, theta_rad=0.0, known_top_m=top), timeout_s=90)
+        print(f"sideways by the edge: {res.state} {res.reason!r}, backed {res.result.turn_clear_backup_m:.3f} m, "
+              f"{res.result.distance_to_goal_m * 100:.1f} cm from the goal, heading error "
+              f"{math.degrees(res.result.heading_error_rad):.1f} deg")
+        assert res.state == "succeeded", res.reason
+        assert 0.0 < res.result.turn_clear_backup_m <= 0.15, res.result
+        t = await truth.get(timeout=5)
+        assert math.hypot(t.robot.x_m - 0.70, t.robot.y_m - 0.30) < 0.05, t.robot
+        assert abs(t.robot.theta_rad) < math.radians(5.0), t.robot
+        before = {o.name: o for o in t0.objects}
+        for o in t.objects:
+            b = before[o.name]
+            moved = math.dist(o.pose.position_m[:2], b.pose.position_m[:2])
+            assert moved < 0.01, f"{o.name} moved {moved * 100:.1f} cm: the base touched the table"
+        await client.close()

@@ -98,3 +98,54 @@ def test_reverse_to_a_goal_ahead_turns_its_rear_to_it():
     drive = [c for c, _ in trace if c.phase == "drive"]
     assert drive and all(c.linear_mps <= 1e-12 for c in drive)
     assert abs(wrap(th - math.pi)) < math.radians(5), "the rear faced the goal"
+
+
+def test_a_turn_blocked_by_a_table_edge_ahead_backs_up_just_enough_and_drives_on():
+    """Not in the papers (`motion.turn_clear_plan`): the screen stopped a turn in place with a
+    table edge inside the turning circle. The plan backs straight up by what the screen says the
+    turn needs (plus the drive's tolerance), along the base's heading, then drives to the goal as
+    it was; a goal that only turned in place turns at the backed position instead; a goal whose
+    own pose has the edge inside its turning circle is approached along its heading, turning
+    where that is clear and driving the rest straight."""
+    from services.navigation.motion import TurnClearPlan, turn_clear_plan
+
+    pose = (1.0, 2.0, math.pi / 2)  # facing +y
+    goal = MotionGoal(1.3, 2.1, 0.0)
+    plan = turn_clear_plan(pose, goal, 0.12, 0.0, 0.0, 0, CFG)
+    assert isinstance(plan, TurnClearPlan)
+    d = 0.12 + CFG.position_tolerance_m
+    assert plan.distance_m == pytest.approx(d)
+    assert (plan.backup.x_m, plan.backup.y_m) == pytest.approx((1.0, 2.0 - d)), "straight back along the heading"
+    assert plan.backup.reverse and plan.backup.theta_rad == pytest.approx(math.pi / 2), "backing, heading kept"
+    assert plan.retry == goal and plan.straight_m == 0.0, "a goal clear of the edge is driven to as it was"
+    # a turn in place (Medium's 'face the click'): the turn happens where the backup ended
+    face = MotionGoal(1.0 + 0.005, 2.0, 0.3)
+    plan = turn_clear_plan(pose, face, 0.12, 0.05, 0.0, 0, CFG)
+    assert (plan.retry.x_m, plan.retry.y_m, plan.retry.theta_rad) == pytest.approx((1.0, 2.0 - d, 0.3))
+    assert plan.straight_m == 0.0
+    # Fine Navigation's goal: the edge inside the goal's own turning circle (7 cm too close): the
+    # base turns to the goal's heading 9 cm short of it and drives the 9 cm straight
+    plan = turn_clear_plan(pose, goal, 0.12, 0.07, 0.0, 0, CFG)
+    s = 0.07 + CFG.position_tolerance_m
+    assert plan.straight_m == pytest.approx(s)
+    assert (plan.retry.x_m, plan.retry.y_m, plan.retry.theta_rad) == pytest.approx((1.3 - s, 2.1, 0.0))
+    why = turn_clear_plan(pose, goal, 0.12, math.inf, 0.0, 0, CFG)
+    assert isinstance(why, str) and "at the goal" in why, why
+
+
+@pytest.mark.parametrize("need, backed, backups, cfg, max_backup, words", [
+    (math.inf, 0.0, 0, CFG, None, "not ahead"),                       # something inside the circle beside/behind
+    (0.0, 0.0, 0, CFG, None, "clear now"),
+    (0.49, 0.0, 0, CFG, None, "exceed"),                              # 0.49 + 2 cm > max_reverse_m 0.5 (blind)
+    (0.10, 0.0, 0, CFG, 0.08, "exceed"),                              # what a back-away has left of the budget
+    (0.10, 0.10, 1, CFG, None, "time(s) already"),                    # one backup per drive (the default)
+    (0.10, 0.0, 0, MotionConfig(turn_clear_backups=0), None, "turn_clear_backups = 0"),  # the papers' stop
+])
+def test_no_backup_when_it_cannot_clear_the_turn_or_the_blind_budget_is_spent(need, backed, backups, cfg, max_backup,
+                                                                               words):
+    from services.navigation.motion import turn_clear_plan
+
+    why = turn_clear_plan((0.0, 0.0, 0.0), MotionGoal(0.0, 0.5, None), need, 0.0, backed, backups, cfg, max_backup)
+    assert isinstance(why, str) and words in why, why
+    reverse = MotionGoal(0.0, 0.5, None, reverse=True)
+    assert isinstance(turn_clear_plan((0.0, 0.0, 0.0), reverse, 0.1, 0.0, 0.0, 0, CFG), str)
