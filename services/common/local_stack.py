@@ -4,7 +4,8 @@
         ...   # every service is alive; bus is a client of the same router
 
 Each service runs as its own process (``python -m services.<name> --config-json ...``) with its
-output in a temporary log; leaving the block stops them (SIGTERM, then SIGKILL) and closes the
+output in a temporary log (kept, one file per service, in the folder ``$ELLE_STACK_LOGS`` names when
+set: `ELLE_STACK_LOGS=runs/logs elle bench manipulation ...`); leaving the block stops them (SIGTERM, then SIGKILL) and closes the
 router. `elle up` is the supervisor for real stacks; this is the small, self-contained version a
 benchmark needs, on a free port and a namespace of its own so it never meets a running stack.
 """
@@ -28,6 +29,7 @@ import zenoh
 from services.common.bus import Bus, BusOptions
 
 REPO = Path(__file__).resolve().parents[2]
+KEEP_LOGS_ENV = "ELLE_STACK_LOGS"
 
 
 def free_port() -> int:
@@ -48,8 +50,12 @@ async def local_stack(services: dict[str, dict], *, namespace: str | None = None
     bus = Bus(BusOptions(namespace=ns, connect=[endpoint]), name="local")
     try:
         await bus.open()
+        keep = os.environ.get(KEEP_LOGS_ENV, "")
+        if keep:
+            Path(keep).mkdir(parents=True, exist_ok=True)
         for name, config in services.items():
-            log = tempfile.NamedTemporaryFile("w", prefix=f"{name}-", suffix=".log", delete=False)
+            log = (open(Path(keep) / f"{name}-{ns}.log", "w") if keep else  # noqa: SIM115 - closed in the finally
+                   tempfile.NamedTemporaryFile("w", prefix=f"{name}-", suffix=".log", delete=False))
             cmd = [sys.executable, "-m", f"services.{name}", "--namespace", ns, "--connect", endpoint,
                    "--config-json", json.dumps(config)]
             procs.append((name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
@@ -67,6 +73,7 @@ async def local_stack(services: dict[str, dict], *, namespace: str | None = None
             except subprocess.TimeoutExpired:
                 proc.kill()
             log.close()
-            os.unlink(log.name)
+            if not keep:
+                os.unlink(log.name)
         await bus.close()
         router.close()

@@ -182,8 +182,10 @@ def turn_clear_plan(pose: tuple[float, float, float], goal: MotionGoal, need_m: 
     there is none (the drive stays blocked).
 
     The backup is blind (the laser looks ahead): at most ``cfg.max_reverse_m`` in all (or
-    ``max_backup_m``, what a behaviour that backed up already has left), with the drive's
-    position tolerance added (the backup ends within it). Then:
+    ``max_backup_m``, what a behaviour that backed up already has left), with twice the drive's
+    position tolerance added: the backup drive ends anywhere within the tolerance of its goal, so
+    it moves at least ``need_m`` plus one tolerance (Table 3 trial 46: a 1 cm need backed 0.3 cm
+    with one tolerance added, and the turn was stopped again). Then:
 
     - a goal that only turned in place (its position within the tolerance of where the base
       stood: Medium's "face the click") turns at the backed position;
@@ -202,7 +204,7 @@ def turn_clear_plan(pose: tuple[float, float, float], goal: MotionGoal, need_m: 
     if need_m <= 0.0:
         return "the turning circle is clear now"
     tol = cfg.position_tolerance_m
-    d = need_m + tol
+    d = need_m + 2.0 * tol
     limit = cfg.max_reverse_m if max_backup_m is None else min(cfg.max_reverse_m, max_backup_m)
     if backed_m + d > limit:
         return (f"backing {backed_m + d:.2f} m would exceed the {limit:.2f} m left of motion.max_reverse_m = "

@@ -113,7 +113,7 @@ def test_a_turn_blocked_by_a_table_edge_ahead_backs_up_just_enough_and_drives_on
     goal = MotionGoal(1.3, 2.1, 0.0)
     plan = turn_clear_plan(pose, goal, 0.12, 0.0, 0.0, 0, CFG)
     assert isinstance(plan, TurnClearPlan)
-    d = 0.12 + CFG.position_tolerance_m
+    d = 0.12 + 2 * CFG.position_tolerance_m  # the backup ends within its tolerance: it still moves need + 1 tolerance
     assert plan.distance_m == pytest.approx(d)
     assert (plan.backup.x_m, plan.backup.y_m) == pytest.approx((1.0, 2.0 - d)), "straight back along the heading"
     assert plan.backup.reverse and plan.backup.theta_rad == pytest.approx(math.pi / 2), "backing, heading kept"
@@ -136,7 +136,7 @@ def test_a_turn_blocked_by_a_table_edge_ahead_backs_up_just_enough_and_drives_on
 @pytest.mark.parametrize("need, backed, backups, cfg, max_backup, words", [
     (math.inf, 0.0, 0, CFG, None, "not ahead"),                       # something inside the circle beside/behind
     (0.0, 0.0, 0, CFG, None, "clear now"),
-    (0.49, 0.0, 0, CFG, None, "exceed"),                              # 0.49 + 2 cm > max_reverse_m 0.5 (blind)
+    (0.47, 0.0, 0, CFG, None, "exceed"),                              # 0.47 + 2 x 2 cm > max_reverse_m 0.5 (blind)
     (0.10, 0.0, 0, CFG, 0.08, "exceed"),                              # what a back-away has left of the budget
     (0.10, 0.10, 1, CFG, None, "time(s) already"),                    # one backup per drive (the default)
     (0.10, 0.0, 0, MotionConfig(turn_clear_backups=0), None, "turn_clear_backups = 0"),  # the papers' stop
