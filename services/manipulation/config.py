@@ -63,6 +63,15 @@ class GraspConfig(_Frozen):
         "that finger, so the gripper rises `recentre_rise_m`, moves `recentre_shift_m` toward that finger along the "
         "closing axis and descends again (at most `max_recentres` times; both fingers on top close as 001; a shifted "
         "point the arm cannot reach fails the grasp with that reason)")
+    recentre_with_palm_ir: bool = Field(False, description="not in the papers: recentre (finger_on_top) also when the palm "
+                                        "IR saw the object before ONE finger's vertical contact ended the descent: a flat "
+                                        "object nearly as wide as the aperture (the 10 cm hand towel in the 12 cm gripper) "
+                                        "with one finger on its edge, which the close then pinches (Table 3 trial 43; the "
+                                        "bench's towels across the reach); only for a contact with the fingertips more "
+                                        "than recentre_min_above_surface_m above the surface estimate (lower, the finger "
+                                        "met the surface beside the object)")
+    recentre_min_above_surface_m: float = Field(0.01, ge=0, description="not in the papers: see recentre_with_palm_ir "
+                                                "(the surface estimate's error is a few mm, the towel 3 cm tall)")
     recentre_shift_m: float = Field(_GRIP.pad_thickness_m + 0.004 + 0.010, gt=0, description="not in the papers: the "
                                     "sideways move of a recentre: the finger's own width across the closing axis (its "
                                     "6 mm pad and 4 mm strip, robot description: the edge it met is under it) and 1 cm, "

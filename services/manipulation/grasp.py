@@ -8,7 +8,9 @@ the commanded yaw (the service moves it there: step ``approach``). Then:
    (finger x, along the fingers); or until it has descended too far (``bottom``).
    ``recentre`` (not in the papers, ``finger_on_top="recentre"``): when ONE finger's vertical
    force ended the descent and the palm IR saw nothing, that finger stands on the object's edge
-   (a cup's rim): rise, move toward that finger along the closing axis, descend again.
+   (a cup's rim): rise, move toward that finger along the closing axis, descend again; with
+   ``recentre_with_palm_ir`` also when the palm IR saw the object first (a flat object nearly as
+   wide as the aperture, one finger on its edge).
 2. ``close``: close the gripper until it presses against the object or the surface; if neither
    finger feels more than 8 N and the fingers did not reach their minimum gap, ``raise`` by a
    small amount and close again, repeatedly. The 8 N is read across the fingers by default
@@ -166,13 +168,18 @@ class OverheadGrasp:
             elif r.tips_z_m <= self._bottom_z + 0.002 or (self._z_cmd <= self._bottom_z and
                                                            r.t_s - self._phase_t0 > 20.0):
                 why, self.contact = "descended to the lowest point without a contact", "bottom"
-            side = self._on_top(lt, rt) if self.contact == "finger" and self._ir_z is None else ""
+            # with the palm IR lit the finger may have met the surface beside a flat object: only
+            # a contact well above the surface is an object's edge under that finger
+            on_object = self._ir_z is None or (c.recentre_with_palm_ir and
+                                               r.tips_z_m > self.surface_m + c.recentre_min_above_surface_m)
+            side = self._on_top(lt, rt) if self.contact == "finger" and on_object else ""
             if (why and side and c.finger_on_top == "recentre" and self._recentres < c.max_recentres):
                 self._recentres += 1
                 sgn = 1.0 if side == "left" else -1.0
                 self._shift_goal = self._shift + sgn * c.recentre_shift_m
                 self._z_cmd = r.tips_z_m + c.recentre_rise_m
-                self._enter(r, "recentre", f"contact: {why}, the {side} finger alone with nothing between the fingers: "
+                between = "nothing between the fingers" if self._ir_z is None else "the palm IR lit (an object wider than it)"
+                self._enter(r, "recentre", f"contact: {why}, the {side} finger alone with {between}: "
                                            f"its edge is under it; up {100 * c.recentre_rise_m:.0f} cm, "
                                            f"{100 * c.recentre_shift_m:.1f} cm toward the {side} finger, descending again "
                                            f"({self._recentres}/{c.max_recentres})")
@@ -201,7 +208,8 @@ class OverheadGrasp:
             elif r.t_s - self._phase_t0 >= 0.3:  # the arm caught up with the sideways set-point
                 self._v = 0.0
                 self._z_cmd = r.tips_z_m
-                self._enter(r, "descend", f"descending again {100 * self._shift:+.1f} cm toward the left finger")
+                self._enter(r, "descend", f"descending again {100 * abs(self._shift):.1f} cm toward the "
+                                          f"{'left' if self._shift > 0 else 'right'} finger")
             return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
 
         if self.phase == "close":

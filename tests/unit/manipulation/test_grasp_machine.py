@@ -263,3 +263,26 @@ def test_both_fingers_on_top_close_as_001_and_recentres_are_capped():
         z = max(SURFACE + 0.05, sp.tips_z_m)
     assert [e.step for e in m.events].count("recentre") == CFG.max_recentres == 1
     assert m.phase == "close" and sp.shift_m == pytest.approx(CFG.recentre_shift_m)
+
+
+@pytest.mark.parametrize("with_ir, phase", [(False, "close"), (True, "recentre")])
+def test_one_finger_on_a_flat_objects_edge_after_the_palm_ir_recentres_only_when_asked(with_ir, phase):
+    """A flat object nearly as wide as the aperture (the 10 cm towel in the 12 cm gripper), 1.5 cm
+    off along the closing axis: the palm IR sees it, then the left finger lands on its edge before
+    the follow ends the descent. The default (`recentre_with_palm_ir` off) closes there, as 001;
+    with it, the recentre toward the left finger."""
+    m = OverheadGrasp(CFG.model_copy(update={"recentre_with_palm_ir": with_ir}), SURFACE, 0.12, 50.0)
+    rest, press = np.array([0.3, 0.0, 0.0]), np.array([1.8, 0.0, 0.0])
+    m.step(Readings(0.0, SURFACE + 0.1, 0.12, 0.0, rest, rest, False, 32.0))
+    m.step(Readings(0.02, SURFACE + 0.045, 0.12, 0.0, rest, rest, True, 32.0))   # the palm IR: the towel's top
+    assert m.phase == "descend"
+    m.step(Readings(0.04, SURFACE + 0.03, 0.12, 0.0, press, rest, True, 32.0))   # the left finger on its edge
+    assert m.phase == phase, m.events
+    if with_ir:
+        assert "left finger alone with the palm IR lit" in m.events[-1].text, m.events[-1].text
+    # a finger meeting the surface beside the object (the fingertips at the surface): no recentre
+    m = OverheadGrasp(CFG.model_copy(update={"recentre_with_palm_ir": with_ir}), SURFACE, 0.12, 50.0)
+    m.step(Readings(0.0, SURFACE + 0.1, 0.12, 0.0, rest, rest, False, 32.0))
+    m.step(Readings(0.02, SURFACE + 0.03, 0.12, 0.0, rest, rest, True, 32.0))
+    m.step(Readings(0.04, SURFACE + 0.004, 0.12, 0.0, press, rest, True, 32.0))
+    assert m.phase == "close", m.events
