@@ -191,9 +191,8 @@ class PointBehaviours:
             steps = max(1, math.ceil(abs(turn) / (math.pi - 0.05)))
             for k in range(1, steps + 1):
                 here = self._pose()  # where the base stands (a half's turn-clear backup moved it)
-                d = await self.b.drive(ctx, DriveGoal(x_m=here.x_m, y_m=here.y_m, theta_rad=wrap(o.theta_rad + turn * k / steps),
-                                                      frame="odom"), f"turn {math.degrees(turn):.0f} deg",
-                                  max_backup_m=left_m)
+                half = DriveGoal(x_m=here.x_m, y_m=here.y_m, theta_rad=wrap(o.theta_rad + turn * k / steps), frame="odom")
+                d = await self.b.drive(ctx, half, f"turn {math.degrees(turn):.0f} deg", max_backup_m=left_m)
                 run.check(d, "turning")
                 left_m -= d.turn_clear_backup_m
         return run.result("reached")
