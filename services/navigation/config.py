@@ -73,7 +73,9 @@ class MotionConfig(BaseModel):
         "not in the papers (001's robot stops): a drive the safety screen stopped turning in place, with an obstacle "
         "inside the turning circle and all of it ahead (a table edge, a counter), backs straight up just enough that "
         "the turn clears it (the screen's memory, `screen.reverse_to_turn_m`; blind, within max_reverse_m in all) and "
-        "drives on to its goal; this many times per drive; 0 = the papers' stop"))
+        "drives on to its goal; this many times per drive; and a goal whose final turn is large (> reacquire_deg) "
+        "with an obstacle inside its own turning circle is approached along its heading, the last of it straight; "
+        "0 = neither (the papers' stop)"))
     timeout_margin_s: float = Field(10.0, gt=0, description="a drive's own time bound is its profile's duration plus this")
 
 

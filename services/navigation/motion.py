@@ -217,7 +217,25 @@ def turn_clear_plan(pose: tuple[float, float, float], goal: MotionGoal, need_m: 
     if goal.theta_rad is not None and need_at_goal_m > 0.0:
         if not math.isfinite(need_at_goal_m):
             return "at the goal, part of what would be inside the turning circle is not ahead: no turn there clears it"
-        s = need_at_goal_m + tol
-        pre = MotionGoal(goal.x_m - s * math.cos(goal.theta_rad), goal.y_m - s * math.sin(goal.theta_rad), goal.theta_rad)
+        pre, s = along_heading(goal, need_at_goal_m, cfg)
         return TurnClearPlan(backup, pre, d, s)
     return TurnClearPlan(backup, goal, d)
+
+
+def along_heading(goal: MotionGoal, need_at_goal_m: float, cfg: MotionConfig) -> tuple[MotionGoal, float]:
+    """The approach to a goal whose own pose has an obstacle inside its turning circle
+    (``need_at_goal_m`` > 0, finite): the point on the goal's heading line that far (plus the
+    tolerance) short of it, with the goal's heading, and the straight distance left from there."""
+    s = need_at_goal_m + cfg.position_tolerance_m
+    th = float(goal.theta_rad)
+    return MotionGoal(goal.x_m - s * math.cos(th), goal.y_m - s * math.sin(th), th), s
+
+
+def final_turn_rad(pose: tuple[float, float, float], goal: MotionGoal) -> float:
+    """The turn the turn-drive-turn controller makes at the goal from ``pose``: from the bearing
+    it arrives on to the goal's heading (0 without one, or for a goal at the pose)."""
+    dx, dy = goal.x_m - pose[0], goal.y_m - pose[1]
+    if goal.theta_rad is None or math.hypot(dx, dy) < 1e-9:
+        return 0.0
+    arrive = math.atan2(dy, dx) + (math.pi if goal.reverse else 0.0)
+    return wrap(goal.theta_rad - arrive)

@@ -46,7 +46,9 @@ from services.navigation.behaviours2008 import Behaviours2008
 from services.navigation.config import NavigationConfig
 from services.navigation.gate import BaseGate, GateOutput
 from services.navigation.io import IO
-from services.navigation.motion import MotionGoal, MotionState, step, turn_clear_plan, wrap
+from services.navigation.motion import (
+    MotionGoal, MotionState, along_heading, final_turn_rad, step, turn_clear_plan, wrap,
+)
 from services.navigation.point_behaviours import PointBehaviours
 from services.navigation.screen import TURNING_CIRCLE, SafetyScreen, Verdict, screened_motion
 
@@ -207,11 +209,26 @@ class NavigationService(Service):
         it ahead, the base backs straight up until the turn clears it (the screen's memory), then
         drives on to the goal (along the goal's heading, the last of it straight, when the goal
         itself has the obstacle inside its turning circle), within ``motion.turn_clear_backups``
-        and ``motion.max_reverse_m``. Every other ending is the drive's own."""
+        and ``motion.max_reverse_m``. A goal with a large final turn and an obstacle inside its
+        own turning circle is approached along its heading from the start. Every other ending is
+        the drive's own."""
         mcfg = self.config.motion
         backed, backups, straight_m = 0.0, 0, 0.0
         heading = g[2] is not None
-        legs_m = 0.0  # travelled on the legs before this one
+        legs_m, legs = 0.0, 0  # travelled on the legs before this one, and how many
+        if heading and not goal.reverse and mcfg.turn_clear_backups > 0:
+            # a goal whose final turn is large and whose own pose has an obstacle inside its turning
+            # circle (a sideways correction beside a counter): that turn would be stopped there, and
+            # beside the obstacle no backup clears it; approach along the goal's heading instead
+            mg = MotionGoal(g[0], g[1], g[2])
+            if math.hypot(g[0] - start[0], g[1] - start[1]) > mcfg.position_tolerance_m and \
+                    abs(final_turn_rad(start, mg)) > math.radians(mcfg.reacquire_deg):
+                need_goal = self.screen.reverse_to_turn_m((g[0], g[1], g[2]), goal.known_top_m)
+                if 0.0 < need_goal < math.inf:
+                    pre, straight_m = along_heading(mg, need_goal, mcfg)
+                    self.log.info("drive_to %s: the goal's turning circle holds an obstacle: to (%.3f, %.3f) on its "
+                                  "heading first, then %.2f m straight on", ctx.goal_id, pre.x_m, pre.y_m, straight_m)
+                    g = (pre.x_m, pre.y_m, pre.theta_rad)
         while True:
             try:
                 res = await self._drive_loop(goal, ctx, cfg, odom, target, g, start)
@@ -219,7 +236,7 @@ class NavigationService(Service):
                 leg = exc.result
                 if not isinstance(leg, DriveResult):
                     raise
-                res = self._as_asked(leg, target, heading, backed, legs_m)
+                res = self._as_asked(leg, target, heading, backed, legs_m, legs)
                 stop_words = f"stop by {SCREEN}: "
                 if res.outcome != "blocked" or not res.reason.startswith(stop_words) or "; " in res.reason \
                         or TURNING_CIRCLE not in res.reason:
@@ -248,6 +265,7 @@ class NavigationService(Service):
                 backed += plan.distance_m
                 backups += 1
                 legs_m += leg.travelled_m + back.travelled_m
+                legs += 2
                 if plan.retry.x_m != gx or plan.retry.y_m != gy:
                     if not plan.straight_m:  # a turn in place: it happens where the backup ended
                         target = target.model_copy(update={"x_m": plan.retry.x_m, "y_m": plan.retry.y_m})
@@ -259,13 +277,16 @@ class NavigationService(Service):
                 g = (p.x_m + straight_m * math.cos(p.theta_rad), p.y_m + straight_m * math.sin(p.theta_rad), None)
                 start, straight_m = (p.x_m, p.y_m, p.theta_rad), 0.0
                 legs_m += res.travelled_m
+                legs += 1
                 continue
-            return self._as_asked(res, target, heading, backed, legs_m)
+            return self._as_asked(res, target, heading, backed, legs_m, legs)
 
     @staticmethod
-    def _as_asked(res: DriveResult, target: Pose2D, heading: bool, backed_m: float, legs_m: float) -> DriveResult:
-        """A leg's result, said of the drive's own goal (``target``) after a turn-clear backup."""
-        if not backed_m:
+    def _as_asked(res: DriveResult, target: Pose2D, heading: bool, backed_m: float, legs_m: float,
+                  legs: int) -> DriveResult:
+        """The last leg's result, said of the drive's own goal (``target``), after a turn-clear
+        backup or an approach along the goal's heading (``legs`` before it)."""
+        if not legs:
             return res
         herr = wrap(target.theta_rad - res.pose.theta_rad) if heading else 0.0
         return res.model_copy(update={"goal": target, "turn_clear_backup_m": backed_m, "heading_error_rad": herr,

@@ -145,3 +145,40 @@ async def test_a_turn_with_the_table_edge_inside_the_turning_circle_backs_up_and
             moved = math.dist(o.pose.position_m[:2], b.pose.position_m[:2])
             assert moved < 0.01, f"{o.name} moved {moved * 100:.1f} cm: the base touched the table"
         await client.close()
+
+
+async def test_a_sideways_goal_beside_the_table_is_approached_along_its_heading(router, namespace):
+    """Not in the papers (with `motion.turn_clear_backups`): from 40 cm off rect_table_1's edge
+    (the turning circle clear), a goal facing the table 30 cm from its edge and 30 cm to the left
+    (clickable trial 22's Fine correction at the kitchen counter). Driven turn-drive-turn the base
+    arrives on a 72 deg bearing and its final turn is stopped with the edge beside it, where no
+    backup clears it. Seeing the edge inside the goal's own turning circle (the screen's memory),
+    the drive goes first to a point on the goal's heading line where that turn is clear and drives
+    the rest straight: on the goal (truth), the table's phone and cup untouched."""
+    from schemas.sim import Truth
+
+    top = 0.715
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": 1.0, "scenario": "dock_table"}, **SIM), \
+            ServiceUnderTest("navigation", router, namespace):
+        bus.clock = RobotClock(bus)
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        status = bus.subscribe(bus.keys.base_gate_status, BaseGateStatus, Latest())
+        await status.wait_for(lambda s: s.lease_held, 20)
+        client = ActionClient(bus, NAV_DRIVE_TO)
+        t0 = await truth.get(timeout=5)
+        res = await client.run(DriveGoal(x_m=0.60, y_m=0.0, theta_rad=0.0, known_top_m=top), timeout_s=60)
+        assert res.state == "succeeded", res.reason
+        res = await client.run(DriveGoal(x_m=0.70, y_m=0.30, theta_rad=0.0, known_top_m=top), timeout_s=90)
+        print(f"sideways and turned: {res.state} {res.reason!r}, backed {res.result.turn_clear_backup_m:.3f} m, "
+              f"{res.result.distance_to_goal_m * 100:.1f} cm from the goal, heading error "
+              f"{math.degrees(res.result.heading_error_rad):.1f} deg, travelled {res.result.travelled_m:.2f} m")
+        assert res.state == "succeeded", res.reason
+        t = await truth.get(timeout=5)
+        assert math.hypot(t.robot.x_m - 0.70, t.robot.y_m - 0.30) < 0.05, t.robot
+        assert abs(t.robot.theta_rad) < math.radians(5.0), t.robot
+        before = {o.name: o for o in t0.objects}
+        for o in t.objects:
+            moved = math.dist(o.pose.position_m[:2], before[o.name].pose.position_m[:2])
+            assert moved < 0.01, f"{o.name} moved {moved * 100:.1f} cm: the base touched the table"
+        await client.close()

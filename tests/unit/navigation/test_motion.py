@@ -149,3 +149,17 @@ def test_no_backup_when_it_cannot_clear_the_turn_or_the_blind_budget_is_spent(ne
     assert isinstance(why, str) and words in why, why
     reverse = MotionGoal(0.0, 0.5, None, reverse=True)
     assert isinstance(turn_clear_plan((0.0, 0.0, 0.0), reverse, 0.1, 0.0, 0.0, 0, CFG), str)
+
+
+def test_the_approach_along_a_goals_heading_and_the_final_turn():
+    from services.navigation.motion import along_heading, final_turn_rad
+
+    goal = MotionGoal(0.7, 0.3, -0.6)
+    pre, s = along_heading(goal, 0.05, CFG)
+    assert s == pytest.approx(0.05 + CFG.position_tolerance_m)
+    assert (pre.x_m, pre.y_m) == pytest.approx((0.7 - s * math.cos(-0.6), 0.3 - s * math.sin(-0.6)))
+    assert pre.theta_rad == -0.6
+    # from (0.6, 0): the base arrives on a 71.6 deg bearing and turns to -34 deg
+    assert final_turn_rad((0.6, 0.0, 0.0), goal) == pytest.approx(-0.6 - math.atan2(0.3, 0.1))
+    assert final_turn_rad((0.6, 0.0, 0.0), MotionGoal(0.7, 0.3, None)) == 0.0
+    assert final_turn_rad((0.0, 0.0, 0.0), MotionGoal(-1.0, 0.0, 0.0, reverse=True)) == pytest.approx(0.0)
