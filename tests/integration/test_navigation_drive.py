@@ -107,13 +107,10 @@ async def test_the_safety_screen_stops_the_base_before_a_chair_in_its_path(route
         await client.close()
 
 
-async def test_a_turn_with_the_table_edge_inside_the_turning_circle_backs_up_and_drives_on(router, namespace):
-    """Not in the papers (`motion.turn_clear_backups`): the base stands 30 cm from rect_table_1's
-    edge (dock_table; at the top's height the body's turning circle is 0.33 m), and a drive 30 cm
-    to the left must turn 90 deg there. The screen stops that turn; the drive backs straight up
-    until the turn clears the edge, goes to a point short of the goal on the goal's heading and
-    drives the rest straight: the base ends on the goal (truth), the table's phone and cup
-    untouched. Without the backup (the papers' robot) the drive ends blocked at the first turn."""
+async def _sideways_by_the_table(router, namespace, start_x_m: float, what: str):
+    """dock_table (rect_table_1's edge at x = 1.0 m, top 0.715 m): drive to (``start_x_m``, 0)
+    facing the table, then to (0.70, 0.30) facing it, 30 cm from the edge; the truth referees the
+    end (on the goal, square to the table, the phone and cup unmoved). Returns the two results."""
     from schemas.sim import Truth
 
     top = 0.715
@@ -127,50 +124,10 @@ async def test_a_turn_with_the_table_edge_inside_the_turning_circle_backs_up_and
         client = ActionClient(bus, NAV_DRIVE_TO)
         t0 = await truth.get(timeout=5)
         # odom starts at the world origin with the robot (dock_table: the robot at (0, 0, 0))
-        res = await client.run(DriveGoal(x_m=0.70, y_m=0.0, theta_rad=0.0, known_top_m=top), timeout_s=60)
-        assert res.state == "succeeded", res.reason
-        assert res.result.turn_clear_backup_m == 0.0
+        first = await client.run(DriveGoal(x_m=start_x_m, y_m=0.0, theta_rad=0.0, known_top_m=top), timeout_s=60)
+        assert first.state == "succeeded", first.reason
         res = await client.run(DriveGoal(x_m=0.70, y_m=0.30, theta_rad=0.0, known_top_m=top), timeout_s=90)
-        print(f"sideways by the edge: {res.state} {res.reason!r}, backed {res.result.turn_clear_backup_m:.3f} m, "
-              f"{res.result.distance_to_goal_m * 100:.1f} cm from the goal, heading error "
-              f"{math.degrees(res.result.heading_error_rad):.1f} deg")
-        assert res.state == "succeeded", res.reason
-        assert 0.0 < res.result.turn_clear_backup_m <= 0.15, res.result
-        t = await truth.get(timeout=5)
-        assert math.hypot(t.robot.x_m - 0.70, t.robot.y_m - 0.30) < 0.05, t.robot
-        assert abs(t.robot.theta_rad) < math.radians(5.0), t.robot
-        before = {o.name: o for o in t0.objects}
-        for o in t.objects:
-            b = before[o.name]
-            moved = math.dist(o.pose.position_m[:2], b.pose.position_m[:2])
-            assert moved < 0.01, f"{o.name} moved {moved * 100:.1f} cm: the base touched the table"
-        await client.close()
-
-
-async def test_a_sideways_goal_beside_the_table_is_approached_along_its_heading(router, namespace):
-    """Not in the papers (with `motion.turn_clear_backups`): from 40 cm off rect_table_1's edge
-    (the turning circle clear), a goal facing the table 30 cm from its edge and 30 cm to the left
-    (clickable trial 22's Fine correction at the kitchen counter). Driven turn-drive-turn the base
-    arrives on a 72 deg bearing and its final turn is stopped with the edge beside it, where no
-    backup clears it. Seeing the edge inside the goal's own turning circle (the screen's memory),
-    the drive goes first to a point on the goal's heading line where that turn is clear and drives
-    the rest straight: on the goal (truth), the table's phone and cup untouched."""
-    from schemas.sim import Truth
-
-    top = 0.715
-    async with router.bus(namespace) as bus, \
-            ServiceUnderTest("sim", router, namespace, config={"speed": 1.0, "scenario": "dock_table"}, **SIM), \
-            ServiceUnderTest("navigation", router, namespace):
-        bus.clock = RobotClock(bus)
-        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
-        status = bus.subscribe(bus.keys.base_gate_status, BaseGateStatus, Latest())
-        await status.wait_for(lambda s: s.lease_held, 20)
-        client = ActionClient(bus, NAV_DRIVE_TO)
-        t0 = await truth.get(timeout=5)
-        res = await client.run(DriveGoal(x_m=0.60, y_m=0.0, theta_rad=0.0, known_top_m=top), timeout_s=60)
-        assert res.state == "succeeded", res.reason
-        res = await client.run(DriveGoal(x_m=0.70, y_m=0.30, theta_rad=0.0, known_top_m=top), timeout_s=90)
-        print(f"sideways and turned: {res.state} {res.reason!r}, backed {res.result.turn_clear_backup_m:.3f} m, "
+        print(f"{what}: {res.state} {res.reason!r}, backed {res.result.turn_clear_backup_m:.3f} m, "
               f"{res.result.distance_to_goal_m * 100:.1f} cm from the goal, heading error "
               f"{math.degrees(res.result.heading_error_rad):.1f} deg, travelled {res.result.travelled_m:.2f} m")
         assert res.state == "succeeded", res.reason
@@ -182,3 +139,27 @@ async def test_a_sideways_goal_beside_the_table_is_approached_along_its_heading(
             moved = math.dist(o.pose.position_m[:2], before[o.name].pose.position_m[:2])
             assert moved < 0.01, f"{o.name} moved {moved * 100:.1f} cm: the base touched the table"
         await client.close()
+        return first, res
+
+
+async def test_a_turn_with_the_table_edge_inside_the_turning_circle_backs_up_and_drives_on(router, namespace):
+    """Not in the papers (`motion.turn_clear_backups`): the base stands 30 cm from rect_table_1's
+    edge (dock_table; at the top's height the body's turning circle is 0.33 m), and a drive 30 cm
+    to the left must turn 90 deg there. The screen stops that turn; the drive backs straight up
+    until the turn clears the edge, goes to a point short of the goal on the goal's heading and
+    drives the rest straight: the base ends on the goal (truth), the table's phone and cup
+    untouched. Without the backup (the papers' robot) the drive ends blocked at the first turn."""
+    first, res = await _sideways_by_the_table(router, namespace, 0.70, "sideways by the edge")
+    assert first.result.turn_clear_backup_m == 0.0
+    assert 0.0 < res.result.turn_clear_backup_m <= 0.15, res.result
+
+
+async def test_a_sideways_goal_beside_the_table_is_approached_along_its_heading(router, namespace):
+    """Not in the papers (with `motion.turn_clear_backups`): from 40 cm off rect_table_1's edge
+    (the turning circle clear), a goal facing the table 30 cm from its edge and 30 cm to the left
+    (clickable trial 22's Fine correction at the kitchen counter). Driven turn-drive-turn the base
+    arrives on a 72 deg bearing and its final turn is stopped with the edge beside it, where no
+    backup clears it. Seeing the edge inside the goal's own turning circle (the screen's memory),
+    the drive goes first to a point on the goal's heading line where that turn is clear and drives
+    the rest straight: on the goal (truth), the table's phone and cup untouched."""
+    await _sideways_by_the_table(router, namespace, 0.60, "sideways and turned")
