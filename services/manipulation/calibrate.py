@@ -23,6 +23,16 @@ grasps covering the workspace"):
   so the camera's offset from the fingertips (which side the wrist sits on) is sampled both ways;
 - back to the stowed pose.
 
+Then (``place_visits``, default 3; added 2026-12-24) **the place's approach**: a place follows a
+grasp elsewhere in the workspace, and its approach is a joint move from the top above where the
+grasp lifted to the top above the place point (`behaviours.place`). Those moves pass through
+configurations up to 0.26 rad from every vertical line above (0.11 rad p50 over random pairs of
+workspace points), where a held object's place had its false alarms. The tour
+(`monitor.place_tour`, seeded) visits every grid point's top ``place_visits`` times in a random
+order, one joint move from each to the next, the finger yaw drawn per move. ``grasps=False``
+records the tour alone and ``append_to`` adds it to an existing table (``--place-tour-only
+--append``: how the committed table got its tour).
+
 Each recorded wrench is the median of the last 5 ticks' samples (50 Hz), stored when a joint
 moved 0.005 rad since the last one. A control tick longer than ``late_tick_factor`` periods
 (robot time: a loaded machine, or the sim faster than real time) changes the streamed
@@ -38,6 +48,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -45,14 +56,15 @@ from services.common.robot import RobotDescription
 from services.manipulation.arm import Abort, ArmIO, ArmSession
 from services.manipulation.config import ManipulationConfig
 from services.manipulation.kinematics import OutsideWorkspace, fingertips_in_base, solve_camera_over, solve_overhead
-from services.manipulation.monitor import CalibrationRecorder, ForcePlateTable, workspace_grid
+from services.manipulation.monitor import TABLE_JOINTS, CalibrationRecorder, ForcePlateTable, place_tour, workspace_grid
 
 log = logging.getLogger("elle.manip.calibrate")
 
 
 async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: int = 6, n_bearings: int = 7,
                     speed_mps: float = 0.05, eye_in_hand: bool = True, late_tick_factor: float = 2.5,
-                    holder: str = "manip_calibrate", progress=print) -> ForcePlateTable:
+                    place_visits: int = 3, grasps: bool = True, append_to: ForcePlateTable | None = None,
+                    seed: int = 0, holder: str = "manip_calibrate", progress=print) -> ForcePlateTable:
     rd = RobotDescription.default()
     io = ArmIO(bus, clock, cfg, rd, log)
     await io.arm.wait_fresh(10.0)
@@ -63,7 +75,7 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
     g, w, e = cfg.grasp, cfg.workspace, cfg.eye_in_hand
     clear_mps = 2 * g.lift_speed_mps   # behaviours._clear_above's speed
     skipped: list[str] = []
-    t0 = time.monotonic()
+    t0, rt0 = time.monotonic(), clock.now()
     async with ArmSession(io, holder, ["arm", "gripper"], None) as sess:
         s = io.snapshot()
         carriage = s.carriage_m
@@ -78,7 +90,7 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
             await sess.move_joints(cfg.motion.stow_q_rad, "calibrate", record=rec)
 
         grid = workspace_grid(w.radius_min_m, w.radius_max_m, w.half_angle_deg, n_radii, n_bearings)
-        for i, (r, a) in enumerate(grid):
+        for i, (r, a) in enumerate(grid if grasps else []):
             xy = (ab[0] + r * math.cos(a), ab[1] + r * math.sin(a))
             yaw = (a + math.pi / 2) % math.pi
             where = f"r={r:.2f} m, {math.degrees(a):+.0f} deg"
@@ -118,12 +130,38 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
             progress(f"  {i + 1}/{len(grid)}: {where}, {len(rec.qs)} configurations, {rec.late_ticks} late ticks "
                      f"of {rec.ticks}")
         await stow()
-    qs, ws = rec.qs, rec.ws
-    table = ForcePlateTable(np.array(qs), np.array(ws), {
+        tour = place_tour(len(grid), place_visits, seed)
+        rng = np.random.default_rng(seed + 1)
+        n_before = len(rec.qs)
+        rec.restart()
+        for k, i in enumerate(tour):   # the place's approach: top above one point -> top above another
+            r, a = grid[i]
+            xy = (ab[0] + r * math.cos(a), ab[1] + r * math.sin(a))
+            try:
+                to = solve_overhead(xy, top, float(rng.uniform(0.0, math.pi)), carriage, rd)
+                await sess.move_joints(to.q_rad, "calibrate", record=rec)
+            except (OutsideWorkspace, Abort) as exc:
+                skipped.append(f"place tour r={r:.2f} m, {math.degrees(a):+.0f} deg: {getattr(exc, 'reason', exc)}")
+                progress(f"  skipped {skipped[-1]}")
+                await stow()
+                rec.restart()
+            if (k + 1) % len(grid) == 0 or k + 1 == len(tour):
+                progress(f"  place tour {k + 1}/{len(tour)}: {len(rec.qs) - n_before} configurations, {rec.late_ticks} "
+                         f"late ticks of {rec.ticks}")
+        await stow()
+    meta = {
         "what": "collision-free force-plate wrenches over arm configurations (001 sec 4.6.3)",
         "carriage_m": round(carriage, 3), "n_radii": n_radii, "n_bearings": n_bearings, "speed_mps": speed_mps,
-        "eye_in_hand": eye_in_hand, "late_tick_s": round(rec.late_s, 4), "late_ticks": rec.late_ticks, "ticks": rec.ticks,
-        "robot_time_s": round(clock.now(), 1), "skipped": skipped, "wall_s": round(time.monotonic() - t0, 1)})
+        "eye_in_hand": eye_in_hand and grasps, "grasps": grasps, "place_visits": place_visits, "seed": seed,
+        "late_tick_s": round(rec.late_s, 4), "late_ticks": rec.late_ticks, "ticks": rec.ticks,
+        "robot_time_s": round(clock.now() - rt0, 1), "skipped": skipped, "wall_s": round(time.monotonic() - t0, 1)}
+    nj = TABLE_JOINTS
+    qs, ws = np.array(rec.qs, float).reshape(-1, len(cfg.motion.stow_q_rad))[:, :nj], np.array(rec.ws, float).reshape(-1, 6)
+    if append_to is not None:   # the runs one after the other, each run's meta kept
+        runs = append_to.meta.get("runs") or [append_to.meta]
+        meta = {"what": meta["what"], "runs": [*runs, meta]}
+        qs, ws = np.vstack([append_to.q, qs]), np.vstack([append_to.w, ws])
+    table = ForcePlateTable(qs, ws, meta)
     table.save(out_path)
     return table
 
@@ -134,10 +172,14 @@ async def calibrate_and_report(bus, cfg: ManipulationConfig, out_path, args) -> 
     from services.common.clock import Clock
 
     bus.clock = Clock(bus)
+    before = ForcePlateTable.load(out_path) if args.append and Path(out_path).exists() else None
     table = await calibrate(bus, bus.clock, cfg, out_path, n_radii=args.radii, n_bearings=args.bearings,
-                            eye_in_hand=not args.no_eye_in_hand)
-    print(f"wrote {len(table)} collision-free configurations to {out_path} ({table.meta['late_ticks']} late control "
-          f"ticks of {table.meta['ticks']} not recorded)")
+                            eye_in_hand=not args.no_eye_in_hand, place_visits=args.place_tour,
+                            grasps=not args.place_tour_only, append_to=before)
+    last = (table.meta.get("runs") or [table.meta])[-1]
+    added = len(table) - (len(before) if before is not None else 0)
+    print(f"wrote {len(table)} collision-free configurations to {out_path} ({added} recorded now; {last['late_ticks']} "
+          f"late control ticks of {last['ticks']} not recorded)")
     return 0
 
 
@@ -157,6 +199,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--radii", type=int, default=6)
     ap.add_argument("--bearings", type=int, default=7)
     ap.add_argument("--sim-speed", default="2", help="the sim's speed (a number or max); the controller must keep up")
+    from services.manipulation.cli import add_tour_args
+
+    add_tour_args(ap)
     ap.add_argument("--no-eye-in-hand", action="store_true", help="001's motions only (the table before 2026-12-21)")
     args = ap.parse_args(argv)
     cfg = ManipulationConfig()

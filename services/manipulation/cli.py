@@ -60,6 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--radii", type=int, default=6)
     c.add_argument("--bearings", type=int, default=7)
     c.add_argument("--no-eye-in-hand", action="store_true", help="001's motions only, not 002's look poses")
+    add_tour_args(c)
     c.set_defaults(fn=_calibrate)
 
 
@@ -136,6 +137,14 @@ def _state(args) -> int:
         return 0
 
     return asyncio.run(with_bus(args, run))
+
+
+def add_tour_args(ap) -> None:
+    """The place tour's options, shared by `elle manip calibrate` and ``main``."""
+    ap.add_argument("--place-tour", type=int, default=3, metavar="N",
+                    help="visits per grid point of the tour of joint moves between tops (the place's approach); 0: none")
+    ap.add_argument("--place-tour-only", action="store_true", help="record the tour alone, not the grasps' motions")
+    ap.add_argument("--append", action="store_true", help="add to the table at --out rather than replace it")
 
 
 def _calibrate(args) -> int:

@@ -251,3 +251,21 @@ def workspace_grid(radius_min_m: float, radius_max_m: float, half_angle_deg: flo
     rs = np.linspace(radius_min_m, radius_max_m, n_r)
     As = np.linspace(-math.radians(half_angle_deg), math.radians(half_angle_deg), n_a)
     return [(float(r), float(a)) for r in rs for a in As]
+
+
+def place_tour(n_points: int, visits: int, seed: int = 0) -> list[int]:
+    """The calibration's tour through the grid's top poses (not in the papers' words: their
+    "collision-free overhead grasps" are followed by a place elsewhere in the workspace, whose
+    approach is a joint move from the top above one point to the top above another): a seeded
+    order of grid indices visiting each point ``visits`` times, no point twice in a row, so the
+    joint moves between tops cover the space between the recorded vertical lines."""
+    if n_points < 2 or visits < 1:
+        return []
+    rng = np.random.default_rng(seed)
+    seq: list[int] = []
+    for _ in range(visits):
+        order = [int(i) for i in rng.permutation(n_points)]
+        if seq and order[0] == seq[-1]:
+            order[0], order[-1] = order[-1], order[0]
+        seq += order
+    return seq

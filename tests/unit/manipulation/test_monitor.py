@@ -220,3 +220,15 @@ def test_net_when_holding_is_001s_test_with_an_empty_gripper():
     assert hit is not None and "right" in hit.reason
     with pytest.raises(ValueError):
         FingerJumpMonitor(2.5, signal="sum")
+
+
+def test_the_place_tour_visits_every_point_the_asked_times_never_twice_in_a_row_and_is_seeded():
+    from services.manipulation.monitor import place_tour
+
+    for n, visits, seed in ((42, 3, 0), (5, 4, 1), (2, 3, 7)):
+        tour = place_tour(n, visits, seed)
+        assert sorted(tour) == sorted(list(range(n)) * visits)
+        assert all(a != b for a, b in zip(tour, tour[1:]))
+        assert tour == place_tour(n, visits, seed)
+    assert place_tour(42, 3, 0) != place_tour(42, 3, 1)
+    assert place_tour(1, 3) == [] and place_tour(42, 0) == []
