@@ -81,8 +81,11 @@ async def _measure(args: argparse.Namespace) -> dict:
     per_kind: dict[str, list[float]] = {"floor": [], "table": [], "wall": []}
     misses: dict[str, int] = {"floor": 0, "table": 0, "wall": 0}
     not_visible: list[dict] = []
-    sim_cfg = {"scenario": "person_and_wall", "speed": 1.0,
-               "engine": {"cameras": {"extrinsic_error": args.extrinsic_error == "on"}}}
+    cams = {"extrinsic_error": args.extrinsic_error == "on"}
+    if args.msaa_samples is not None:   # every camera (the omni views and the stereo pair)
+        cams["msaa_samples"] = {}
+        cams["msaa_samples_default"] = args.msaa_samples
+    sim_cfg = {"scenario": "person_and_wall", "speed": 1.0, "engine": {"cameras": cams}}
     iface_cfg = {}
     if args.legacy_stereo:
         iface_cfg = {"algorithms": {"stereo": {"temporal_cue": False, "dwell_estimate": "first", "dwell_pairs": 1}}}
@@ -164,6 +167,7 @@ async def _measure(args: argparse.Namespace) -> dict:
         "by_surface": {kind: {"detected": len(v), "misses": misses[kind],
                               "error_p50_m": float(np.median(v)) if v else None} for kind, v in per_kind.items()},
         "quiet_window_s": args.quiet_s,
+        "msaa_samples": args.msaa_samples,
         "scenario": "person_and_wall",
         "seed": args.seed,
     })
@@ -180,6 +184,8 @@ def run(argv: list[str]) -> dict:
                    help="the sim's camera calibration error (on: the default sim; off: poses exact but for the encoders)")
     p.add_argument("--legacy-stereo", action="store_true",
                    help="the stereo stage before issue 9: single-frame candidates, the first pair's point")
+    p.add_argument("--msaa-samples", type=int, default=None,
+                   help="every sim camera's anti-aliasing samples (default: the sim's, sim.engine.cameras.msaa_samples)")
     p.add_argument("--verbose", action="store_true")
     return asyncio.run(_measure(p.parse_args(argv)))
 

@@ -40,6 +40,18 @@ class CameraConfig(BaseModel):
     chase_width_px: int = 640
     chase_height_px: int = 480
     noise_bank: int = 3                # pre-drawn noise frames (drawing fresh noise costs ~15 ms a frame)
+    # Multisample anti-aliasing of the offscreen renders per camera (MuJoCo's <quality offsamples>,
+    # its default 4 for the others): a stand-in for a sensor's pixels integrating light over their
+    # area, at the price of the render (software EGL on the 2-core machine, a 640 x 480 view: 99 ms
+    # at 4 samples, 38 ms at 0). The omni views are rendered whenever the interface listens for the
+    # laser (3 views at 10 Hz of robot time) and the camera lockstep makes the physics wait for
+    # them: an idle stack ran at 0.55x real time at 4 samples, 0.92x at 0 (sim speed 2 asked). At
+    # 0 only edge pixels change (0.3 % of the view) and `elle bench interface` (seed 1, 30 points)
+    # detected 28/28 visible either way, error p50 9.8 / 10.2 mm, p90 15.3 / 16.0 mm, 0 false
+    # clicks (2026-12-24): the omni views render without it; the stereo pair, the hand camera and
+    # the chase view keep 4.
+    msaa_samples: dict[str, int] = {"omni": 0, "omni_left": 0, "omni_right": 0}
+    msaa_samples_default: int = 4
     pose_from_encoders: bool = True    # False: the exact MuJoCo pose (the sim before issue 9)
     extrinsic_error: bool = True
     # Calibration error of each camera's mount (head-to-camera / omni-to-base), per axis, 1 sigma.
@@ -127,7 +139,7 @@ class CameraRig:
         }
         self.rates_hz = {"omni": h.omni.rate_hz, "omni_left": h.omni.rate_hz, "omni_right": h.omni.rate_hz, "stereo_left": h.stereo.rate_hz, "stereo_right": h.stereo.rate_hz,
                          "hand": hc.rate_hz, "chase": 5.0}
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._renderers: dict[tuple[int, int, int], mujoco.Renderer] = {}   # (width, height, samples)
         self._opt = mujoco.MjvOption()
         self._opt.geomgroup[:] = 0
         self._opt.geomgroup[:4] = 1          # groups 0-3 (docs/architecture.md)
@@ -140,11 +152,23 @@ class CameraRig:
     def names(self) -> list[str]:
         return list(self.sizes)
 
-    def _renderer(self, w: int, h: int) -> mujoco.Renderer:
-        r = self._renderers.get((w, h))
+    def prepare(self) -> int:
+        """Make every camera's renderer now (one per image size and sample count); their number."""
+        for name, (w, h) in self.sizes.items():
+            self._renderer(w, h, self.samples(name))
+        return len(self._renderers)
+
+    def samples(self, name: str) -> int:
+        """The camera's anti-aliasing samples (``CameraConfig.msaa_samples``)."""
+        return int(self.cfg.msaa_samples.get(name, self.cfg.msaa_samples_default))
+
+    def _renderer(self, w: int, h: int, samples: int | None = None) -> mujoco.Renderer:
+        n = self.cfg.msaa_samples_default if samples is None else int(samples)
+        r = self._renderers.get((w, h, n))
         if r is None:
+            self.m.vis.quality.offsamples = n   # read when the renderer's context is made
             r = mujoco.Renderer(self.m, h, w)
-            self._renderers[(w, h)] = r
+            self._renderers[(w, h, n)] = r
         return r
 
     def _noise_frame(self, w: int, h: int) -> np.ndarray:
@@ -168,7 +192,7 @@ class CameraRig:
 
     def render(self, data: mujoco.MjData, name: str, noise: bool = True) -> CameraFrame:
         w, h = self.sizes[name]
-        r = self._renderer(w, h)
+        r = self._renderer(w, h, self.samples(name))
         near = self.cfg.near_clip_m.get(name)
         znear = float(self.m.vis.map.znear)
         if near is not None:

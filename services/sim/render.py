@@ -137,9 +137,7 @@ class RenderThread:
                 try:
                     if len(job) == 3:  # prepare(model, seed)
                         self._use(job[1], job[2])
-                        for w, h in set(self._rig.sizes.values()):
-                            self._rig._renderer(w, h)  # noqa: SLF001 (the rig's lazy renderers, made now)
-                        fut.set_result(len(self._rig._renderers))  # noqa: SLF001
+                        fut.set_result(self._rig.prepare())  # the rig's lazy renderers, made now
                         continue
                     _, state, cameras, noise, then = job
                     frames = self._render(state, cameras, noise)

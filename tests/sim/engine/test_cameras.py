@@ -59,6 +59,32 @@ def test_laser_spot_appears_in_the_omni_image_at_the_aimed_point(target):
     w.close()
 
 
+def test_anti_aliasing_changes_only_edges_and_the_spot_is_seen_either_way():
+    """``cameras.msaa_samples`` reaches the renders: without anti-aliasing only edge pixels change
+    (a fraction of a percent of the omni view) and the laser spot is still seen where it lands.
+    The default renders the omni views without it, the stereo pair with 4 samples."""
+    from services.sim.cameras import CameraConfig as C
+    assert C().msaa_samples.get("omni") == 0 and C().msaa_samples.get("stereo_left", C().msaa_samples_default) == 4
+    from services.sim.cameras import CameraConfig
+    from services.sim.world import SimConfig
+
+    frames = {}
+    for samples in (4, 0):
+        w = SimWorld("phone_on_table", cfg=SimConfig(cameras=CameraConfig(msaa_samples={"omni": samples}, pixel_noise_sigma=0.0)))
+        w.step_for(0.2)
+        w.set_laser_pointer(True, (1.0, 0.35, 0.0))
+        w.step(1)
+        f = w.render("omni")
+        frames[samples] = f
+        n, centre = _green_spot(f.rgb)
+        assert n >= 2, f"spot not visible at {samples} samples"
+        assert np.linalg.norm(centre - _project(f, _world_to_base(w, w.laser_spot_world()))) < 2.5
+        w.close()
+    diff = np.abs(frames[4].rgb.astype(int) - frames[0].rgb.astype(int)).max(axis=2)
+    changed = float(np.mean(diff > 10))
+    assert 0.0 < changed < 0.02, changed
+
+
 def _look_at(w, p_world):
     p = _world_to_base(w, p_world) - np.asarray(w.rd.head.pantilt_axis_in_base_m)
     pan = math.atan2(p[1], p[0])
