@@ -217,8 +217,10 @@ async def bad_payload_sweep(bus: Bus, svc: ServiceUnderTest, keys: Iterable[str]
             f"{svc.name} counted {last.decode_errors - before.decode_errors} decode errors for {sent} bad payloads on {keys}"
         ) from None
     assert svc.alive, f"{svc.name} died under bad payloads:\n{svc.read_output()[-3000:]}"
-    # the get returns once the router has answered; 5 s only bounds a busy link (the big garbage
-    # payloads just sent are put with congestion control BLOCK): 1 s failed twice on 2026-12-24
-    alive = await bus.alive(bus.keys.live(svc.name), timeout=5.0)
+    # a liveliness subscriber with history reports the token as soon as the router answers; 10 s
+    # only bounds a busy link (the big garbage payloads just sent are put with congestion control
+    # BLOCK). A liveliness *get* with 1 s, then 5 s, came back empty beside a whole stack's test
+    # (test_manipulation_sim.py, 2026-12-24: 2 of 2 runs at 5caa33a), the subscriber reported it (2 of 2)
+    alive = await bus.wait_alive(bus.keys.live(svc.name), timeout=10.0)
     assert alive, f"{svc.name}'s liveliness token is gone after bad payloads"
     return {"sent": sent, "decode_errors": after.decode_errors - before.decode_errors}
