@@ -99,6 +99,9 @@ class GraspGoal(Message):
     rule: Literal["centroid", "raised_point"] = "centroid"
     method: Literal["overhead_2009", "eye_in_hand_2008"] = "overhead_2009"
     object_height_m: Finite | None = Field(None, ge=0.0, le=1.0)
+    object_centre_m: Vec3 | None = Field(None, description=(
+        "the object's centre (base; perception's segmented target's centroid): a raised-point grasp holds the object "
+        "off centre, and a later place puts the centre, not the grasp point, on its goal (place.centre_held_object)"))
 
 
 class GraspResult(_ManipResult):

@@ -199,7 +199,8 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     n_events = len(events)
     t0r, t0w = bus.clock.now(), time.monotonic()
     res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad, surface_height_m=g.surface_height_m,
-                                    rule=g.rule or "centroid", method=method, object_height_m=obj_h), timeout_s=180)
+                                    rule=g.rule or "centroid", method=method, object_height_m=obj_h,
+                                    object_centre_m=g.target.centroid_m if g.target else None), timeout_s=180)
     out.update(attempted=True, grasp_robot_s=bus.clock.now() - t0r, grasp_wall_s=time.monotonic() - t0w)
     r = res.result
     if r is not None and r.grasped_m is not None:

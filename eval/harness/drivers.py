@@ -368,7 +368,8 @@ async def run_stages(ctx: TrialContext, timeout_s: float) -> None:
         start_z = ctx.start_z[spec.target]
         env = await _action(ctx, MANIP_GRASP, GraspGoal(grasp_m=grasp.grasp_m, finger_yaw_rad=grasp.finger_yaw_rad or 0.0,
                                                         surface_height_m=surf.height_m,
-                                                        rule=grasp.rule if grasp.rule in ("centroid", "raised_point") else "centroid"),
+                                                        rule=grasp.rule if grasp.rule in ("centroid", "raised_point") else "centroid",
+                                                        object_centre_m=grasp.target.centroid_m if grasp.target else None),
                             120)
         if env.state == "rejected" and _env_failure(env, MANIP_GRASP).startswith(SOFTWARE_PREFIX):
             ctx.stage("grasp", None, f"{MANIP_GRASP.title}: {env.reason}", _env_failure(env, MANIP_GRASP))

@@ -66,6 +66,14 @@ def finger_yaw_rad(q_rad, arm: ArmSpec = ArmSpec()) -> float:
     return math.atan2(y[1], y[0]) % math.pi
 
 
+def hand_yaw_rad(q_rad, arm: ArmSpec = ArmSpec()) -> float:
+    """Yaw of the hand's closing axis as a direction (the TCP's +y in ``arm_base``), in (-pi, pi]:
+    unlike `finger_yaw_rad` it tells the hand from the hand turned half a turn, which carries a
+    held object's off-centre part to the other side."""
+    y = fk_tcp_in_arm_base(q_rad, arm)[:3, 1]
+    return math.atan2(y[1], y[0])
+
+
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 

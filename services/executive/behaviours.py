@@ -365,7 +365,8 @@ class ClickRun:
         res = await self.step("grasp", 0.75,
                               self.action(MANIP_GRASP, GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad or 0.0,
                                                                  surface_height_m=g.surface_height_m, rule=g.rule or "centroid",
-                                                                 method=method),
+                                                                 method=method,
+                                                                 object_centre_m=g.target.centroid_m if g.target else None),
                                           self.svc.config.timeouts.grasp_s, "grasp the object"))
         if not res.holding or not await self.svc.confirm_robot_state("Object_In_Gripper"):
             raise BehaviourFailed("I tried to grasp the object but I am not holding it", res.reason)

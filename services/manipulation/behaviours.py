@@ -18,13 +18,13 @@ from schemas.manipulation import (
 from schemas.perception import HandSegmentRequest
 from schemas.specs import PERCEPTION_HAND_SEGMENT
 from services.common.actions import ActionFailed, GoalContext
-from services.common.kinematics import fk_tcp_in_arm_base
+from services.common.kinematics import fk_tcp_in_arm_base, hand_yaw_rad
 from services.manipulation.arm import (
     Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid,
 )
-from services.manipulation.grasp import OverheadGrasp, Readings
+from services.manipulation.grasp import OverheadGrasp, Readings, gripper_xy_for_place, held_offset_in_fingers
 from services.manipulation.kinematics import (
-    OutsideWorkspace, fingertips_in_base, plan_overhead, roll_near, solve_camera_over, solve_overhead, tips_z_in_base,
+    OutsideWorkspace, carriage_for_surface, fingertips_in_base, plan_overhead, roll_near, solve_camera_over, solve_overhead, tips_z_in_base,
     workspace_check,
 )
 from services.manipulation.touch import TouchContact, TouchHold, joint_path_lead_m, plan_touch
@@ -113,6 +113,7 @@ class Behaviours:
             except OutsideWorkspace as exc:
                 self._refuse(GraspResult, f"the eye-in-hand view (002 sec 4.4.1): {exc.reason}")
         t0 = self.svc.now()
+        self.svc.held_offset_fingers_m = None
         with self.svc.running("grasp"):
             sess = await self._session("grasp", ["zenither", "arm", "gripper"])
             step = "approach"
@@ -146,6 +147,13 @@ class Behaviours:
                     if o.outcome != "succeeded":
                         sess.gripper_to(rd.gripper.max_aperture_m, g.close_effort_n)  # nothing held: open
                         raise ActionFailed(f"failed: {o.reason}", res)
+                    if goal.object_centre_m is not None:   # in the hand's frame as it closed
+                        q = self.svc.io.snapshot().q_rad
+                        self.svc.held_offset_fingers_m = held_offset_in_fingers(goal.object_centre_m, xy, hand_yaw_rad(q))
+                        self.svc.log.info("held: the object's centre %s from the grasp point %s (base), the hand at %.0f deg: "
+                                          "%s in the hand", np.round(goal.object_centre_m[:2], 3).tolist(),
+                                          np.round(np.asarray(xy)[:2], 3).tolist(), math.degrees(hand_yaw_rad(q)),
+                                          np.round(self.svc.held_offset_fingers_m, 3).tolist())
                     return res
             except Abort as exc:
                 self._fail(GraspResult, exc.outcome, exc.reason, exc.step or step)
@@ -279,8 +287,9 @@ class Behaviours:
         ws = cfg.workspace
         s0 = self.svc.io.snapshot()
         yaw = finger_yaw_of(s0.q_rad)
+        xy, centred = self._place_xy(goal, yaw)
         try:
-            plan = plan_overhead(goal.place_m[:2], yaw, goal.surface_height_m, rd,
+            plan = plan_overhead(xy, yaw, goal.surface_height_m, rd,
                                  radius_min_m=ws.radius_min_m, radius_max_m=ws.radius_max_m,
                                  half_angle_deg=ws.half_angle_deg, laser_above_m=ws.laser_above_surface_m,
                                  start_above_m=cfg.grasp.start_above_surface_m, bottom_below_m=p.below_surface_m)
@@ -293,7 +302,7 @@ class Behaviours:
                 async with sess:
                     self.svc.session = sess
                     self._fb(ctx, "approach", f"to ({plan.xy_m[0]:.3f}, {plan.xy_m[1]:.3f}) on the surface at "
-                                              f"{goal.surface_height_m:.3f} m")
+                                              f"{goal.surface_height_m:.3f} m{centred}")
                     await self._clear_above(sess, "approach")
                     s = self.svc.io.snapshot()
                     top = s.carriage_m + cfg.grasp.start_above_surface_m - ws.laser_above_surface_m
@@ -331,6 +340,7 @@ class Behaviours:
                     s, _ = await sess.line(plan.xy_m, contact_z + p.retreat_m, yaw, p.lower_speed_mps * 2, "retreat",
                                            expect_contact=True)
                     lf, rf = _norms(s)
+                    self.svc.held_offset_fingers_m = None
                     self._fb(ctx, "done", "placed", s)
                     return PlaceResult(header=self.svc.header("base"), outcome="succeeded", reason="placed", step="retreat",
                                        left_force_n=lf, right_force_n=rf, aperture_m=s.aperture_m, holding=False,
@@ -339,6 +349,37 @@ class Behaviours:
                 self._fail(PlaceResult, exc.outcome, exc.reason, exc.step or step)
             finally:
                 self.svc.session = None
+
+    def _place_xy(self, goal: PlaceGoal, yaw: float) -> tuple[np.ndarray, str]:
+        """Where the grasp point goes: above the goal (001 sec 4.5), or, with
+        ``place.centre_held_object`` and the held offset known from the grasp, where the held
+        object's centre lands on the goal; and a few words saying which."""
+        goal_xy = np.asarray(goal.place_m[:2], float)
+        off = self.svc.held_offset_fingers_m
+        p = self.cfg.place
+        if not p.centre_held_object or off is None or float(np.hypot(*off)) < 1e-3:
+            return goal_xy, ""
+        if float(np.hypot(*off)) > p.max_held_offset_m:
+            return goal_xy, f" (the held offset {100 * float(np.hypot(*off)):.0f} cm is not trusted)"
+        # the hand's direction at the place (the IK keeps the wrist roll within +-90 deg, so the hand
+        # may turn half a turn from where it closed): solved at the point, twice
+        carriage = carriage_for_surface(goal.surface_height_m, self.cfg.workspace.laser_above_surface_m, self.rd)
+        top = goal.surface_height_m + self.cfg.grasp.start_above_surface_m
+        xy = goal_xy
+        for _ in range(2):
+            try:
+                q = solve_overhead(xy, top, yaw, carriage, self.rd).q_rad
+            except OutsideWorkspace:
+                return goal_xy, " (the centred point is out of reach: the grasp point on the goal)"
+            xy = gripper_xy_for_place(goal_xy, off, hand_yaw_rad(q))
+        ws = self.cfg.workspace
+        try:   # the point the gripper goes to must be in the workspace (001 Fig. 8) itself
+            workspace_check(xy, carriage, self.rd, ws.radius_min_m, ws.radius_max_m, ws.half_angle_deg)
+        except OutsideWorkspace as exc:
+            return goal_xy, f" (centring the held object would put the gripper outside the workspace, {exc.reason}: the grasp point on the goal)"
+        self.svc.log.info("place: the hand at %.0f deg, the grasp point to %s for the centre on %s", math.degrees(hand_yaw_rad(q)),
+                          np.round(xy, 3).tolist(), np.round(goal_xy, 3).tolist())
+        return xy, f" (the grasp point {100 * float(np.hypot(*off)):.1f} cm from the held object's centre, which goes on the goal)"
 
     # -- stow ------------------------------------------------------------------------------------------
     async def stow(self, goal: StowGoal, ctx: GoalContext[ManipFeedback]) -> StowResult:
@@ -466,6 +507,7 @@ class Behaviours:
                             by = "timer"
                     step = "release"
                     self._fb(ctx, "release", f"released by {by}", s)
+                    self.svc.held_offset_fingers_m = None
                     sess.gripper_to(cfg.place.release_aperture_m, cfg.grasp.close_effort_n)
                     await sess.wait(cfg.place.release_s, "release")
                     step = "retract"

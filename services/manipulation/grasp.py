@@ -275,3 +275,20 @@ class OverheadGrasp:
         self._z_cmd = r.tips_z_m
         self._enter(r, "lift", f"closed: {why}; lifting {100 * self.cfg.lift_m:.0f} cm")
         return self._close_sp(self._z_cmd)
+
+
+def held_offset_in_fingers(centre_xy_m, grasped_xy_m, finger_yaw_rad: float) -> np.ndarray:
+    """The held object's centre relative to the grasp point, in the fingers' frame (x along the
+    closing axis at ``finger_yaw_rad`` in ``base``): fixed while the object is held, whatever the
+    base and the wrist do after the grasp."""
+    d = np.asarray(centre_xy_m, float)[:2] - np.asarray(grasped_xy_m, float)[:2]
+    c, s = np.cos(finger_yaw_rad), np.sin(finger_yaw_rad)
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+def gripper_xy_for_place(goal_xy_m, offset_fingers_m, finger_yaw_rad: float) -> np.ndarray:
+    """Where the grasp point goes (``base``) so that the held object's centre lands on ``goal_xy_m``
+    with the closing axis at ``finger_yaw_rad``."""
+    o = np.asarray(offset_fingers_m, float)
+    c, s = np.cos(finger_yaw_rad), np.sin(finger_yaw_rad)
+    return np.asarray(goal_xy_m, float)[:2] - np.array([c * o[0] - s * o[1], s * o[0] + c * o[1]])

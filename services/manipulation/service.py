@@ -51,6 +51,8 @@ class ManipulationService(Service):
         cfg: ManipulationConfig = self.config
         self.robot = RobotDescription.default()
         self.session: ArmSession | None = None
+        # the held object's centre from the grasp point, fingers' frame (grasp.held_offset_in_fingers), when known
+        self.held_offset_fingers_m: np.ndarray | None = None
         self.busy = ""
         self.trace: list | None = [] if os.environ.get("ELLE_MANIP_TRACE") else None
         g = cfg.gripper

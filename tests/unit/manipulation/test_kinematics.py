@@ -139,3 +139,33 @@ def test_a_recentre_near_the_rolls_end_keeps_the_wrist_from_flipping():
             assert finger_yaw_rad(near) == pytest.approx(finger_yaw_rad(b), abs=1e-9)
     assert flipped is not None, "the raw solution should flip somewhere along the 4 cm"
     assert np.array_equal(roll_near(a, a, RD), a)
+
+
+def test_the_held_offset_in_the_fingers_frame_puts_the_centre_on_the_goal_whatever_the_hand_yaw():
+    from services.manipulation.grasp import gripper_xy_for_place, held_offset_in_fingers
+
+    centre, grasped = np.array([0.50, 0.10]), np.array([0.45, 0.16])   # held by the rim, 7.8 cm off
+    for yaw_grasp in (0.3, 2.0, -2.8):
+        off = held_offset_in_fingers(centre, grasped, yaw_grasp)
+        assert np.hypot(*off) == pytest.approx(np.hypot(*(centre - grasped)))
+        # the same hand direction: the grasp point goes where it was relative to the centre
+        assert gripper_xy_for_place(centre, off, yaw_grasp) == pytest.approx(grasped)
+        # the hand turned by a: the centre is carried around the grasp point by a
+        a, goal = 1.1, np.array([0.40, -0.05])
+        g = gripper_xy_for_place(goal, off, yaw_grasp + a)
+        d0, d1 = centre - grasped, goal - g
+        assert np.hypot(*d1) == pytest.approx(np.hypot(*d0))
+        turn = math.atan2(d1[1], d1[0]) - math.atan2(d0[1], d0[0])
+        assert abs((turn - a + math.pi) % (2 * math.pi) - math.pi) < 1e-9
+
+
+def test_hand_yaw_tells_a_half_turn_that_finger_yaw_does_not():
+    from services.common.kinematics import finger_yaw_rad, hand_yaw_rad
+
+    rd = RobotDescription.default()
+    q = np.array(solve_overhead((0.55, 0.05), 0.3, 0.4, 0.5, rd).q_rad)
+    q_flipped = q.copy()
+    q_flipped[4] += math.pi
+    assert finger_yaw_rad(q) == pytest.approx(finger_yaw_rad(q_flipped), abs=1e-9)
+    dy = (hand_yaw_rad(q) - hand_yaw_rad(q_flipped)) % (2 * math.pi)
+    assert dy == pytest.approx(math.pi, abs=1e-9)
