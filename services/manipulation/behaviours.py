@@ -147,7 +147,10 @@ class Behaviours:
                     if o.outcome != "succeeded":
                         sess.gripper_to(rd.gripper.max_aperture_m, g.close_effort_n)  # nothing held: open
                         raise ActionFailed(f"failed: {o.reason}", res)
-                    if goal.object_centre_m is not None:   # in the hand's frame as it closed
+                    # a raised-point grasp holds the object off its centre on purpose; a centroid grasp's point
+                    # is perception's best estimate of the centre itself (shifting by the segmented points'
+                    # mean moved the full bench's centroid-grasped objects 0.8 -> 1.4 cm p50 from their goals)
+                    if goal.object_centre_m is not None and goal.rule == "raised_point":   # in the hand's frame as it closed
                         q = self.svc.io.snapshot().q_rad
                         self.svc.held_offset_fingers_m = held_offset_in_fingers(goal.object_centre_m, xy, hand_yaw_rad(q))
                         self.svc.log.info("held: the object's centre %s from the grasp point %s (base), the hand at %.0f deg: "

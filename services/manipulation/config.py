@@ -147,8 +147,8 @@ class PlaceConfig(_Frozen):
     release_s: float = Field(1.0, gt=0, description="not in the papers: time for the fingers to open")
     retreat_m: float = Field(0.15, gt=0, description="not in the papers: straight up this far after releasing")
     centre_held_object: bool = Field(True, description=(
-        "not in the papers (001 sec 4.5 lowers the gripper above the point): when the grasp was given the object's "
-        "centre (GraspGoal.object_centre_m), the gripper goes where the held object's centre lands on the goal -- "
+        "not in the papers (001 sec 4.5 lowers the gripper above the point): after a raised-point grasp given the "
+        "object's centre (GraspGoal.object_centre_m), the gripper goes where the held object's centre lands on the goal -- "
         "a bowl held by its rim (the raised point, 8.5 cm off its centre) rested 6.7-9.2 cm from the goal; "
         "False: the paper's, the grasp point on the goal"))
     max_held_offset_m: float = Field(0.15, gt=0, description=(
