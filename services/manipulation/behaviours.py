@@ -151,11 +151,11 @@ class Behaviours:
                     # is perception's best estimate of the centre itself (shifting by the segmented points'
                     # mean moved the full bench's centroid-grasped objects 0.8 -> 1.4 cm p50 from their goals)
                     if goal.object_centre_m is not None and goal.rule == "raised_point":   # in the hand's frame as it closed
-                        q = self.svc.io.snapshot().q_rad
-                        self.svc.held_offset_fingers_m = held_offset_in_fingers(goal.object_centre_m, xy, hand_yaw_rad(q))
+                        hand = hand_yaw_rad(self.svc.io.snapshot().q_rad)
+                        self.svc.held_offset_fingers_m = held_offset_in_fingers(goal.object_centre_m, xy, hand)
                         self.svc.log.info("held: the object's centre %s from the grasp point %s (base), the hand at %.0f deg: "
                                           "%s in the hand", np.round(goal.object_centre_m[:2], 3).tolist(),
-                                          np.round(np.asarray(xy)[:2], 3).tolist(), math.degrees(hand_yaw_rad(q)),
+                                          np.round(np.asarray(xy)[:2], 3).tolist(), math.degrees(hand),
                                           np.round(self.svc.held_offset_fingers_m, 3).tolist())
                     return res
             except Abort as exc:
@@ -360,10 +360,11 @@ class Behaviours:
         goal_xy = np.asarray(goal.place_m[:2], float)
         off = self.svc.held_offset_fingers_m
         p = self.cfg.place
-        if not p.centre_held_object or off is None or float(np.hypot(*off)) < 1e-3:
+        d = float(np.hypot(*off)) if off is not None else 0.0
+        if not p.centre_held_object or d < 1e-3:
             return goal_xy, ""
-        if float(np.hypot(*off)) > p.max_held_offset_m:
-            return goal_xy, f" (the held offset {100 * float(np.hypot(*off)):.0f} cm is not trusted)"
+        if d > p.max_held_offset_m:
+            return goal_xy, f" (the held offset {100 * d:.0f} cm is not trusted)"
         # the hand's direction at the place (the IK keeps the wrist roll within +-90 deg, so the hand
         # may turn half a turn from where it closed): solved at the point, twice
         carriage = carriage_for_surface(goal.surface_height_m, self.cfg.workspace.laser_above_surface_m, self.rd)
@@ -382,7 +383,7 @@ class Behaviours:
             return goal_xy, f" (centring the held object would put the gripper outside the workspace, {exc.reason}: the grasp point on the goal)"
         self.svc.log.info("place: the hand at %.0f deg, the grasp point to %s for the centre on %s", math.degrees(hand_yaw_rad(q)),
                           np.round(xy, 3).tolist(), np.round(goal_xy, 3).tolist())
-        return xy, f" (the grasp point {100 * float(np.hypot(*off)):.1f} cm from the held object's centre, which goes on the goal)"
+        return xy, f" (the grasp point {100 * d:.1f} cm from the held object's centre, which goes on the goal)"
 
     # -- stow ------------------------------------------------------------------------------------------
     async def stow(self, goal: StowGoal, ctx: GoalContext[ManipFeedback]) -> StowResult:

@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from schemas.common import Pose2D
+from services.common.frames import base_to_odom, odom_to_base
 from services.manipulation.config import GraspConfig
 
 
@@ -281,14 +283,11 @@ def held_offset_in_fingers(centre_xy_m, grasped_xy_m, finger_yaw_rad: float) -> 
     """The held object's centre relative to the grasp point, in the fingers' frame (x along the
     closing axis at ``finger_yaw_rad`` in ``base``): fixed while the object is held, whatever the
     base and the wrist do after the grasp."""
-    d = np.asarray(centre_xy_m, float)[:2] - np.asarray(grasped_xy_m, float)[:2]
-    c, s = np.cos(finger_yaw_rad), np.sin(finger_yaw_rad)
-    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+    g = np.asarray(grasped_xy_m, float)
+    return odom_to_base(np.asarray(centre_xy_m, float)[:2], Pose2D(x_m=g[0], y_m=g[1], theta_rad=finger_yaw_rad))
 
 
 def gripper_xy_for_place(goal_xy_m, offset_fingers_m, finger_yaw_rad: float) -> np.ndarray:
     """Where the grasp point goes (``base``) so that the held object's centre lands on ``goal_xy_m``
     with the closing axis at ``finger_yaw_rad``."""
-    o = np.asarray(offset_fingers_m, float)
-    c, s = np.cos(finger_yaw_rad), np.sin(finger_yaw_rad)
-    return np.asarray(goal_xy_m, float)[:2] - np.array([c * o[0] - s * o[1], s * o[0] + c * o[1]])
+    return np.asarray(goal_xy_m, float)[:2] - base_to_odom(offset_fingers_m, Pose2D(theta_rad=finger_yaw_rad))

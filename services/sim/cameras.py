@@ -162,8 +162,7 @@ class CameraRig:
         """The camera's anti-aliasing samples (``CameraConfig.msaa_samples``)."""
         return int(self.cfg.msaa_samples.get(name, self.cfg.msaa_samples_default))
 
-    def _renderer(self, w: int, h: int, samples: int | None = None) -> mujoco.Renderer:
-        n = self.cfg.msaa_samples_default if samples is None else int(samples)
+    def _renderer(self, w: int, h: int, n: int) -> mujoco.Renderer:
         r = self._renderers.get((w, h, n))
         if r is None:
             self.m.vis.quality.offsamples = n   # read when the renderer's context is made
