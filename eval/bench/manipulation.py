@@ -54,6 +54,8 @@ from services.common.clock import Clock  # noqa: E402
 from services.common.local_stack import local_stack  # noqa: E402
 from services.common.service import apply_overrides  # noqa: E402
 from services.common.robot import RobotDescription  # noqa: E402
+from services.executive.grasp_choice import choose_grasp  # noqa: E402
+from eval.bench.rest import rest_tilt_deg  # noqa: E402
 from services.sim.objects import OBJECTS  # noqa: E402
 
 RD = RobotDescription.default()
@@ -139,13 +141,6 @@ def _obj(world: Truth, kind: str):
     return np.asarray(o.pose.position_m, float), np.asarray(o.pose.quat_wxyz, float)
 
 
-def _tilt_deg(q) -> float:
-    w, x, y, z = q
-    # the object's z axis against the vertical
-    zz = 1 - 2 * (x * x + y * y)
-    return math.degrees(math.acos(max(-1.0, min(1.0, zz))))
-
-
 async def _truth_after(bus, truth, dt_s: float) -> Truth:
     t = bus.clock.now()
     return await truth.wait_for(lambda w: w.header.stamp_s > t + dt_s, 30)
@@ -157,7 +152,7 @@ async def _reset(bus, path: str, seed: int) -> None:
 
 
 async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path, method: str = "overhead_2009",
-                 near: bool = False) -> dict:
+                 near: bool = False, unsegmented: str = "eye_in_hand") -> dict:
     grasp, place, stow, scan = clients
     # the object's pose from the trial's own seed: the same scenes whatever the grasp method and
     # whatever earlier trials drew (the place goals use ``rng``)
@@ -182,25 +177,27 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     if sc.state != "succeeded":
         return {**out, "attempted": False, "reason": f"scan: {sc.reason}"}
     g = await bus.ask(_grasp_spec(), FeatureRequest(click_m=click, scan_id=sc.result.scan_id), timeout=20)
-    if g.grasp_m is None or g.finger_yaw_rad is None:
+    # the executive's choice (services.executive.grasp_choice): nothing segmented on a flat surface
+    # -> the eye-in-hand grasp at the click (unsegmented = eye_in_hand), else the method asked for
+    choice = choose_grasp(g, click, method, unsegmented)
+    if choice.goal is None:
         return {**out, "attempted": False, "reason": f"grasp feature: {g.reason}"}
+    goal = choice.goal
+    out["fallback"] = choice.fallback
     out["feature_ok"] = bool(g.ok)
-    out["rule"] = g.rule
-    out["feature_error_m"] = float(math.hypot(g.grasp_m[0] - p0[0], g.grasp_m[1] - p0[1]))
+    out["rule"] = goal.rule
+    out["feature_error_m"] = float(math.hypot(goal.grasp_m[0] - p0[0], goal.grasp_m[1] - p0[1]))
     out["surface_error_m"] = float(g.surface_height_m - s_h)
     _, q0 = _obj(world, kind)
     obj_yaw = 2 * math.atan2(q0[3], q0[0])
-    out["finger_yaw_vs_object_deg"] = float(math.degrees((g.finger_yaw_rad - obj_yaw) % math.pi))
-    out["method"] = method
+    out["finger_yaw_vs_object_deg"] = float(math.degrees((goal.finger_yaw_rad - obj_yaw) % math.pi))
+    method = out["method"] = goal.method
     # the eye-in-hand grasp is given the laser's object height (its top: where the view is projected)
-    obj_h = None
     if method == "eye_in_hand_2008" and g.target is not None:
-        obj_h = max(0.0, min(0.2, float(g.target.top_m) - float(g.surface_height_m)))
+        goal = goal.model_copy(update={"object_height_m": max(0.0, min(0.2, float(g.target.top_m) - float(g.surface_height_m)))})
     n_events = len(events)
     t0r, t0w = bus.clock.now(), time.monotonic()
-    res = await grasp.run(GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad, surface_height_m=g.surface_height_m,
-                                    rule=g.rule or "centroid", method=method, object_height_m=obj_h,
-                                    object_centre_m=g.target.centroid_m if g.target else None), timeout_s=180)
+    res = await grasp.run(goal, timeout_s=180)
     out.update(attempted=True, grasp_robot_s=bus.clock.now() - t0r, grasp_wall_s=time.monotonic() - t0w)
     r = res.result
     if r is not None and r.grasped_m is not None:
@@ -223,8 +220,9 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
         p, q = _obj(world, kind)
         touching = {c.finger for c in world.gripper_contacts if c.body.startswith(kind)}
         out["place_outcome"] = pres.result.outcome if pres.result is not None else pres.state
+        out["place_dz_m"], out["place_tilt_deg"], out["place_touching"] = float(p[2] - p0[2]), rest_tilt_deg(kind, q), sorted(touching)
         out["place_truth"] = bool(abs(p[2] - p0[2]) < 0.02 and math.hypot(p[0] - goal[0], p[1] - goal[1]) < 0.03
-                                  and _tilt_deg(q) < 15.0 and not touching)
+                                  and out["place_tilt_deg"] < 15.0 and not touching)
         out["place_error_m"] = float(math.hypot(p[0] - goal[0], p[1] - goal[1]))
     sres = await stow.run(StowGoal(), timeout_s=120)
     out["stow_outcome"] = sres.result.outcome if sres.result is not None else sres.state
@@ -395,7 +393,7 @@ async def _main(args) -> dict:
                         seed += 1
                         try:
                             trials.append(await _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp,
-                                                       args.method, not args.far))
+                                                       args.method, not args.far, args.unsegmented))
                         except Exception as exc:  # a trial that broke is reported, not hidden
                             trials.append({"object": kind, "surface": surface, "seed": seed, "attempted": False,
                                            "reason": f"bench error: {exc!r}"})
@@ -460,11 +458,14 @@ async def _main(args) -> dict:
 def _line(t: dict) -> str:
     if not t.get("attempted"):
         return f"  {t['object']:15s} {t['surface']:5s} not attempted: {t.get('reason', '')}"
-    return (f"  {t['object']:15s} {t['surface']:5s} [feature {100 * t['feature_error_m']:.1f} cm off, surface "
+    return (f"  {t['object']:15s} {t['surface']:5s} [{'click (nothing segmented)' if t.get('fallback') else 'feature'} "
+            f"{100 * t['feature_error_m']:.1f} cm off, surface "
             f"{1000 * t['surface_error_m']:+.0f} mm, fingers {t['finger_yaw_vs_object_deg']:.0f} deg to the object's x] "
             f"truth {'held' if t['truth'] else 'MISSED':6s} robot says "
             f"{t['outcome']:9s} ({t['step']}) {t['grasp_robot_s']:5.1f} s robot / {t['grasp_wall_s']:4.1f} s wall"
-            + (f"  place {t.get('place_outcome')} truth {t.get('place_truth')} ({100 * t.get('place_error_m', 0):.1f} cm)"
+            + (f"  place {t.get('place_outcome')} truth {t.get('place_truth')} ({100 * t.get('place_error_m', 0):.1f} cm, "
+               f"tilt {t.get('place_tilt_deg', 0):.0f} deg, {100 * t.get('place_dz_m', 0):+.1f} cm up"
+               + (f", touching {t['place_touching']}" if t.get("place_touching") else "") + ")"
                if "place_outcome" in t else "") + (f"  FALSE ALARMS {t['false_alarms']}" if t.get("false_alarms") else ""))
 
 
@@ -504,6 +505,9 @@ def _summary(trials, collisions, wall_s, args, touches=()) -> dict:
     return {
         "seed": args.seed,
         "method": args.method,
+        "unsegmented": args.unsegmented,
+        "fallback_grasps": sum(bool(t.get("fallback")) for t in trials),
+        "fallback_held": sum(bool(t.get("fallback") and t.get("truth")) for t in trials),
         "near": not args.far,
         "overrides": list(args.set),
         "trials": len(trials),
@@ -572,6 +576,10 @@ def run(argv: list[str]) -> dict:
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--method", default="overhead_2009", choices=("overhead_2009", "eye_in_hand_2008"),
                     help="the grasp: 001 sec 4.4.1's overhead grasp or 002 sec 4.4's eye-in-hand grasp")
+    ap.add_argument("--unsegmented", default="eye_in_hand", choices=("eye_in_hand", "refuse"),
+                    help="nothing segmented near the click on a flat surface: the eye-in-hand grasp at the click (the "
+                         "executive's default, executive.unsegmented_grasp) or not attempted (001; the benches before "
+                         "2026-12-24)")
     ap.add_argument("--far", action="store_true", help="floor objects 20-30 cm from the manipulator (the bench before "
                     "2026-12-15) instead of 17-20 cm, where Fine Navigation leaves them (001 sec 4.3.3)")
     ap.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE",

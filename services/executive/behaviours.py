@@ -55,6 +55,7 @@ from schemas.specs import (
 
 from services.common.bus import QueryError, StaleInput
 from services.common.frames import base_to_odom, odom_to_base
+from services.executive.grasp_choice import choose_grasp
 from services.executive.selection import Context, Decision, decide, on_floor
 
 if TYPE_CHECKING:
@@ -358,16 +359,14 @@ class ClickRun:
         scan = await self.step("grasp scan", 0.6, self.scan("grasp", surface + 0.2, "scan the object"))
         req = FeatureRequest(click_m=self.click_base(), scan_id=scan.scan_id)
         g = await self.ask(PERCEPTION_FEATURES["grasp"], req, "find a way to grasp the object")
-        if not g.ok or g.grasp_m is None:
-            why = g.reason or "no object"
-            raise BehaviourFailed(f"I could not find an object near the point you selected that I can grasp ({why})")
         method = "eye_in_hand_2008" if self.svc.config.pipeline == "2008" else "overhead_2009"
+        choice = choose_grasp(g, self.click_base(), method, self.svc.config.unsegmented_grasp)
+        if choice.goal is None:
+            raise BehaviourFailed(f"I could not find an object near the point you selected that I can grasp ({choice.reason})")
+        if choice.fallback:
+            self.svc.log.info("click %s: %s", self.click.id, choice.reason)
         res = await self.step("grasp", 0.75,
-                              self.action(MANIP_GRASP, GraspGoal(grasp_m=g.grasp_m, finger_yaw_rad=g.finger_yaw_rad or 0.0,
-                                                                 surface_height_m=g.surface_height_m, rule=g.rule or "centroid",
-                                                                 method=method,
-                                                                 object_centre_m=g.target.centroid_m if g.target else None),
-                                          self.svc.config.timeouts.grasp_s, "grasp the object"))
+                              self.action(MANIP_GRASP, choice.goal, self.svc.config.timeouts.grasp_s, "grasp the object"))
         if not res.holding or not await self.svc.confirm_robot_state("Object_In_Gripper"):
             raise BehaviourFailed("I tried to grasp the object but I am not holding it", res.reason)
         if self.svc.config.back_away_after_grasp:

@@ -83,6 +83,13 @@ class ExecutiveConfig(BaseModel):
                                             "0.9-1.1 m away, 0-1 m high, from 3 cm clear, up to 23 deg off the axis; 30 "
                                             "leaves navigation's 2 deg heading tolerance and more); 0 = facing it (the "
                                             "pipeline 2008 approach always faces it)")
+    unsegmented_grasp: Literal["eye_in_hand", "refuse"] = Field("eye_in_hand", description="not in the papers: when the "
+                                                                "grasp scan segments nothing near the click on a flat "
+                                                                "surface (an object flatter than the laser's range "
+                                                                "noise: a pill, a fork, keys), run 002's eye-in-hand "
+                                                                "grasp at the click (its visual segmentation finds the "
+                                                                "object by colour; grasp_choice.py); refuse = 001's "
+                                                                "failure there")
     back_away_after_grasp: bool = Field(True, description="002 sec 4.5: back away 40 cm and turn 180 deg after a grasp")
     carry_view: Literal["clear", "as_is"] = Field("clear", description="not in the papers: after a grasp's back-away, "
                                                   "manipulation's carry moves the carriage (the arm as the grasp left it) "

@@ -56,14 +56,14 @@ from services.common.robot import RobotDescription
 from services.manipulation.arm import Abort, ArmIO, ArmSession
 from services.manipulation.config import ManipulationConfig
 from services.manipulation.kinematics import OutsideWorkspace, fingertips_in_base, solve_camera_over, solve_overhead
-from services.manipulation.monitor import TABLE_JOINTS, CalibrationRecorder, ForcePlateTable, place_tour, workspace_grid
+from services.manipulation.monitor import TABLE_JOINTS, CalibrationRecorder, ForcePlateTable, place_tour, workspace_grid, workspace_midpoints
 
 log = logging.getLogger("elle.manip.calibrate")
 
 
 async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: int = 6, n_bearings: int = 7,
                     speed_mps: float = 0.05, eye_in_hand: bool = True, late_tick_factor: float = 2.5,
-                    place_visits: int = 3, grasps: bool = True, append_to: ForcePlateTable | None = None,
+                    place_visits: int = 3, grasps: bool = True, midpoints: bool = False, overhead: bool = True, append_to: ForcePlateTable | None = None,
                     seed: int = 0, holder: str = "manip_calibrate", progress=print) -> ForcePlateTable:
     rd = RobotDescription.default()
     io = ArmIO(bus, clock, cfg, rd, log)
@@ -89,7 +89,8 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
             rec.restart()
             await sess.move_joints(cfg.motion.stow_q_rad, "calibrate", record=rec)
 
-        grid = workspace_grid(w.radius_min_m, w.radius_max_m, w.half_angle_deg, n_radii, n_bearings)
+        grid = (workspace_midpoints if midpoints else workspace_grid)(w.radius_min_m, w.radius_max_m, w.half_angle_deg,
+                                                                      n_radii, n_bearings)
         for i, (r, a) in enumerate(grid if grasps else []):
             xy = (ab[0] + r * math.cos(a), ab[1] + r * math.sin(a))
             yaw = (a + math.pi / 2) % math.pi
@@ -99,16 +100,17 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
             except OutsideWorkspace as exc:
                 progress(f"  skip {where}: {exc.reason}")
                 continue
-            try:   # 001 sec 4.4.1: approach, descend, lift, clear
-                rec.restart()
-                await sess.move_joints(start.q_rad, "calibrate", record=rec)
-                await sess.line(xy, bottom, yaw, speed_mps, "calibrate", record=rec)
-                await sess.line(xy, (top + bottom) / 2, yaw, speed_mps, "calibrate", record=rec)
-                await sess.line(xy, top, yaw, clear_mps, "calibrate", record=rec)
-            except Abort as exc:  # a point the arm did not reach is left out (and said so)
-                skipped.append(f"{where}: {exc.reason}")
-                progress(f"  skipped {skipped[-1]}")
-                await stow()
+            if overhead:   # False: the eye-in-hand grasp's motions alone (--eye-in-hand-only)
+                try:   # 001 sec 4.4.1: approach, descend, lift, clear
+                    rec.restart()
+                    await sess.move_joints(start.q_rad, "calibrate", record=rec)
+                    await sess.line(xy, bottom, yaw, speed_mps, "calibrate", record=rec)
+                    await sess.line(xy, (top + bottom) / 2, yaw, speed_mps, "calibrate", record=rec)
+                    await sess.line(xy, top, yaw, clear_mps, "calibrate", record=rec)
+                except Abort as exc:  # a point the arm did not reach is left out (and said so)
+                    skipped.append(f"{where}: {exc.reason}")
+                    progress(f"  skipped {skipped[-1]}")
+                    await stow()
             if eye_in_hand:
                 eyaw = yaw if i % 2 == 0 else a % math.pi
                 try:   # 002 sec 4.4: the look pose, the align, descend, lift 4 cm, clear
@@ -152,7 +154,7 @@ async def calibrate(bus, clock, cfg: ManipulationConfig, out_path, *, n_radii: i
     meta = {
         "what": "collision-free force-plate wrenches over arm configurations (001 sec 4.6.3)",
         "carriage_m": round(carriage, 3), "n_radii": n_radii, "n_bearings": n_bearings, "speed_mps": speed_mps,
-        "eye_in_hand": eye_in_hand and grasps, "grasps": grasps, "place_visits": place_visits, "seed": seed,
+        "eye_in_hand": eye_in_hand and grasps, "grasps": grasps, "midpoints": midpoints, "overhead": overhead and grasps, "place_visits": place_visits, "seed": seed,
         "late_tick_s": round(rec.late_s, 4), "late_ticks": rec.late_ticks, "ticks": rec.ticks,
         "robot_time_s": round(clock.now() - rt0, 1), "skipped": skipped, "wall_s": round(time.monotonic() - t0, 1)}
     nj = TABLE_JOINTS
@@ -175,7 +177,8 @@ async def calibrate_and_report(bus, cfg: ManipulationConfig, out_path, args) -> 
     before = ForcePlateTable.load(out_path) if args.append and Path(out_path).exists() else None
     table = await calibrate(bus, bus.clock, cfg, out_path, n_radii=args.radii, n_bearings=args.bearings,
                             eye_in_hand=not args.no_eye_in_hand, place_visits=args.place_tour,
-                            grasps=not args.place_tour_only, append_to=before)
+                            grasps=not args.place_tour_only, midpoints=args.midpoints,
+                            overhead=not args.eye_in_hand_only, append_to=before)
     last = (table.meta.get("runs") or [table.meta])[-1]
     added = len(table) - (len(before) if before is not None else 0)
     print(f"wrote {len(table)} collision-free configurations to {out_path} ({added} recorded now; {last['late_ticks']} "

@@ -145,6 +145,11 @@ def add_tour_args(ap) -> None:
                     help="visits per grid point of the tour of joint moves between tops (the place's approach); 0: none")
     ap.add_argument("--place-tour-only", action="store_true", help="record the tour alone, not the grasps' motions")
     ap.add_argument("--append", action="store_true", help="add to the table at --out rather than replace it")
+    ap.add_argument("--midpoints", action="store_true",
+                    help="the grasps' motions at the points between the grid's (monitor.workspace_midpoints), e.g. "
+                         "with --append --place-tour 0 --no-eye-in-hand")
+    ap.add_argument("--eye-in-hand-only", action="store_true",
+                    help="002's eye-in-hand grasp's motions at each point, not 001's (e.g. with --midpoints --append)")
 
 
 def _calibrate(args) -> int:

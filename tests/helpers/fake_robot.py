@@ -56,6 +56,7 @@ class FakeRobot:
         self.face = False
         self.surface = "table"
         self.fine_object_odom: tuple[float, float] | None = (1.0, 0.0)
+        self.nothing_segmented = False   # the grasp feature: a flat surface, no object near the click
         self._tasks: list[asyncio.Task] = []
         self._servers: list[ActionServer] = []
         self.hung: set[str] = set()
@@ -154,6 +155,9 @@ class FakeRobot:
             self.calls.append(f"perception/{name}")
             if name == "classify":
                 return ClassifyReply(scan_id=req.scan_id, surface=self.surface, max_jump_m=0.5, jump_row=3)
+            if name == "grasp" and self.nothing_segmented:
+                return GraspReply(scan_id=req.scan_id, ok=False, reason="no object segmented near the click",
+                                  surface_height_m=0.72, flat=True, flat_fraction=0.0, n_objects=0)
             if name == "grasp":
                 return GraspReply(scan_id=req.scan_id, ok=True, surface_height_m=0.72, flat=True, flat_fraction=1.0,
                                   overhead_clear=True, rule="centroid", grasp_m=(0.5, 0.0, 0.74), finger_yaw_rad=0.1,

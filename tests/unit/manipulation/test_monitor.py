@@ -232,3 +232,52 @@ def test_the_place_tour_visits_every_point_the_asked_times_never_twice_in_a_row_
         assert tour == place_tour(n, visits, seed)
     assert place_tour(42, 3, 0) != place_tour(42, 3, 1)
     assert place_tour(1, 3) == [] and place_tour(42, 0) == []
+
+
+def test_the_midpoints_lie_between_the_grid_points_and_halve_the_gap_to_a_random_vertical_line():
+    """`workspace_midpoints`: none on the grid, all inside it, and (offline, from the kinematics)
+    the grid's vertical lines plus theirs leave random vertical lines much closer to a recorded
+    configuration than the grid's alone (the force plate's nearest neighbour, 001 sec 4.6.3)."""
+    import math
+
+    from scipy.spatial import cKDTree
+
+    from services.common.robot import RobotDescription
+    from services.manipulation.kinematics import OutsideWorkspace, solve_overhead
+    from services.manipulation.monitor import TABLE_JOINTS, workspace_midpoints
+
+    grid, mid = workspace_grid(0.10, 0.35, 45.0, 6, 7), workspace_midpoints(0.10, 0.35, 45.0, 6, 7)
+    assert len(mid) == 6 * 6 + 5 * 7 + 5 * 6
+    assert len(set(mid)) == len(mid)
+    for r, a in mid:
+        assert 0.10 < r < 0.35 or r in (0.10, 0.35)
+        assert -math.pi / 4 < a < math.pi / 4 or abs(a) == pytest.approx(math.pi / 4)
+        assert min(math.hypot(r - gr, a - ga) for gr, ga in grid) > 0.02
+    from services.manipulation.config import ManipulationConfig
+
+    cfg = ManipulationConfig()
+    rd, carriage = RobotDescription.default(), 0.499
+    surface = carriage - cfg.workspace.laser_above_surface_m
+    bottom, top = surface - cfg.grasp.descend_below_surface_m, surface + cfg.grasp.start_above_surface_m
+    ab = rd.arm_base_in_base(carriage)[:3, 3]
+
+    def line(r, a, yaw, n):
+        xy = (ab[0] + r * math.cos(a), ab[1] + r * math.sin(a))
+        out = []
+        for z in np.linspace(bottom, top, n):
+            try:
+                out.append(solve_overhead(xy, z, yaw, carriage, rd).q_rad[:TABLE_JOINTS])
+            except OutsideWorkspace:
+                pass
+        return out
+
+    rec_grid = [q for r, a in grid for q in line(r, a, (a + math.pi / 2) % math.pi, 12)]
+    rec_mid = [q for r, a in mid for q in line(r, a, (a + math.pi / 2) % math.pi, 12)]
+    rng = np.random.default_rng(0)
+    probe = [q for _ in range(60) for q in line(rng.uniform(0.10, 0.35), math.radians(rng.uniform(-45, 45)),
+                                               rng.uniform(0, math.pi), 4)]
+    assert len(probe) > 150
+    d_grid = cKDTree(rec_grid).query(probe)[0]
+    d_both = cKDTree(rec_grid + rec_mid).query(probe)[0]
+    assert np.percentile(d_both, 90) < 0.7 * np.percentile(d_grid, 90)
+    assert np.median(d_both) < 0.7 * np.median(d_grid)
