@@ -7,7 +7,10 @@ the robot where Fine Navigation leaves it (the manipulator 17 cm from the table'
 object 5-15 cm behind it; on the floor, its nearest point 17-20 cm from the manipulator as Fine Navigation leaves it, ``--far``: its centre 20-30 cm), at a seeded position and
 yaw. Perception's grasp scan (the laser 20 cm above the surface) and grasp feature give the grasp
 (001 sec 4.4.2); the overhead grasp runs (001 sec 4.4.1), or with ``--method eye_in_hand_2008`` the
-eye-in-hand grasp (002 sec 4.4: lifted 4 cm, so held = 2 cm up). The bench referees from the sim's truth,
+eye-in-hand grasp (002 sec 4.4: lifted 4 cm, so held = 2 cm up). Where the scan segments nothing
+near the click on a flat surface the bench does what the executive does
+(`services.executive.grasp_choice`, ``--unsegmented eye_in_hand``, the default): the eye-in-hand
+grasp at the click; ``--unsegmented refuse``: not attempted (001, the benches before 2026-12-24). The bench referees from the sim's truth,
 never the service: a grasp succeeded if the object is 8 cm above where it lay (the 10 cm lift) and
 still between the fingers 2 s later; the robot's own verdict is compared (false successes, false
 failures). A held object is then placed 10 cm to the side on the same surface (001 sec 4.5):

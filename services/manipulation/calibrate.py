@@ -6,7 +6,7 @@ Run it with the space in front of the robot empty (the arm sweeps the whole work
 top of its reach down to 1 cm below the carriage's surface height):
 
     elle manip calibrate                        # on a running stack (the manipulation service idle)
-    elle manip calibrate --radii 6 --bearings 7 --out services/manipulation/data/forceplate_table.json
+    elle manip calibrate --radii 6 --bearings 7 --out services/manipulation/data/forceplate_table.json.gz
 
 For each bearing of the workspace (-45..45 deg) and each radius (10-35 cm) it runs the actions'
 own collision-free motions there (001 sec 4.6.3: "a large number of collision-free overhead

@@ -211,7 +211,7 @@ class MonitorConfig(_Frozen):
                                  "with the world does not")
     forceplate_force_n: float = Field(4.0, gt=0, description="001 sec 4.6.3: deviation from the collision-free wrench > 4 N")
     forceplate_torque_nm: float = Field(2.0, gt=0, description="001 sec 4.6.3: ... or > 2 Nm")
-    table_path: str = Field("services/manipulation/data/forceplate_table.json",
+    table_path: str = Field("services/manipulation/data/forceplate_table.json.gz",
                             description="the nearest-neighbour table of collision-free force-plate wrenches over arm "
                                         "configurations, written by `elle manip calibrate` (relative to the repository)")
     neighbours: int = Field(1, ge=1, description="001 sec 4.6.3: the wrench of the nearest recorded configuration (1). "

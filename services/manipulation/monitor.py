@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 from collections import deque
@@ -124,14 +125,20 @@ class ForcePlateTable:
         return np.median(self.w[np.atleast_1d(i)], axis=0), float(np.min(d))
 
     def save(self, path: str | Path) -> None:
+        """JSON; gzip-compressed when the name ends in ``.gz`` (the committed table)."""
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps({"meta": self.meta, "joints": TABLE_JOINTS, "q_rad": np.round(self.q, 5).tolist(),
-                                 "wrench": np.round(self.w, 4).tolist()}))
+        text = json.dumps({"meta": self.meta, "joints": TABLE_JOINTS, "q_rad": np.round(self.q, 5).tolist(),
+                           "wrench": np.round(self.w, 4).tolist()})
+        if p.name.endswith(".gz"):
+            p.write_bytes(gzip.compress(text.encode(), mtime=0))
+        else:
+            p.write_text(text)
 
     @classmethod
     def load(cls, path: str | Path) -> "ForcePlateTable":
-        d = json.loads(Path(path).read_text())
+        p = Path(path)
+        d = json.loads(gzip.decompress(p.read_bytes()) if p.name.endswith(".gz") else p.read_text())
         return cls(np.asarray(d["q_rad"], float), np.asarray(d["wrench"], float), d.get("meta"))
 
 

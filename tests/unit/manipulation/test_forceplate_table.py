@@ -1,5 +1,6 @@
 """The committed force-plate table (001 sec 4.6.3) is the calibration through both grasps'
-motions and the place's approach: its meta says so, the eye-in-hand look poses (002 sec 4.4.1)
+motions, at the grid's points and between them, and the place's approach: its meta says so, a
+grasp's vertical line anywhere in the workspace has recorded configurations nearby, the eye-in-hand look poses (002 sec 4.4.1)
 over the workspace where Fine Navigation leaves objects have recorded configurations nearby (the
 table recorded along 001's motions only left half of them more than 0.12 rad from any), and so do
 the joint moves of a place's approach from the top above one workspace point to the top above
@@ -29,7 +30,10 @@ def table() -> ForcePlateTable:
 def test_the_committed_table_was_recorded_through_both_grasps_and_the_place_tour_with_late_ticks_dropped(table):
     runs = table.meta.get("runs") or [table.meta]
     grasps = [m for m in runs if m.get("grasps", True)]
-    assert grasps and all(m.get("eye_in_hand") is True for m in grasps)
+    # every grid the grasps ran on, both grasps' motions there (in one run or two)
+    for mid in (False, True):
+        on = [m for m in grasps if bool(m.get("midpoints")) == mid]
+        assert any(m.get("overhead", True) for m in on) and any(m.get("eye_in_hand") for m in on), (mid, on)
     assert any(m.get("place_visits", 0) >= 1 for m in runs)
     for m in runs:
         assert m["late_ticks"] < 0.05 * m["ticks"]     # the controller kept up (the sim at a bounded speed)
@@ -64,6 +68,30 @@ def test_the_place_approach_moves_have_recorded_configurations_nearby(table):
     assert float(np.percentile(dists, 90)) < PLACE_P90_MAX_RAD, np.percentile(dists, [50, 90, 100])
 
 
+def test_vertical_lines_between_the_grid_points_have_recorded_configurations_nearby(table):
+    """A grasp's descent and lift at a random workspace point (any yaw), not at the grid's: the
+    table through the 6 x 7 grid alone left them 0.109 rad p50 / 0.176 p90 away (its bearings 15 deg
+    apart); with the midpoints' lines 0.060 / 0.091."""
+    rd, cfg = RobotDescription.default(), ManipulationConfig()
+    w, g = cfg.workspace, cfg.grasp
+    rng = np.random.default_rng(3)
+    dists = []
+    for surface in (0.0, 0.715):
+        carriage = surface + w.laser_above_surface_m
+        ab = rd.arm_base_in_base(carriage)[:3, 3]
+        for _ in range(80):
+            r, a = rng.uniform(w.radius_min_m, w.radius_max_m), math.radians(rng.uniform(-w.half_angle_deg, w.half_angle_deg))
+            yaw = rng.uniform(0, math.pi)
+            for z in np.linspace(surface, surface + g.start_above_surface_m, 6):
+                try:
+                    q = solve_overhead((ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)), z, yaw, carriage, rd).q_rad
+                except OutsideWorkspace:
+                    continue
+                dists.append(table.lookup(q)[1])
+    assert len(dists) > 500
+    assert float(np.percentile(dists, 90)) < LINE_P90_MAX_RAD, np.percentile(dists, [50, 90, 100])
+
+
 def test_the_look_poses_have_recorded_configurations_nearby(table):
     rd, cfg = RobotDescription.default(), ManipulationConfig()
     rng = np.random.default_rng(1)
@@ -85,3 +113,4 @@ def test_the_look_poses_have_recorded_configurations_nearby(table):
 
 LOOK_P50_MAX_RAD = 0.10   # the table along 001 only: 0.119 rad; through the look poses: 0.081
 PLACE_P90_MAX_RAD = 0.08  # the table through both grasps alone: 0.16 (offline, 300 pairs); with the tour: below
+LINE_P90_MAX_RAD = 0.12   # the grid's lines alone: 0.176 (offline, 300 points); with the midpoints: 0.091

@@ -96,13 +96,18 @@ def test_the_combined_monitor_without_a_table_watches_the_fingers():
 
 
 def test_the_table_round_trips(tmp_path):
+    import gzip
+    import json
+
     t = _table()
-    p = tmp_path / "table.json"
-    t.save(p)
-    u = ForcePlateTable.load(p)
-    assert len(u) == len(t) and u.meta == {"what": "test"}
-    q = np.array([0.3, 1.2, -2.0, 0.5, 0.0])
-    np.testing.assert_allclose(u.lookup(q)[0], t.lookup(q)[0], atol=1e-4)
+    for name in ("table.json", "table.json.gz"):   # the committed table is gzip-compressed
+        p = tmp_path / name
+        t.save(p)
+        u = ForcePlateTable.load(p)
+        assert len(u) == len(t) and u.meta == {"what": "test"}
+        q = np.array([0.3, 1.2, -2.0, 0.5, 0.0])
+        np.testing.assert_allclose(u.lookup(q)[0], t.lookup(q)[0], atol=1e-4)
+    assert json.loads(gzip.decompress((tmp_path / "table.json.gz").read_bytes())) == json.loads((tmp_path / "table.json").read_text())
     with pytest.raises(ValueError):
         ForcePlateTable(np.zeros((0, 5)), np.zeros((0, 6)))
 
