@@ -357,10 +357,11 @@ class ClickRun:
         from here until the grasp ends), the grasp feature, the grasp."""
         surface = self.surface_height_m if self.surface_height_m is not None else float(self.click_odom[2])
         scan = await self.step("grasp scan", 0.6, self.scan("grasp", surface + 0.2, "scan the object"))
-        req = FeatureRequest(click_m=self.click_base(), scan_id=scan.scan_id)
+        click = self.click_base()
+        req = FeatureRequest(click_m=click, scan_id=scan.scan_id)
         g = await self.ask(PERCEPTION_FEATURES["grasp"], req, "find a way to grasp the object")
         method = "eye_in_hand_2008" if self.svc.config.pipeline == "2008" else "overhead_2009"
-        choice = choose_grasp(g, self.click_base(), method, self.svc.config.unsegmented_grasp)
+        choice = choose_grasp(g, click, method, self.svc.config.unsegmented_grasp)
         if choice.goal is None:
             raise BehaviourFailed(f"I could not find an object near the point you selected that I can grasp ({choice.reason})")
         if choice.fallback:

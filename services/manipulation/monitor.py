@@ -255,9 +255,15 @@ class CalibrationRecorder:
 
 def workspace_grid(radius_min_m: float, radius_max_m: float, half_angle_deg: float, n_r: int, n_a: int) -> list[tuple[float, float]]:
     """(radius, bearing_rad) points covering the overhead workspace, for the calibration run."""
-    rs = np.linspace(radius_min_m, radius_max_m, n_r)
-    As = np.linspace(-math.radians(half_angle_deg), math.radians(half_angle_deg), n_a)
+    rs, As = _grid_axes(radius_min_m, radius_max_m, half_angle_deg, n_r, n_a)
     return [(float(r), float(a)) for r in rs for a in As]
+
+
+def _grid_axes(radius_min_m: float, radius_max_m: float, half_angle_deg: float, n_r: int,
+               n_a: int) -> tuple[np.ndarray, np.ndarray]:
+    """The calibration grid's radii (m) and bearings (rad), evenly spaced over the workspace."""
+    return (np.linspace(radius_min_m, radius_max_m, n_r),
+            np.linspace(-math.radians(half_angle_deg), math.radians(half_angle_deg), n_a))
 
 
 def workspace_midpoints(radius_min_m: float, radius_max_m: float, half_angle_deg: float, n_r: int,
@@ -268,8 +274,7 @@ def workspace_midpoints(radius_min_m: float, radius_max_m: float, half_angle_deg
     (radius, bearing_rad) points, 101 for 6 x 7. With the grid's own lines they halve the distance
     from a random vertical line's configurations to the nearest recorded one (0.109 -> 0.058 rad
     p50, 0.176 -> 0.090 p90 over 300 random workspace points, offline from the kinematics)."""
-    rs = np.linspace(radius_min_m, radius_max_m, n_r)
-    As = np.linspace(-math.radians(half_angle_deg), math.radians(half_angle_deg), n_a)
+    rs, As = _grid_axes(radius_min_m, radius_max_m, half_angle_deg, n_r, n_a)
     rm, am = (rs[:-1] + rs[1:]) / 2, (As[:-1] + As[1:]) / 2
     pts = [(r, a) for r in rs for a in am] + [(r, a) for r in rm for a in As] + [(r, a) for r in rm for a in am]
     return [(float(r), float(a)) for r, a in pts]

@@ -363,31 +363,30 @@ async def test_a_back_away_stopped_by_the_screen_leaves_the_grasp_done_and_the_o
         assert "manipulation/carry" not in robot.calls
 
 
+async def _click_a_table_where_nothing_is_segmented(router, namespace, config=None):
+    """One table click on a fake robot whose grasp feature segments nothing: the outcome, and the
+    (title, goal) of every action the executive started."""
+    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
+            ServiceUnderTest("services.executive", router, namespace, name="executive", config=config):
+        robot.nothing_segmented = True
+        w = Watch(bus)
+        await w.ready()
+        w.click((0.8, 0.1, 0.72))
+        return await w.outcome(), list(robot.goals)
+
+
 async def test_nothing_segmented_on_a_flat_table_grasps_at_the_click_with_the_hand_camera(router, namespace):
     """The grasp scan segments nothing near the click (a pill, a fork: flatter than the laser's
     noise): the executive sends 002's eye-in-hand grasp to the click on the scan's surface
     (executive.unsegmented_grasp, default eye_in_hand); ``refuse`` fails as 001 did (next test)."""
-    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
-            ServiceUnderTest("services.executive", router, namespace, name="executive"):
-        robot.nothing_segmented = True
-        w = Watch(bus)
-        await w.ready()
-        w.click((0.8, 0.1, 0.72))
-        out = await w.outcome()
-        assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
-        goal = next(g for t, g in robot.goals if t == "manipulation/grasp")
-        assert goal.method == "eye_in_hand_2008" and goal.object_height_m == 0.0
-        assert goal.surface_height_m == 0.72 and goal.grasp_m[2] == 0.72
+    out, goals = await _click_a_table_where_nothing_is_segmented(router, namespace)
+    assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "succeeded"), out
+    goal = next(g for t, g in goals if t == "manipulation/grasp")
+    assert goal.method == "eye_in_hand_2008" and goal.object_height_m == 0.0
+    assert goal.surface_height_m == 0.72 and goal.grasp_m[2] == 0.72
 
 
 async def test_nothing_segmented_with_unsegmented_grasp_refuse_fails_as_001_did(router, namespace):
-    async with router.bus(namespace) as bus, FakeRobot(router, namespace) as robot, \
-            ServiceUnderTest("services.executive", router, namespace, name="executive",
-                             config={"unsegmented_grasp": "refuse"}):
-        robot.nothing_segmented = True
-        w = Watch(bus)
-        await w.ready()
-        w.click((0.8, 0.1, 0.72))
-        out = await w.outcome()
-        assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "failed"), out
-        assert "no object segmented near the click" in out.reason and "manipulation/grasp" not in robot.calls
+    out, goals = await _click_a_table_where_nothing_is_segmented(router, namespace, {"unsegmented_grasp": "refuse"})
+    assert (out.behaviour, out.outcome) == ("Grasp_On_Table", "failed"), out
+    assert "no object segmented near the click" in out.reason and "manipulation/grasp" not in [t for t, _ in goals]

@@ -22,6 +22,12 @@ from services.manipulation.monitor import ForcePlateTable
 REPO = Path(__file__).resolve().parents[3]
 
 
+def _random_workspace_xy(rng, w, arm_base) -> tuple[float, float]:
+    """A uniform (radius, bearing) of the overhead workspace ``w`` (001 Fig. 8) as base x, y."""
+    r, a = rng.uniform(w.radius_min_m, w.radius_max_m), math.radians(rng.uniform(-w.half_angle_deg, w.half_angle_deg))
+    return (arm_base[0] + r * math.cos(a), arm_base[1] + r * math.sin(a))
+
+
 @pytest.fixture(scope="module")
 def table() -> ForcePlateTable:
     return ForcePlateTable.load(REPO / ManipulationConfig().monitor.table_path)
@@ -54,8 +60,7 @@ def test_the_place_approach_moves_have_recorded_configurations_nearby(table):
         top = surface + g.start_above_surface_m
 
         def top_q(yaw: float) -> np.ndarray:
-            r, a = rng.uniform(w.radius_min_m, w.radius_max_m), math.radians(rng.uniform(-w.half_angle_deg, w.half_angle_deg))
-            return solve_overhead((ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)), top, yaw, carriage, rd).q_rad
+            return solve_overhead(_random_workspace_xy(rng, w, ab), top, yaw, carriage, rd).q_rad
 
         for _ in range(60):
             yaw = rng.uniform(0, math.pi)
@@ -80,11 +85,11 @@ def test_vertical_lines_between_the_grid_points_have_recorded_configurations_nea
         carriage = surface + w.laser_above_surface_m
         ab = rd.arm_base_in_base(carriage)[:3, 3]
         for _ in range(80):
-            r, a = rng.uniform(w.radius_min_m, w.radius_max_m), math.radians(rng.uniform(-w.half_angle_deg, w.half_angle_deg))
+            xy = _random_workspace_xy(rng, w, ab)
             yaw = rng.uniform(0, math.pi)
             for z in np.linspace(surface, surface + g.start_above_surface_m, 6):
                 try:
-                    q = solve_overhead((ab[0] + r * math.cos(a), ab[1] + r * math.sin(a)), z, yaw, carriage, rd).q_rad
+                    q = solve_overhead(xy, z, yaw, carriage, rd).q_rad
                 except OutsideWorkspace:
                     continue
                 dists.append(table.lookup(q)[1])
