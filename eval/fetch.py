@@ -195,6 +195,11 @@ async def run_fetch(bus: Bus, n: Any, out: Path, scenario: Any) -> None:
         try:
             paths = await snapshot(bus, out, "missed_click", ("chase", "omni", "omni_left", "omni_right"))
             n.info(f"no click: pictures of the laser on {', '.join(Path(p).name for p in paths)}")
+            tt = user.truth.latest
+            if tt is not None and tt.laser_spot_world_m is not None:
+                sb = tt.world_to_base(np.asarray(tt.laser_spot_world_m))
+                n.info(f"the true spot: ({sb[0]:.2f}, {sb[1]:.2f}, {sb[2]:.2f}) m in base, {math.hypot(sb[0], sb[1]):.2f} m "
+                       f"away at {math.degrees(math.atan2(sb[1], sb[0])):.0f} deg")
         except Exception as e:  # noqa: BLE001 - a picture is not a verdict
             n.info(f"no click, and no pictures: {e}")
 

@@ -55,18 +55,12 @@ from schemas.specs import (
 
 from services.common.bus import QueryError, StaleInput
 from services.common.frames import base_to_odom, odom_to_base
+from services.executive.config import carry_view_points
 from services.executive.grasp_choice import choose_grasp
 from services.executive.selection import Context, Decision, decide, on_floor
 
 if TYPE_CHECKING:
     from services.executive.service import ExecutiveService
-
-
-def carry_view_points(distances_m, bearings_deg, heights_m) -> list[tuple[float, float, float]]:
-    """The points (``base``) the next click may be at, for manipulation's carry: every distance
-    ahead at every bearing and height."""
-    return [(float(d * math.cos(math.radians(b))), float(d * math.sin(math.radians(b))), float(z))
-            for d in distances_m for b in bearings_deg for z in heights_m]
 
 
 class BehaviourFailed(Exception):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -97,8 +98,11 @@ class ExecutiveConfig(BaseModel):
                                                   "carry_view_* points from the head's cameras, so the next click (a "
                                                   "person's feet, a table top) is seen (clear); as_is: the carriage "
                                                   "where the back-away left it (sessions 1-9)")
-    carry_view_distances_m: tuple[float, ...] = Field((1.5, 2.0, 3.0), min_length=1, description="the points the "
-                                                      "next click may be at: this far ahead of the base ...")
+    carry_view_distances_m: tuple[float, ...] = Field((0.8, 1.0, 1.5, 2.0, 3.0), min_length=1, description="the points the "
+                                                      "next click may be at: this far ahead of the base (0.8-1.0 m: a "
+                                                      "seated user's button at their feet beside the robot; 1.5 m only "
+                                                      "until session 16, elle demo's delivery click hidden in 1 of 2 "
+                                                      "runs) ...")
     carry_view_bearings_deg: tuple[float, ...] = Field((-20.0, 0.0, 20.0), min_length=1, description="... at these "
                                                        "bearings (the arm held out in front hides at most ~23 deg to "
                                                        "either side; the omni camera's side views see past it) ...")
@@ -112,3 +116,10 @@ class ExecutiveConfig(BaseModel):
                                       "spot (003 sec III: the user clicks at any time); off while a behaviour runs")
     state_hz: float = Field(2.0, gt=0.0, description="ExecutiveState rate (and on every change)")
     timeline_dir: str = Field("", description="where behaviours' timelines go ('' = $ELLE_RUN_DIR/timelines, else runs/executive)")
+
+
+def carry_view_points(distances_m, bearings_deg, heights_m) -> list[tuple[float, float, float]]:
+    """The points (``base``) the next click may be at, for manipulation's carry: every distance
+    ahead at every bearing and height (`ExecutiveConfig.carry_view_*`)."""
+    return [(float(d * math.cos(math.radians(b))), float(d * math.sin(math.radians(b))), float(z))
+            for d in distances_m for b in bearings_deg for z in heights_m]

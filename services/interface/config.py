@@ -184,6 +184,10 @@ class FaceConfig(_Cfg):
         "by default: on the sim's evenly lit renders it only amplifies background texture.")
     max_size_ratio: float = Field(
         1.3, ge=1.0, description="left/right face boxes must have similar sizes.")
+    aim_face_width_m: float = Field(
+        0.15, gt=0.0, description="not in the papers: a face found in one stereo image only is "
+        "looked at again with the pair turned toward it, at the depth where a face this wide spans "
+        "its box (an adult face's width; only aims the head, the stereo measures the face).")
     max_ray_gap_m: float = Field(
         0.10, gt=0.0,
         description="left/right rays through the two box centres must pass this close; box "

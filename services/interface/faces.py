@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from services.interface.config import FaceConfig, StereoConfig
-from services.interface.geometry import CameraIntrinsics, triangulate_pixels
+from services.interface.geometry import CameraIntrinsics, pixel_rays, triangulate_pixels
 
 
 @dataclass(frozen=True)
@@ -118,6 +118,26 @@ def faces_3d(left: list[FaceBox], right: list[FaceBox], k_left: CameraIntrinsics
         used_r.add(j)
         out.append(Face3D(tri.point_base, tri.uncertainty_m, left[i], right[j]))
     return out
+
+
+def one_sided_face_aim(left: list[FaceBox], right: list[FaceBox], k_left: CameraIntrinsics,
+                       t_base_left: np.ndarray, k_right: CameraIntrinsics, t_base_right: np.ndarray,
+                       cfg: FaceConfig = FaceConfig()) -> np.ndarray | None:
+    """Where to turn the stereo pair when a face was found in one image only (not in the papers).
+
+    A person near the robot fills much of the pair's 40 x 30 deg view: looking above the click, their
+    face can sit at one image's edge, inside the left camera's view and past the right one's (the
+    pair is 10 cm apart), so `faces_3d` has nothing to match. The largest box of the image that has
+    boxes when the other has none gives a ray from its camera; the face is on it, at the depth at
+    which a face ``cfg.aim_face_width_m`` wide spans the box (only to aim the head: the stereo
+    measures the face after). None when both images have boxes (a match failed for another reason)
+    or neither has."""
+    if bool(left) == bool(right):
+        return None
+    box, k, t = (left[0], k_left, t_base_left) if left else (right[0], k_right, t_base_right)
+    origin, d = pixel_rays(np.array(box.centre_px), k, t)
+    depth_m = k.fx_px * cfg.aim_face_width_m / max(1, box.w_px)
+    return origin + depth_m * d[0]
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,7 @@ from services.common.robot import RobotDescription
 from services.common.service import Service
 from services.common.state_dir import resolve_state_dir
 from services.interface.config import InterfaceServiceConfig
-from services.interface.faces import FaceDetector, face_near, faces_3d
+from services.interface.faces import FaceDetector, face_near, faces_3d, one_sided_face_aim
 from services.interface.geometry import (
     CameraIntrinsics, aim_pan_tilt, approach_decision, pair_centre, pixel_click_to_point, pixel_rays, validate_click,
 )
@@ -489,7 +489,6 @@ class InterfaceService(Service):
         cfg: InterfaceServiceConfig = self.config
         radius = req.radius_m or self.algo.face.radius_t_f_m
         point = np.asarray(req.point_m, float)
-        h = self.robot.head
         found_faces = []
         async with self._head_lock:
             previous = self.mode
@@ -497,19 +496,11 @@ class InterfaceService(Service):
             try:
                 for z in cfg.face_search_heights_m:
                     target = np.array([point[0], point[1], z])
-                    sol = aim_pan_tilt(target, pair_centre(self.robot.stereo_in_base), self.algo.stereo,
-                                       (h.pan_min_rad, h.pan_max_rad), (h.tilt_min_rad, h.tilt_max_rad))
-                    if not await self._aim_head(sol.pan_rad, sol.tilt_rad):
-                        continue
-                    pair = await self._stereo_pair(self.now(), cfg.stereo_timeout_s)
-                    if pair is None:
-                        continue
-                    li, ri = pair
-                    l_rgb, r_rgb = li.to_array(), ri.to_array()
-                    boxes_l = await asyncio.to_thread(self.faces.detect, l_rgb)
-                    boxes_r = await asyncio.to_thread(self.faces.detect, r_rgb)
-                    found_faces = faces_3d(boxes_l, boxes_r, _intrinsics(li), li.T_camera_in_base, _intrinsics(ri),
-                                           ri.T_camera_in_base, self.algo.face, self.algo.stereo)
+                    found_faces, again = await self._faces_looking_at(target)
+                    if not found_faces and again is not None:
+                        # a face at one image's edge (a person close by): turn the pair toward it, look again
+                        self.log.info("a face in one stereo image only: turning the pair toward it")
+                        found_faces, _ = await self._faces_looking_at(again)
                     if found_faces:
                         break
             finally:
@@ -524,6 +515,28 @@ class InterfaceService(Service):
             return FaceNearReply(found=False, faces=obs, reason=why)
         return FaceNearReply(found=True, face_m=_vec(near.face.position_base), horizontal_distance_m=float(near.horizontal_distance_m),
                              faces=obs, reason="")
+
+    async def _faces_looking_at(self, target_base: np.ndarray) -> tuple[list, np.ndarray | None]:
+        """Turn the stereo pair's centre toward ``target_base``, take a pair, find the faces in it:
+        (faces triangulated in base, where to look again when a face was in one image only)."""
+        cfg: InterfaceServiceConfig = self.config
+        h = self.robot.head
+        sol = aim_pan_tilt(target_base, pair_centre(self.robot.stereo_in_base), self.algo.stereo,
+                           (h.pan_min_rad, h.pan_max_rad), (h.tilt_min_rad, h.tilt_max_rad))
+        if not await self._aim_head(sol.pan_rad, sol.tilt_rad):
+            return [], None
+        pair = await self._stereo_pair(self.now(), cfg.stereo_timeout_s)
+        if pair is None:
+            return [], None
+        li, ri = pair
+        boxes_l = await asyncio.to_thread(self.faces.detect, li.to_array())
+        boxes_r = await asyncio.to_thread(self.faces.detect, ri.to_array())
+        kl, kr = _intrinsics(li), _intrinsics(ri)
+        found = faces_3d(boxes_l, boxes_r, kl, li.T_camera_in_base, kr, ri.T_camera_in_base, self.algo.face,
+                         self.algo.stereo)
+        again = None if found else one_sided_face_aim(boxes_l, boxes_r, kl, li.T_camera_in_base, kr,
+                                                      ri.T_camera_in_base, self.algo.face)
+        return found, again
 
     async def teardown(self) -> None:
         self._end_request("the interface is stopping")

@@ -127,6 +127,19 @@ async def test_face_near_the_chair(router, namespace, scenario, person):
             assert not reply.found and not reply.faces, reply
 
 
+async def test_face_near_the_feet_of_a_person_close_by(router, namespace):
+    """The seated user 1.3 m away clicks the floor at their feet (`elle demo`'s delivery): looking
+    above the click, the face is in the left image only; turned toward it, both images have it."""
+    async with stack(router, namespace, "person_close_by") as bus:
+        truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
+        await truth.get(timeout=20)
+        feet_base = (0.86, 0.03, 0.0)
+        reply = await bus.query(bus.keys.query("interface", "face_near"), FaceNearRequest(point_m=feet_base), FaceNearReply,
+                                timeout=60)
+        assert reply.found, reply.reason
+        assert 0.9 < reply.face_m[2] < 1.6 and np.hypot(reply.face_m[0] - 1.25, reply.face_m[1] - 0.42) < 0.25, reply
+
+
 async def test_pixel_clicks_land_on_the_right_surface(router, namespace):
     """A click on an omni pixel becomes the nearest range return along its ray (the touch-screen
     interface): a pixel on the table top gives a point at the table's height, a floor pixel one

@@ -1,8 +1,8 @@
 """The folded arm in the omni camera's view, in the sim's own model and renders: at navigation's
 screen height (0.9 m) the folded arm hides a floor point 1.0 m straight ahead (the two-step's
 second click); at the height `view.clear_view_carriage_m` picks the camera sees the spot; the arm
-held out as a table grasp leaves it hides a floor point 2 m ahead (the seated user's feet) until
-`view.carry_carriage_m` lowers the carriage. The
+held out as a table grasp leaves it hides a floor point 2 m ahead until `view.carry_carriage_m`
+lowers the carriage, where the floor 0.9 m ahead (the seated user's feet) is in view too. The
 renders show the arm at all because every robot camera's near plane is 1 cm (it was the model's
 0.56 m, which made the arm invisible to the head's cameras)."""
 
@@ -75,7 +75,7 @@ def test_the_arm_held_out_after_a_table_grasp_hides_the_floor_ahead_until_carry_
     try:
         rd, v = world.rd, ViewConfig()
         q = solve_overhead((0.45, 0.0), 0.72 + 0.12, 0.0, 0.82, rd).q_rad
-        from services.executive.behaviours import carry_view_points
+        from services.executive.config import carry_view_points
         from services.executive.config import ExecutiveConfig
         c = ExecutiveConfig()
         pts = carry_view_points(c.carry_view_distances_m, c.carry_view_bearings_deg, c.carry_view_heights_m)
@@ -94,5 +94,10 @@ def test_the_arm_held_out_after_a_table_grasp_hides_the_floor_ahead_until_carry_
             seen[h] = (_reaches(world, omni, spot, base), _spot_pixels(world, spot))
         assert seen[0.90] == (False, 0), seen
         assert seen[plan.carriage_m][0] and seen[plan.carriage_m][1] > 0, seen
+        # the floor 0.9 m ahead (a seated user's button beside the robot, `elle demo`): in view there too
+        near = np.array([0.9, 0.05, 0.0])
+        world.set_laser_pointer(True, tuple(near), jitter_m=0.0)
+        _pose(world, plan.carriage_m, q)
+        assert _reaches(world, omni, near, base) and _spot_pixels(world, near) > 0
     finally:
         world.close()

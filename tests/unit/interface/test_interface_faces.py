@@ -7,7 +7,7 @@ import pytest
 
 from _interface_synth import add_noise, draw_chair, paste_plane_texture, textured_background
 from services.interface.config import FaceConfig
-from services.interface.faces import Face3D, FaceBox, FaceDetector, face_near, faces_3d
+from services.interface.faces import Face3D, FaceBox, FaceDetector, face_near, faces_3d, one_sided_face_aim
 from services.interface.geometry import PanTiltHead, aim_pan_tilt, intrinsics_from_fovy
 from services.sim.face_texture import make_face_texture
 
@@ -64,6 +64,26 @@ def test_face_found_and_located_by_stereo(detector, face_centre, seed):
     assert np.linalg.norm(faces[0].position_base - c) < 0.06, faces[0].position_base
     near = face_near(click, faces)
     assert near is not None and near.horizontal_distance_m < 0.06
+
+
+def test_a_face_in_one_image_only_is_found_by_turning_the_pair_toward_it(detector):
+    """A seated person close by (`elle demo`, session 17: the user 1.3 m away, the head looking above
+    their feet): the face at the left image's edge is past the right camera's view, so there is
+    nothing to match; turned toward the left box, both cameras see it."""
+    c = np.array([1.2, 0.4, 1.3])
+    rng = np.random.default_rng(0)
+    (il, ir), (tl, tr) = _stereo_view(rng, c + [0.0, -0.36, -0.1], c, 0)
+    bl, br = detector.detect(il), detector.detect(ir)
+    assert len(bl) == 1 and not br
+    assert faces_3d(bl, br, K, tl, K, tr) == []
+    again = one_sided_face_aim(bl, br, K, tl, K, tr)
+    assert again is not None
+    (il, ir), (tl, tr) = _stereo_view(rng, again, c, 0)
+    faces = faces_3d(detector.detect(il), detector.detect(ir), K, tl, K, tr)
+    assert len(faces) == 1 and np.linalg.norm(faces[0].position_base - c) < 0.06, faces
+    # both images with boxes (a failed match) or none: nothing to turn toward
+    assert one_sided_face_aim([], [], K, tl, K, tr) is None
+    assert one_sided_face_aim(bl, bl, K, tl, K, tr) is None
 
 
 def test_empty_chair_has_no_face(detector):

@@ -9,7 +9,8 @@ from services.common.robot import RobotDescription
 from services.manipulation.config import ViewConfig
 from services.manipulation.kinematics import fingertips_in_base
 from services.manipulation.kinematics import solve_overhead
-from services.manipulation.view import carry_carriage_m, clear_view_carriage_m, folded_occluders, view_cameras_m
+from services.manipulation.view import (blocked_carriage_intervals, carry_carriage_m, clear_view_carriage_m, folded_occluders,
+                                        view_cameras_m)
 
 RD = RobotDescription.default()
 Q = RD.arm.q_home_rad
@@ -99,3 +100,31 @@ def test_carry_sees_the_most_points_when_not_all_can_be():
     assert plan.in_view == plan.total - 1 and plan.carriage_m is not None, plan
     occ = folded_occluders(HELD_OUT, RD, holding=True, held_reach_m=V.held_reach_m, held_radius_m=V.held_radius_m)
     assert min(o.centre_m[2] + plan.carriage_m - o.radius_m for o in occ) >= V.floor_clearance_m - 1e-9
+
+
+def _hidden(point, carriage_m, q) -> bool:
+    occ = folded_occluders(q, RD, holding=True, held_reach_m=V.held_reach_m, held_radius_m=V.held_radius_m)
+    return any(lo < carriage_m < hi for lo, hi in
+               blocked_carriage_intervals(point, occ, view_cameras_m(RD), clearance_m=V.clearance_m))
+
+
+def test_the_executives_carry_points_keep_a_seated_users_button_beside_the_robot_in_view():
+    """`elle demo`'s delivery click (session 17: CI failed once, 1 of 2 runs here): after the
+    back-away the user's button (the floor at their feet) was 0.84-0.92 m from the robot at
+    19-34 deg in the runs that saw it, and hidden behind the held object in the one that did not.
+    With the points 1.5-3 m ahead only, carry stopped at ~0.63 m, where the floor 0.9 m ahead
+    is behind the arm and the object; the executive's points now include the floor 0.8 and 1.0 m
+    ahead, and carry goes on down until it is in view, the table tops still in view."""
+    from services.executive.config import carry_view_points
+    from services.executive.config import ExecutiveConfig
+
+    c = ExecutiveConfig()
+    pts = carry_view_points(c.carry_view_distances_m, c.carry_view_bearings_deg, c.carry_view_heights_m)
+    plan = _carry(pts, 0.90, HELD_OUT)
+    assert plan.carriage_m is not None and plan.in_view == plan.total, plan
+    far_only = _carry(carry_view_points((1.5, 2.0, 3.0), c.carry_view_bearings_deg, c.carry_view_heights_m), 0.90, HELD_OUT)
+    for d, bearing_deg in ((0.9, 0.0), (0.9, 10.0), (0.85, -10.0)):
+        b = np.radians(bearing_deg)
+        p = (d * np.cos(b), d * np.sin(b), 0.0)
+        assert _hidden(p, far_only.carriage_m, HELD_OUT), (p, far_only)
+        assert not _hidden(p, plan.carriage_m, HELD_OUT), (p, plan)
