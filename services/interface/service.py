@@ -510,6 +510,9 @@ class InterfaceService(Service):
                                box_right_px=(f.right.x_px, f.right.y_px, f.right.w_px, f.right.h_px)) for f in found_faces]
         self.pub_faces.put(Faces(header=self.header("base"), faces=obs))
         near = face_near(point, found_faces, radius)
+        for f in found_faces:
+            self.log.info("face at (%.2f, %.2f, %.2f) m in base (+-%.2f m), %.2f m from the point", *f.position_base,
+                          f.uncertainty_m, float(np.hypot(*(f.position_base[:2] - point[:2]))))
         if near is None:
             why = "no face found" if not found_faces else f"no face within {radius:.2f} m of the point"
             return FaceNearReply(found=False, faces=obs, reason=why)
