@@ -494,13 +494,19 @@ class InterfaceService(Service):
             previous = self.mode
             self._set_mode("looking_for_faces")
             try:
+                one_sided = []
                 for z in cfg.face_search_heights_m:
-                    target = np.array([point[0], point[1], z])
-                    found_faces, again = await self._faces_looking_at(target)
-                    if not found_faces and again is not None:
-                        # a face at one image's edge (a person close by): turn the pair toward it, look again
-                        self.log.info("a face in one stereo image only: turning the pair toward it")
-                        found_faces, _ = await self._faces_looking_at(again)
+                    found_faces, again = await self._faces_looking_at(np.array([point[0], point[1], z]))
+                    if found_faces:
+                        break
+                    if again is not None:
+                        one_sided.append(again)
+                # nothing matched at any height: a face at one image's edge (a person close by) is looked
+                # at again with the pair turned toward it. Only then: the cascade also fires on floor tiles
+                # now and then, and a turn toward one of those must not pre-empt a face the next height sees
+                for again in one_sided if not found_faces else []:
+                    self.log.info("a face in one stereo image only: turning the pair toward it")
+                    found_faces, _ = await self._faces_looking_at(again)
                     if found_faces:
                         break
             finally:
