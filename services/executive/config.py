@@ -57,7 +57,7 @@ class Timeouts(BaseModel):
     place_s: float = Field(90.0, gt=0.0)
     deliver_s: float = Field(90.0, gt=0.0)
     touch_s: float = Field(60.0, gt=0.0)
-    stow_s: float = Field(30.0, gt=0.0)
+    stow_s: float = Field(90.0, gt=0.0, description="a stow (and the carry): from a place on a low table the raise and the fold take ~32 s of robot time (session 17, elle up), past the 30 s this was")
     second_click_s: float = Field(60.0, gt=0.0, description="how long to wait for the user's second click (002 sec 4.2)")
     query_s: float = Field(20.0, gt=0.0, description="a perception / interface query (wall, like every query)")
 

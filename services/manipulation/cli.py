@@ -38,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--timeout", type=float, default=90.0)
     pl.set_defaults(fn=_action, action="place")
     st = ss.add_parser("stow", help="fold the arm into its driving pose")
-    st.add_argument("--timeout", type=float, default=30.0)
+    st.add_argument("--timeout", type=float, default=90.0, help="robot seconds (a stow from a low place takes ~32 s)")
     st.set_defaults(fn=_action, action="stow")
     d = ss.add_parser("deliver", help="hold the object out toward a person (003 sec IV-B)")
     for a in ("x", "y", "z"):
