@@ -65,7 +65,10 @@ async def test_grasp_on_table_sequence_then_deliver_to_table(router, namespace):
         # after the back-away, the carriage moves to keep the floor and table tops ahead in view
         carry = next(g for t, g in robot.goals if t == "manipulation/carry")
         pts = [tuple(p) for p in carry.keep_in_view_m]
-        assert len(pts) == 27 and all(p[0] >= 1.4 for p in pts) and {p[2] for p in pts} == {0.0, 0.5, 1.0}, pts
+        # the floor and table tops 0.8-3 m ahead at 0 and +-20 deg (0.8-1.0 m: a seated user's feet beside the robot)
+        ahead = sorted({round(math.hypot(p[0], p[1]), 6) for p in pts})
+        assert len(pts) == 45 and ahead == [0.8, 1.0, 1.5, 2.0, 3.0] and {p[2] for p in pts} == {0.0, 0.5, 1.0}, pts
+        assert {round(math.degrees(math.atan2(p[1], p[0]))) for p in pts} == {-20, 0, 20}, pts
         assert [s.name for s in out.steps][:3] == ["table or wall?", "Coarse Navigation", "zenither sweep"]
         assert out.robot_state_after == "Object_In_Gripper"
         st = await w.state.wait_for(lambda s: s.robot_state == "Object_In_Gripper" and s.mode == "waiting", 5)
