@@ -577,7 +577,7 @@ class Behaviours:
                                      depth + t.max_travel_past_m, t.hold_gain_mps_per_n, min_depth_m=depth)
                     tips_seen = []
                     felt: list[float] = []
-                    t_settle = self.svc.now() + t.hold_s   # the bounce settles within a hold's time, or it failed
+                    t_settle = self.svc.now() + t.settle_timeout_s   # the bounce settles by then, or it failed
                     t_hold = None
                     t_last = self.svc.now()
                     while t_hold is None or self.svc.now() < t_hold:
@@ -601,7 +601,7 @@ class Behaviours:
                         await self._along(sess, plan, plan.depth_of(s.tips_m(rd)), -plan.offset_m, "retract", None)
                         why = (f"in contact {100 * hold.touching_fraction:.0f} % of the hold" if hold.settled else
                                f"their force never settled between {hold.touching_n:.2f} and {t.hold_max_force_n:.1f} N "
-                               f"within {t.hold_s:.1f} s: {len(felt)} readings, "
+                               f"within {t.settle_timeout_s:.1f} s: {len(felt)} readings, "
                                f"{' '.join(f'{v:.1f}' for v in felt[:25])} N")
                         self._fail(TouchResult, "failed", f"the fingertips did not stay on the wall while holding ({why})",
                                    "hold")

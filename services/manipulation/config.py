@@ -178,6 +178,10 @@ class TouchConfig(_Frozen):
                                                            "touch (the grasp's 1.5 N detection threshold, 001 sec 4.4.1)")
     max_travel_past_m: float = Field(0.05, gt=0, description="not in the papers: no contact 5 cm past the point = failure")
     hold_s: float = Field(1.0, gt=0, description="not in the papers: 'hold briefly'")
+    settle_timeout_s: float = Field(3.0, gt=0, description="not in the papers: the contact's bounce settles into the "
+                                    "band within this (robot time), or the hold failed; it was the hold's own 1 s, "
+                                    "which a loaded machine's control ticks (up to 0.22 s apart) missed now and then "
+                                    "(make test, session 17)")
     lookahead_s: float = Field(0.1, gt=0, description="not in the papers: the approach's set-points run 0.1 s (3 mm) ahead "
                                                       "of the arm (the joint moves' 0.3 s drove the fingertips into the "
                                                       "wall at 16-23 N before the contact was felt)")
