@@ -504,11 +504,12 @@ class InterfaceService(Service):
                 # nothing matched at any height: a face at one image's edge (a person close by) is looked
                 # at again with the pair turned toward it. Only then: the cascade also fires on floor tiles
                 # now and then, and a turn toward one of those must not pre-empt a face the next height sees
-                for again in one_sided if not found_faces else []:
-                    self.log.info("a face in one stereo image only: turning the pair toward it")
-                    found_faces, _ = await self._faces_looking_at(again)
-                    if found_faces:
-                        break
+                if not found_faces:
+                    for again in one_sided:
+                        self.log.info("a face in one stereo image only: turning the pair toward it")
+                        found_faces, _ = await self._faces_looking_at(again)
+                        if found_faces:
+                            break
             finally:
                 self._set_mode(previous if previous != "looking_for_faces" else "idle")
         obs = [FaceObservation(position_m=_vec(f.position_base), uncertainty_m=float(f.uncertainty_m),
