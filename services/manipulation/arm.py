@@ -28,7 +28,7 @@ from services.common.bus import Latest, StaleInput
 from services.common.lease import Lease, LeaseRefused
 from services.common.robot import RobotDescription
 from services.manipulation.config import ManipulationConfig
-from services.manipulation.kinematics import OutsideWorkspace, fingertips_in_base, solve_overhead
+from services.manipulation.kinematics import OutsideWorkspace, fingertips_in_base, roll_near, solve_overhead
 from services.manipulation.monitor import Collision, CollisionMonitor
 
 
@@ -158,7 +158,7 @@ class ArmSession:
         a = self.io.arm.latest
         if a is None:
             return
-        c = self.monitor.on_plate(np.asarray(a.positions_rad, float), _wrench6(msg.wrench))
+        c = self.monitor.on_plate(np.asarray(a.positions_rad, float), _wrench6(msg.wrench), msg.header.stamp_s)
         if c is not None:
             self._stop(c)
 
@@ -173,6 +173,10 @@ class ArmSession:
                             None if plate is None else np.round(plate.last, 2).tolist(),
                             None if plate is None or plate.offset is None else np.round(plate.offset, 2).tolist(),
                             self.motion_tick_max_s)
+        if plate is not None and plate.trace:
+            t_end = plate.trace[-1][0]
+            self.io.log.warning("  the plate's raw deviation (N) before it: %s", "; ".join(
+                f"{t - t_end:+.2f}s {np.round(d[:3], 1).tolist()}" for t, d in plate.trace))
         if self.publish_event is not None:
             self.publish_event(ArmMonitorEvent(header=self.header(), kind=c.kind, value=c.value, threshold=c.threshold,
                                                reason=c.reason))
@@ -250,21 +254,22 @@ class ArmSession:
             raise
 
     async def move_joints(self, q_rad, step: str, speed_radps: float | None = None, expect_contact: bool = False,
-                          record: Callable[[Snapshot], None] | None = None) -> Snapshot:
+                          record: Callable[[Snapshot], None] | None = None, min_s: float = 0.3) -> Snapshot:
         """A joint-space move along a minimum-jerk profile (peak ``motion.joint_speed_radps``),
         streamed as set-points: the servos' own constant-speed slew starts and stops with a
         velocity step, whose jolt on the force plate the monitor would take for a collision."""
         m = self.io.cfg.motion
         q1 = np.asarray(q_rad, float)
+        self.start_motion(expect_contact)
+        await self.tare_at_rest(step)
         q0 = self.io.snapshot().q_rad.copy()
         dq = q1 - q0
-        T = max(0.3, 1.875 * float(np.max(np.abs(dq))) / (speed_radps or m.joint_speed_radps))
+        T = max(min_s, 1.875 * float(np.max(np.abs(dq))) / (speed_radps or m.joint_speed_radps))
 
         def at(t: float) -> np.ndarray:
             tau = min(max(t / T, 0.0), 1.0)
             return q0 + dq * (10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5)
 
-        self.start_motion(expect_contact)
         t0 = self.io.clock.now()
         t_end = t0 + T + m.move_timeout_s
         while True:
@@ -310,7 +315,18 @@ class ArmSession:
         m = self.io.cfg.motion
         s = self.io.snapshot()
         z0 = float(s.tips_m(rd)[2])
+        try:
+            pose0 = solve_overhead(xy, z0, finger_yaw_rad, s.carriage_m, rd)
+        except OutsideWorkspace as exc:
+            raise Abort("failed", exc.reason, step) from None
+        q_prev = roll_near(pose0.q_rad, s.q_rad, rd)
+        if np.max(np.abs(q_prev - s.q_rad)) > m.line_start_rad:
+            # the arm is not on the line's pose (a hand tilted by a contact, fingertips off ``xy``): a
+            # smooth joint move onto it first; the line's first set-point would jump there at once
+            s = await self.move_joints(q_prev, step, expect_contact=expect_contact, record=record,
+                                       min_s=m.line_start_move_s)
         self.start_motion(expect_contact)
+        await self.tare_at_rest(step)
         t0 = self.io.clock.now()
         length = abs(z_to_m - z0)
         T = trapezoid_duration(length, speed_mps, m.line_accel_mps2)
@@ -326,7 +342,8 @@ class ArmSession:
             except OutsideWorkspace as exc:
                 self.hold_arm()
                 raise Abort("failed", exc.reason, step) from None
-            self.stream_to(pose.q_rad)
+            q_prev = roll_near(pose.q_rad, q_prev, rd)  # the wrist roll continuous (no pi flip of the hand)
+            self.stream_to(q_prev)
             s = await self.tick(step)
             if record is not None:
                 record(s)
@@ -341,6 +358,19 @@ class ArmSession:
                 self.hold_arm()
                 raise Abort("timeout", f"the fingertips did not reach {z_to_m:.3f} m (at {float(s.tips_m(rd)[2]):.3f} m, "
                                        f"set-point {z:.3f} m)", step)
+
+    async def tare_at_rest(self, step: str) -> None:
+        """Before a motion's first set-point: control ticks (the arm held where it is) until the
+        force plate's monitor has its tare, so the tare is the deviation of the arm at rest and
+        not of the motion's first 0.1 s (a start's jolt rings on the plate at ~10 Hz, up to 12 N
+        seen: a tare taken inside it put the ringing's other half over 4 N). At most
+        ``monitor.tare_timeout_s`` (robot time); without a plate table or a tare, nothing."""
+        plate = self.monitor.plate if self.monitor is not None else None
+        if plate is None or not plate.tare or not self.watch_plate:
+            return
+        t_end = self.io.clock.now() + self.io.cfg.monitor.tare_timeout_s
+        while plate.offset is None and self.io.clock.now() < t_end:
+            await self.tick(step)
 
     async def wait(self, seconds: float, step: str) -> Snapshot:
         t_end = self.io.clock.now() + seconds

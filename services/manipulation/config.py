@@ -229,6 +229,9 @@ class MonitorConfig(_Frozen):
                                                              "speed max, 0.1 s is a few ms of wall time)")
     smoothing: int = Field(10, ge=1, description="not in the papers: the median of the last n samples (0.1 s at 100 Hz) "
                                                  "is compared (one noisy sample or a servo's jolt is not a collision)")
+    tare_timeout_s: float = Field(0.5, gt=0, description="not in the papers: a motion's first set-point waits (robot time) "
+                                  "up to this long for the tare's samples of the arm at rest (`smoothing` of them, 0.1 s); "
+                                  "the tare taken inside the motion's start instead held that start's jolt (session 18)")
 
 
 class MotionConfig(_Frozen):
@@ -244,8 +247,18 @@ class MotionConfig(_Frozen):
                                                        "the profile (or 3 control ticks if longer), so a late tick (the "
                                                        "sim at speed max under load skips up to ~0.5 s of robot time) "
                                                        "does not stop the servos and jolt the force plate")
-    line_accel_mps2: float = Field(0.25, gt=0, description="not in the papers: the straight lines' acceleration (5 cm/s "
-                                                            "in 0.2 s), so they start and stop without a jolt on the plate")
+    line_accel_mps2: float = Field(0.05, gt=0, description="not in the papers: the straight lines' acceleration (4 cm/s "
+                                   "in 0.8 s), so they start and stop without a jolt. The ramp must be longer than the "
+                                   "look-ahead (0.3 s): the first set-point is the profile 0.3 s on, reached at that average "
+                                   "speed, so the 0.25 m/s2 before (a 0.16 s ramp) started a 4 cm/s lowering with a ~3 cm/s "
+                                   "step -- a bowl held by its rim read > 2 N on the fingers at once, the place's 'surface "
+                                   "felt', and was dropped 19 cm above the table (session 18)")
+    line_start_rad: float = Field(0.01, gt=0, description="not in the papers: a straight line that starts with a joint "
+                                  "farther than this from the line's own pose (a hand tilted by a contact, the wrist roll pi "
+                                  "away, the fingertips off the line) first moves onto it by a joint move; streamed at once, "
+                                  "the first set-point jumped there and jolted the force plate (a stow's raise: 4.5 N)")
+    line_start_move_s: float = Field(1.0, gt=0, description="not in the papers: that joint move takes at least this long "
+                                     "(robot time): a shorter one starts with the look-ahead's velocity step")
     move_timeout_s: float = Field(20.0, gt=0, description="a joint move not at its target after this fails (robot time)")
     at_target_rad: float = Field(0.02, gt=0, description="a joint move is done within this of its target on every joint")
     carriage_tolerance_m: float = Field(0.01, gt=0, description="the carriage is at its height within this")

@@ -156,18 +156,21 @@ class ForcePlateMonitor:
         self.peak_torque_nm = 0.0
         self.last_nn_rad = 0.0
         self.last = np.zeros(6)
+        self.trace: deque[tuple[float, np.ndarray]] = deque(maxlen=40)  # (stamp_s, raw deviation): a collision's log
 
     def rebase(self) -> None:
         self.offset = None
         self._hist.clear()
+        self.trace.clear()
 
     def deviation(self, q_rad, wrench) -> np.ndarray:
         ref, self.last_nn_rad = self.table.lookup(q_rad, self.neighbours)
         return np.asarray(wrench, float)[:6] - ref
 
-    def update(self, q_rad, wrench, expect_contact: bool = False) -> Collision | None:
+    def update(self, q_rad, wrench, expect_contact: bool = False, stamp_s: float = 0.0) -> Collision | None:
         dev = self.deviation(q_rad, wrench)
         self._hist.append(dev)
+        self.trace.append((float(stamp_s), dev))
         d = np.median(np.array(self._hist), axis=0)
         if self.offset is None:
             if not self.tare:
@@ -209,10 +212,10 @@ class CollisionMonitor:
     def on_fingers(self, left_f, right_f) -> Collision | None:
         return self.fingers.update(left_f, right_f, self.expect_contact)
 
-    def on_plate(self, q_rad, wrench) -> Collision | None:
+    def on_plate(self, q_rad, wrench, stamp_s: float = 0.0) -> Collision | None:
         if self.plate is None:
             return None
-        return self.plate.update(q_rad, wrench, self.expect_contact)
+        return self.plate.update(q_rad, wrench, self.expect_contact, stamp_s)
 
 
 class CalibrationRecorder:
