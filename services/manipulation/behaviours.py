@@ -7,6 +7,7 @@ with a result that names the step that ended it and the finger readings."""
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -22,7 +23,8 @@ from services.common.kinematics import fk_tcp_in_arm_base, hand_yaw_rad
 from services.manipulation.arm import (
     Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid,
 )
-from services.manipulation.grasp import OverheadGrasp, Readings, gripper_xy_for_place, held_offset_in_fingers
+from services.manipulation.grasp import (OverheadGrasp, Readings, gripper_xy_for_place, held_offset_in_fingers,
+                                         settled_finger_reference)
 from services.manipulation.kinematics import (
     OutsideWorkspace, carriage_for_surface, fingertips_in_base, plan_overhead, roll_near, solve_camera_over, solve_overhead, tips_z_in_base,
     workspace_check,
@@ -312,8 +314,7 @@ class Behaviours:
                     above = solve_overhead(plan.xy_m, top, yaw, s.carriage_m, rd)
                     await sess.move_joints(above.q_rad, "approach")
                     await sess.carriage_to(plan.carriage_m, "approach")
-                    s = await sess.wait(0.3, "approach")
-                    f0 = (s.left_f.copy(), s.right_f.copy())
+                    s, f0 = await self._settled_fingers(sess, "approach")
                     z_fail = goal.surface_height_m - p.below_surface_m
 
                     def surface_felt(sn: Snapshot) -> str:
@@ -352,6 +353,31 @@ class Behaviours:
                 self._fail(PlaceResult, exc.outcome, exc.reason, exc.step or step)
             finally:
                 self.svc.session = None
+
+    async def _settled_fingers(self, sess: ArmSession, step: str) -> tuple[Snapshot, tuple[np.ndarray, np.ndarray]]:
+        """The arm at rest above the place: control ticks until the held object's finger forces
+        settle (`grasp.settled_finger_reference`, `place.settle_*`); the reference of the lowering's
+        2 N test (001 sec 4.5)."""
+        p = self.cfg.place
+        n = max(3, int(round(p.settle_window_s * self.cfg.motion.rate_hz)))
+        hist: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=n)
+        t0 = self.svc.now()
+        while True:
+            s = await sess.tick(step)
+            hist.append((s.left_f.copy(), s.right_f.copy()))
+            ref = settled_finger_reference(hist, p.settle_band_n) if len(hist) == n else None
+            waited = self.svc.now() - t0
+            if ref is not None:
+                if waited > p.settle_window_s + 0.5:
+                    self.svc.log.info("place: the held object's finger forces settled after %.1f s (robot time)", waited)
+                return s, ref
+            if waited > p.settle_timeout_s and len(hist) == n:
+                left = np.array([h[0] for h in hist])
+                right = np.array([h[1] for h in hist])
+                self.svc.log.warning("place: the finger forces did not settle within %.1f N in %.1f s (vertical ranges "
+                                     "%.2f / %.2f N): lowering with their median as the reference", p.settle_band_n,
+                                     waited, float(np.ptp(left[:, 0])), float(np.ptp(right[:, 0])))
+                return s, (np.median(left, axis=0), np.median(right, axis=0))
 
     def _place_xy(self, goal: PlaceGoal, yaw: float) -> tuple[np.ndarray, str]:
         """Where the grasp point goes: above the goal (001 sec 4.5), or, with

@@ -144,6 +144,14 @@ class PlaceConfig(_Frozen):
     below_surface_m: float = Field(0.01, ge=0, description="not in the papers: the fingertips this far below "
                                                             "the surface estimate with no force = placement failure")
     release_aperture_m: float = Field(_GRIP.max_aperture_m, gt=0, description="open fully to release (robot description)")
+    settle_window_s: float = Field(0.3, gt=0, description="not in the papers: before lowering, the fingers' vertical "
+                                   "forces over this window (robot time) are the reference of the 2 N test ...")
+    settle_band_n: float = Field(0.5, gt=0, description="not in the papers: ... once each stayed within this band over "
+                                 "it (a quarter of 001 sec 4.5's 2 N; the finger sensors' noise is ~0.03 N). A single "
+                                 "sample taken while a rim-held bowl still swung after the approach read the swing's "
+                                 "4.8 N as the surface 20 cm above it, and released the bowl there (session 18)")
+    settle_timeout_s: float = Field(3.0, gt=0, description="not in the papers: lower after this long (robot time) even if "
+                                    "the forces did not settle (the median of the last window is the reference; logged)")
     release_s: float = Field(1.0, gt=0, description="not in the papers: time for the fingers to open")
     retreat_m: float = Field(0.15, gt=0, description="not in the papers: straight up this far after releasing")
     centre_held_object: bool = Field(True, description=(

@@ -291,3 +291,18 @@ def gripper_xy_for_place(goal_xy_m, offset_fingers_m, finger_yaw_rad: float) -> 
     """Where the grasp point goes (``base``) so that the held object's centre lands on ``goal_xy_m``
     with the closing axis at ``finger_yaw_rad``."""
     return np.asarray(goal_xy_m, float)[:2] - base_to_odom(offset_fingers_m, Pose2D(theta_rad=finger_yaw_rad))
+
+
+def settled_finger_reference(samples, band_n: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The reference of the place's 'vertical force > 2 N' (001 sec 4.5) from a window of
+    (left, right) finger force samples (N, the fingers' frames): their per-component medians when
+    each finger's vertical force (finger x) stayed within ``band_n`` over the window; None while it
+    did not -- a held object still swinging in the grasp (a bowl held by its rim pivots about the
+    closing axis after a joint move), whose swing the lowering would take for the surface."""
+    if len(samples) == 0:
+        return None
+    left = np.array([np.asarray(s[0], float)[:3] for s in samples])
+    right = np.array([np.asarray(s[1], float)[:3] for s in samples])
+    if np.ptp(left[:, 0]) > band_n or np.ptp(right[:, 0]) > band_n:
+        return None
+    return np.median(left, axis=0), np.median(right, axis=0)
