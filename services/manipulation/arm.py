@@ -364,13 +364,22 @@ class ArmSession:
         force plate's monitor has its tare, so the tare is the deviation of the arm at rest and
         not of the motion's first 0.1 s (a start's jolt rings on the plate at ~10 Hz, up to 12 N
         seen: a tare taken inside it put the ringing's other half over 4 N). At most
-        ``monitor.tare_timeout_s`` (robot time); without a plate table or a tare, nothing."""
+        ``monitor.tare_timeout_s`` (robot time), and again while the tare's window spreads over
+        more than ``monitor.tare_band_n`` (the previous motion's stop ringing); without a plate
+        table or a tare, nothing."""
         plate = self.monitor.plate if self.monitor is not None else None
         if plate is None or not plate.tare or not self.watch_plate:
             return
-        t_end = self.io.clock.now() + self.io.cfg.monitor.tare_timeout_s
-        while plate.offset is None and self.io.clock.now() < t_end:
+        mc = self.io.cfg.monitor
+        t_end = self.io.clock.now() + mc.tare_timeout_s
+        while self.io.clock.now() < t_end:
+            if plate.offset is not None:
+                if plate.window_spread_n() <= mc.tare_band_n:
+                    return
+                plate.rebase()  # the previous motion's stop still rings: take the tare again
             await self.tick(step)
+        self.io.log.info("%s: the force plate did not settle within %.1f N in %.1f s before the motion (the tare from "
+                         "the last samples)", step, mc.tare_band_n, mc.tare_timeout_s)
 
     async def wait(self, seconds: float, step: str) -> Snapshot:
         t_end = self.io.clock.now() + seconds

@@ -237,9 +237,12 @@ class MonitorConfig(_Frozen):
                                                              "speed max, 0.1 s is a few ms of wall time)")
     smoothing: int = Field(10, ge=1, description="not in the papers: the median of the last n samples (0.1 s at 100 Hz) "
                                                  "is compared (one noisy sample or a servo's jolt is not a collision)")
-    tare_timeout_s: float = Field(0.5, gt=0, description="not in the papers: a motion's first set-point waits (robot time) "
+    tare_timeout_s: float = Field(1.0, gt=0, description="not in the papers: a motion's first set-point waits (robot time) "
                                   "up to this long for the tare's samples of the arm at rest (`smoothing` of them, 0.1 s); "
                                   "the tare taken inside the motion's start instead held that start's jolt (session 18)")
+    tare_band_n: float = Field(0.5, gt=0, description="not in the papers: ... at rest = every force component of those "
+                               "samples within this range (the plate's noise gives ~0.2 N); the previous motion's stop "
+                               "rings for a few tenths of a second (a tare of 1.9 N taken in it, session 18)")
 
 
 class MotionConfig(_Frozen):

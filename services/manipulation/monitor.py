@@ -163,6 +163,13 @@ class ForcePlateMonitor:
         self._hist.clear()
         self.trace.clear()
 
+    def window_spread_n(self) -> float:
+        """The largest range (N) of a force component over the smoothing window's deviations: ~0.2 N
+        at rest with the sensor's noise, several N while a stop still rings."""
+        if not self._hist:
+            return math.inf
+        return float(np.max(np.ptp(np.array(self._hist)[:, :3], axis=0)))
+
     def deviation(self, q_rad, wrench) -> np.ndarray:
         ref, self.last_nn_rad = self.table.lookup(q_rad, self.neighbours)
         return np.asarray(wrench, float)[:6] - ref

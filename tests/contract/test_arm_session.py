@@ -56,6 +56,7 @@ class FakeArm:
         self.session: ArmSession | None = None
         self.t = 0.0
         self.moving = False
+        self.ring = lambda t: 0.0  # an extra x force (N) over time: a previous motion's stop ringing
 
     def put(self, cmd) -> None:
         self.target = np.asarray(cmd.positions_rad, float)
@@ -69,6 +70,7 @@ class FakeArm:
         self.moving = bool(np.max(np.abs(self.q - before)) > 1e-9)
         if self.session is not None:
             w = WEIGHT + (np.array([MOVING_EXTRA_X_N, 0, 0, 0, 0, 0]) if self.moving else 0.0)
+            w = w + np.array([self.ring(self.t), 0, 0, 0, 0, 0])
             self.session.on_plate(ForcePlateWrench(header=Header(stamp_s=self.t),
                                                    wrench=Wrench(force_n=tuple(w[:3]), torque_nm=tuple(w[3:]))))
 
@@ -125,6 +127,17 @@ def test_a_motions_tare_is_the_plate_of_the_arm_at_rest_not_of_its_start():
     assert plate.offset is not None
     # at rest the plate reads the table's weight: the tare is ~0, not the moving arm's extra 3 N
     assert abs(plate.offset[0]) < 0.5, plate.offset
+    assert sess.collision is None
+
+
+def test_the_tare_waits_for_the_previous_stop_to_stop_ringing():
+    q0 = _overhead_q()
+    io, sess = _session(q0)
+    # the plate rings at 7 Hz, 3 N decaying over 0.3 s, as after a line's stop (session 18's trace)
+    io.arm_sim.ring = lambda t: 3.0 * math.exp(-t / 0.3) * math.sin(2 * math.pi * 7.0 * t)
+    asyncio.run(sess.move_joints(q0 + np.array([0.2, 0.0, 0.0, 0.0, 0.0]), "test"))
+    plate = sess.monitor.plate
+    assert abs(plate.offset[0]) < 0.3, plate.offset  # taken once it had rung out (the first 0.1 s: ~2 N)
     assert sess.collision is None
 
 
