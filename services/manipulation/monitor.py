@@ -7,8 +7,9 @@
   compared with a data-driven model: a nearest-neighbour table of collision-free wrenches over
   arm configurations, recorded by a calibration run (`ForcePlateTable`, written by
   ``elle manip calibrate``). A force deviation above 4 N or a torque deviation above 2 Nm is a
-  collision (`ForcePlateMonitor`). Optionally (``tare``, not in the papers) the deviation at the
-  motion's start is subtracted, so a held object's weight is not a collision.
+  collision (`ForcePlateMonitor`). Optionally (``tare``, not in the papers) the deviation of the
+  arm at rest before the motion (`ArmSession.tare_at_rest`) is subtracted, so a held object's
+  weight is not a collision.
 
 `CollisionMonitor` combines both; every sample goes through `update` and returns None or a
 `Collision` with the check, the value and the threshold.
