@@ -48,7 +48,10 @@ async def _stack(router, namespace, speed: str = "max"):
 
 
 async def test_grasp_the_phone_and_place_it_on_another_table(router, namespace):
-    async with _stack(router, namespace) as (bus, manip):
+    # at sim speed 4, as the eye-in-hand test below: at speed max beside the whole-stack worker (the
+    # fresh-clone make test of session 18) a stall of the manipulation service left its arm state
+    # 0.24 s of robot time old (bound 0.2 s) at the place's start and the place failed closed, as it should
+    async with _stack(router, namespace, speed="4") as (bus, manip):
         truth = bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest())
         status = bus.subscribe(bus.keys.service("manipulation", "gripper"), GripperStatus, Latest())
         world = await truth.get(timeout=10)
