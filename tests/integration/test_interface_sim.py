@@ -71,7 +71,7 @@ async def test_laser_click_on_the_phone_table_and_floor(router, namespace):
 
 async def test_a_spot_beside_the_robot_is_seen_by_a_side_view(router, namespace):
     """002 sec 4.1: the omni camera sees 240 deg in azimuth. A floor spot 90 deg to the robot's
-    left (outside the 115 deg front view: eval.visibility says so for this scene) is found by the
+    left (outside the 115 deg front view but for its bottom corner; eval.visibility) is found by the
     left view and triangulated like any other (with the front view alone it was never seen)."""
     async with stack(router, namespace, "phone_on_table") as bus:
         spots = bus.subscribe(bus.keys.interface_spot, SpotObservation, Fifo(8))
@@ -79,8 +79,13 @@ async def test_a_spot_beside_the_robot_is_seen_by_a_side_view(router, namespace)
         click, spot_base = await laser_click(bus, (0.0, 1.2, 0.0))
         err = float(np.linalg.norm(np.asarray(click.point_m) - spot_base))
         assert err < 0.05, f"laser click {click.point_m} vs true spot {spot_base}: {err * 100:.1f} cm"
-        seen = await spots.get(timeout=5)
-        assert seen.camera == "omni_left", seen
+        # the left view sees it; the front view may too, at its bottom-left corner (u 58 px, v 475 px
+        # in one fresh-clone run of session 18), and may report it first
+        cams = []
+        while "omni_left" not in cams:
+            seen = await spots.get(timeout=5)
+            cams.append(seen.camera)
+            assert len(cams) < 8, f"the left view never reported the spot: {cams}"
 
 
 # 60 s of robot time with the three omni views rendered in lockstep: 70 s wall alone on this machine,
