@@ -23,8 +23,8 @@ from services.common.kinematics import fk_tcp_in_arm_base, hand_yaw_rad
 from services.manipulation.arm import (
     Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid,
 )
-from services.manipulation.grasp import (OverheadGrasp, Readings, gripper_xy_for_place, held_offset_in_fingers,
-                                         settled_finger_reference)
+from services.manipulation.grasp import (OverheadGrasp, Readings, finger_window, gripper_xy_for_place,
+                                         held_offset_in_fingers, settled_finger_reference)
 from services.manipulation.kinematics import (
     OutsideWorkspace, carriage_for_surface, fingertips_in_base, plan_overhead, roll_near, solve_camera_over, solve_overhead, tips_z_in_base,
     workspace_check,
@@ -372,12 +372,11 @@ class Behaviours:
                     self.svc.log.info("place: the held object's finger forces settled after %.1f s (robot time)", waited)
                 return s, ref
             if waited > p.settle_timeout_s and len(hist) == n:
-                left = np.array([h[0] for h in hist])
-                right = np.array([h[1] for h in hist])
+                left, right, ranges = finger_window(hist)
                 self.svc.log.warning("place: the finger forces did not settle within %.1f N in %.1f s (vertical ranges "
                                      "%.2f / %.2f N): lowering with their median as the reference", p.settle_band_n,
-                                     waited, float(np.ptp(left[:, 0])), float(np.ptp(right[:, 0])))
-                return s, (np.median(left, axis=0), np.median(right, axis=0))
+                                     waited, *ranges)
+                return s, (left, right)
 
     def _place_xy(self, goal: PlaceGoal, yaw: float) -> tuple[np.ndarray, str]:
         """Where the grasp point goes: above the goal (001 sec 4.5), or, with

@@ -301,8 +301,16 @@ def settled_finger_reference(samples, band_n: float) -> tuple[np.ndarray, np.nda
     closing axis after a joint move), whose swing the lowering would take for the surface."""
     if len(samples) == 0:
         return None
+    left, right, ranges = finger_window(samples)
+    if max(ranges) > band_n:
+        return None
+    return left, right
+
+
+def finger_window(samples) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """A window of (left, right) finger force samples (N): each finger's per-component median and
+    the range of its vertical force (finger x) over the window."""
     left = np.array([np.asarray(s[0], float)[:3] for s in samples])
     right = np.array([np.asarray(s[1], float)[:3] for s in samples])
-    if np.ptp(left[:, 0]) > band_n or np.ptp(right[:, 0]) > band_n:
-        return None
-    return np.median(left, axis=0), np.median(right, axis=0)
+    return (np.median(left, axis=0), np.median(right, axis=0),
+            (float(np.ptp(left[:, 0])), float(np.ptp(right[:, 0]))))
