@@ -70,21 +70,26 @@ async def test_laser_click_on_the_phone_table_and_floor(router, namespace):
 
 
 async def test_a_spot_beside_the_robot_is_seen_by_a_side_view(router, namespace):
-    """002 sec 4.1: the omni camera sees 240 deg in azimuth. A floor spot 90 deg to the robot's
-    left (outside the 115 deg front view but for its bottom corner; eval.visibility) is found by the
-    left view and triangulated like any other (with the front view alone it was never seen)."""
+    """002 sec 4.1: the omni camera sees 240 deg in azimuth. A floor spot 104 deg to the robot's
+    left, outside the 115 deg front view (eval.visibility's projection: u -31 px, v 624 px in the
+    front image, (216, 303) px in the left one), is found by the left view and triangulated like
+    any other (with the front view alone it was never seen).
+
+    Not 90 deg: (0, 1.2, 0) projects 5 px below the front image's bottom edge, and the spot's disc
+    with the cameras' extrinsic error brought it into the front view's corner in one CI run (the
+    front view then made the click, and the left view never reported)."""
     async with stack(router, namespace, "phone_on_table") as bus:
         spots = bus.subscribe(bus.keys.interface_spot, SpotObservation, Fifo(8))
         await bus.subscribe(bus.keys.sim_truth("state"), Truth, Latest()).get(timeout=20)
-        click, spot_base = await laser_click(bus, (0.0, 1.2, 0.0))
+        click, spot_base = await laser_click(bus, (-0.3, 1.2, 0.0))
         err = float(np.linalg.norm(np.asarray(click.point_m) - spot_base))
         assert err < 0.05, f"laser click {click.point_m} vs true spot {spot_base}: {err * 100:.1f} cm"
-        # the left view sees it; the front view may too, at its bottom-left corner (u 58 px, v 475 px
-        # in one fresh-clone run of session 18), and may report it first
+        # the left view reported it. Not necessarily first: in one of seven runs here the front view
+        # first reported a detection on its bottom row (u 308 px, v 479 px), the stereo pair found no
+        # spot there, and the left view's report then made the click
         cams = []
         while "omni_left" not in cams:
-            seen = await spots.get(timeout=5)
-            cams.append(seen.camera)
+            cams.append((await spots.get(timeout=5)).camera)
             assert len(cams) < 8, f"the left view never reported the spot: {cams}"
 
 
