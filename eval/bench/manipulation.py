@@ -210,9 +210,14 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     out["outcome"] = r.outcome if r is not None else res.state
     out["step"] = r.step if r is not None else ""
     out["reason"] = res.reason
+    start_pose = world.robot
     world = await _truth_after(bus, truth, 2.0)
     p, _ = _obj(world, kind)
     touching = {c.finger for c in world.gripper_contacts if c.body.startswith(kind)}
+    # the base is to stay put through the scan and the grasp (only the arm and the carriage move):
+    # a base that slid or turned under the arm's motions moves every point the scan measured
+    out["base_moved_m"] = float(math.hypot(world.robot.x_m - start_pose.x_m, world.robot.y_m - start_pose.y_m))
+    out["base_turned_deg"] = float(math.degrees(math.remainder(world.robot.theta_rad - start_pose.theta_rad, 2 * math.pi)))
     # lifted by the method's lift less 2 cm (001: 10 cm -> 8 cm; 002: 4 cm -> 2 cm) and still held 2 s later
     out["truth"] = bool(p[2] > p0[2] + (0.02 if method == "eye_in_hand_2008" else 0.08) and touching)
     if out["truth"] and out["verdict"]:
@@ -469,7 +474,10 @@ def _line(t: dict) -> str:
             + (f"  place {t.get('place_outcome')} truth {t.get('place_truth')} ({100 * t.get('place_error_m', 0):.1f} cm, "
                f"tilt {t.get('place_tilt_deg', 0):.0f} deg, {100 * t.get('place_dz_m', 0):+.1f} cm up"
                + (f", touching {t['place_touching']}" if t.get("place_touching") else "") + ")"
-               if "place_outcome" in t else "") + (f"  FALSE ALARMS {t['false_alarms']}" if t.get("false_alarms") else ""))
+               if "place_outcome" in t else "")
+            + (f"  BASE MOVED {100 * t['base_moved_m']:.1f} cm, {t['base_turned_deg']:+.2f} deg"
+               if t.get("base_moved_m", 0.0) > 0.002 or abs(t.get("base_turned_deg", 0.0)) > 0.1 else "")
+            + (f"  FALSE ALARMS {t['false_alarms']}" if t.get("false_alarms") else ""))
 
 
 def _touch_summary(touches: list[dict]) -> dict:

@@ -24,7 +24,8 @@ from services.manipulation.arm import (
     Abort, ArmSession, Snapshot, finger_yaw_of, is_overhead, trapezoid,
 )
 from services.manipulation.grasp import (OverheadGrasp, Readings, finger_window, gripper_xy_for_place,
-                                         held_offset_in_fingers, settled_finger_reference)
+                                         held_offset_in_fingers, settled_finger_reference, swing_margins,
+                                         vertical_excess_n)
 from services.manipulation.kinematics import (
     OutsideWorkspace, carriage_for_surface, fingertips_in_base, plan_overhead, roll_near, solve_camera_over, solve_overhead, tips_z_in_base,
     workspace_check,
@@ -314,12 +315,13 @@ class Behaviours:
                     above = solve_overhead(plan.xy_m, top, yaw, s.carriage_m, rd)
                     await sess.move_joints(above.q_rad, "approach")
                     await sess.carriage_to(plan.carriage_m, "approach")
-                    s, f0 = await self._settled_fingers(sess, "approach")
+                    s, f0, margins = await self._settled_fingers(sess, "approach")
                     z_fail = goal.surface_height_m - p.below_surface_m
+                    beyond = "" if max(margins) == 0.0 else f" beyond the held object's swing ({margins[0]:.2f} / {margins[1]:.2f} N)"
 
                     def surface_felt(sn: Snapshot) -> str:
-                        v = max(abs(sn.left_f[0] - f0[0][0]), abs(sn.right_f[0] - f0[1][0]))
-                        return f"a vertical finger force of {v:.2f} N (> {p.vertical_force_n:.1f} N)" \
+                        v = vertical_excess_n(sn.left_f, sn.right_f, f0, margins)
+                        return f"a vertical finger force of {v:.2f} N{beyond} (> {p.vertical_force_n:.1f} N)" \
                             if v > p.vertical_force_n else ""
 
                     step = "lower"
@@ -354,10 +356,15 @@ class Behaviours:
             finally:
                 self.svc.session = None
 
-    async def _settled_fingers(self, sess: ArmSession, step: str) -> tuple[Snapshot, tuple[np.ndarray, np.ndarray]]:
+    async def _settled_fingers(self, sess: ArmSession, step: str) -> tuple[Snapshot, tuple[np.ndarray, np.ndarray],
+                                                                             tuple[float, float]]:
         """The arm at rest above the place: control ticks until the held object's finger forces
         settle (`grasp.settled_finger_reference`, `place.settle_*`); the reference of the lowering's
-        2 N test (001 sec 4.5)."""
+        2 N test (001 sec 4.5) and the swing margins (0, 0). When they do not settle within
+        ``place.settle_timeout_s``: the window's medians, and each finger's swing about them
+        (`grasp.swing_margins`), which the 2 N test then has to exceed (not in the paper: a rim-held
+        bowl still swinging 6 N after a loaded machine's 1.9 s control ticks was released 18 cm
+        above a table by 001's test on the swing, and fell off it)."""
         p = self.cfg.place
         n = max(3, int(round(p.settle_window_s * self.cfg.motion.rate_hz)))
         hist: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=n)
@@ -370,13 +377,15 @@ class Behaviours:
             if ref is not None:
                 if waited > p.settle_window_s + 0.5:
                     self.svc.log.info("place: the held object's finger forces settled after %.1f s (robot time)", waited)
-                return s, ref
+                return s, ref, (0.0, 0.0)
             if waited > p.settle_timeout_s and len(hist) == n:
                 left, right, ranges = finger_window(hist)
+                margins = swing_margins(hist, left, right)
                 self.svc.log.warning("place: the finger forces did not settle within %.1f N in %.1f s (vertical ranges "
-                                     "%.2f / %.2f N): lowering with their median as the reference", p.settle_band_n,
-                                     waited, *ranges)
-                return s, (left, right)
+                                     "%.2f / %.2f N): lowering with their median as the reference and %.1f N beyond "
+                                     "their swing (%.2f / %.2f N) as the surface", p.settle_band_n, waited, *ranges,
+                                     p.vertical_force_n, *margins)
+                return s, (left, right), margins
 
     def _place_xy(self, goal: PlaceGoal, yaw: float) -> tuple[np.ndarray, str]:
         """Where the grasp point goes: above the goal (001 sec 4.5), or, with

@@ -226,10 +226,17 @@ class MonitorConfig(_Frozen):
     table_path: str = Field("services/manipulation/data/forceplate_table.json.gz",
                             description="the nearest-neighbour table of collision-free force-plate wrenches over arm "
                                         "configurations, written by `elle manip calibrate` (relative to the repository)")
-    neighbours: int = Field(1, ge=1, description="001 sec 4.6.3: the wrench of the nearest recorded configuration (1). "
-                                                 "More (not in the paper): the per-component median of the k nearest, "
-                                                 "so a calibration sample taken in a motion's start or stop (the sim's "
-                                                 "plate reads 2-3 N there) is outvoted by its neighbours")
+    neighbours: int = Field(15, ge=1, description="not in the paper's form: the per-component median of the k nearest "
+                                                  "recorded configurations' wrenches; 1 is 001 sec 4.6.3's nearest "
+                                                  "neighbour (kept: `--set manipulation.monitor.neighbours=1`). With 1 "
+                                                  "the reference steps by ~3 N where the nearest entry switches between "
+                                                  "recorded lines 0.06-0.08 rad away (a place's approach holding an "
+                                                  "object), and a calibration sample taken in a motion's start or stop "
+                                                  "(2-3 N) is the reference right there; 15 is about +-0.04 rad of a "
+                                                  "recorded line (0.2 s of the calibration's 5 cm/s lines). Measured, "
+                                                  "`elle bench manipulation --trials 2 --collisions 3 --touches 0`, seed "
+                                                  "11, session 19: false alarms 2/192 with 1, 0/192 with 15; collisions "
+                                                  "3/3 with both")
     tare: bool = Field(True, description="not in the papers: subtract (measured - table) at each motion's start, so a held "
                                          "object's weight and the plate's drift are not a deviation")
     sensor_max_age_s: float = Field(0.25, gt=0, description="finger and force-plate wrenches older than this (robot time) "

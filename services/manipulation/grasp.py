@@ -314,3 +314,20 @@ def finger_window(samples) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]
     right = np.array([np.asarray(s[1], float)[:3] for s in samples])
     return (np.median(left, axis=0), np.median(right, axis=0),
             (float(np.ptp(left[:, 0])), float(np.ptp(right[:, 0]))))
+
+
+def swing_margins(samples, left_ref: np.ndarray, right_ref: np.ndarray) -> tuple[float, float]:
+    """How far each finger's vertical force (finger x) strayed from its reference over a window of
+    (left, right) samples (N): the swing of a held object that did not settle. The place's 2 N test
+    (001 sec 4.5) then asks for 2 N beyond it, so the swing itself is not taken for the surface."""
+    left = np.array([np.asarray(s[0], float)[0] for s in samples])
+    right = np.array([np.asarray(s[1], float)[0] for s in samples])
+    return (float(np.max(np.abs(left - float(left_ref[0])))) if len(left) else 0.0,
+            float(np.max(np.abs(right - float(right_ref[0])))) if len(right) else 0.0)
+
+
+def vertical_excess_n(left_f, right_f, ref: tuple[np.ndarray, np.ndarray], margins_n=(0.0, 0.0)) -> float:
+    """The place's contact signal (N): the larger of the fingers' vertical force changes from the
+    reference, each less its swing margin (0 for a settled reference: 001's test as written)."""
+    return max(abs(float(left_f[0]) - float(ref[0][0])) - margins_n[0],
+               abs(float(right_f[0]) - float(ref[1][0])) - margins_n[1])

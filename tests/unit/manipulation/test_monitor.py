@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from services.manipulation.config import MonitorConfig
+
 from services.manipulation.monitor import (
     FINGER_SIGNALS, CalibrationRecorder, CollisionMonitor, FingerJumpMonitor, ForcePlateMonitor, ForcePlateTable,
     workspace_grid,
@@ -178,6 +180,9 @@ def test_the_median_of_k_neighbours_outvotes_a_calibration_sample_taken_in_a_tra
     w = np.array([1.2, 0.0, 32.0 - 2.0, 0.0, -3.0 * np.cos(1.0), 0.0])    # the live motion's own 2.3 N
     assert ForcePlateMonitor(noisy, 4.0, 2.0, tare=False, window=1).update(q, w) is not None
     assert ForcePlateMonitor(noisy, 4.0, 2.0, tare=False, window=1, neighbours=7).update(q, w) is None
+    # the service's default (session 19: 15, not the paper's 1) outvotes it too
+    k = MonitorConfig().neighbours
+    assert k > 1 and ForcePlateMonitor(noisy, 4.0, 2.0, tare=False, window=1, neighbours=k).update(q, w) is None
     hit = ForcePlateMonitor(noisy, 4.0, 2.0, tare=False, window=1, neighbours=7).update(q, w + [4.5, 0, 0, 0, 0, 0])
     assert hit is not None and hit.kind == "forceplate_force"        # a real push still stops the arm
     ref, d = noisy.lookup(q, 7)
