@@ -136,6 +136,10 @@ class ArmCmd(Message):
     header: Header = Header()
     positions_rad: Arm5
     max_speed_radps: Finite = Field(1.0, gt=0.0, le=5.0)
+    joint_speeds_radps: Arm5 | None = Field(None, description="per-joint slew limits (rad/s; each clipped to (0, "
+                                            "max_speed_radps]): speeds in proportion to each joint's distance make the "
+                                            "joints arrive together, so a streamed Cartesian path stays on its line; None: "
+                                            "max_speed_radps for every joint")
     lease_id: str = _lease_field()
 
 

@@ -69,6 +69,8 @@ class Truth(Message):
     objects: list[ObjectTruth] = []
     gripper_contacts: list[ContactTruth] = []
     laser_spot_world_m: Vec3 | None = None
+    finger_pads_world_m: list[Vec3] = Field([], description="the left and the right finger pad's centre (world), for the "
+                                             "evaluation harness: where the arm put the fingers")
 
     def world_to_base(self, p_world) -> np.ndarray:
         """A world point (m) in the robot's ``base`` frame at this instant (truth, not odometry)."""

@@ -154,6 +154,24 @@ async def _reset(bus, path: str, seed: int) -> None:
     await asyncio.sleep(0.5)
 
 
+async def _pads_at_close(bus, truth, handle, kind: str) -> tuple[float, float] | None:
+    """Where the arm put the fingers when the grasp's close began (the sim's truth, the next
+    sample after the 'close' feedback): the pads' midpoint from the object's centre along the
+    closing axis (m, signed toward the left pad) and the pads' height above the object's bottom (m)."""
+    while True:
+        fb = await handle.feedback.get()
+        if fb.step == "close":
+            break
+    w = await _truth_after(bus, truth, 0.0)
+    if len(w.finger_pads_world_m) != 2:
+        return None
+    left, right = (np.asarray(p, float) for p in w.finger_pads_world_m)
+    p, _ = _obj(w, kind)
+    axis = (left - right)[:2] / max(float(np.linalg.norm((left - right)[:2])), 1e-9)
+    mid = (left + right) / 2.0
+    return float((mid[:2] - p[:2]) @ axis), float(mid[2] - p[2])
+
+
 async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path, method: str = "overhead_2009",
                  near: bool = False, unsegmented: str = "eye_in_hand") -> dict:
     grasp, place, stow, scan = clients
@@ -200,7 +218,12 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
         goal = goal.model_copy(update={"object_height_m": max(0.0, min(0.2, float(g.target.top_m) - float(g.surface_height_m)))})
     n_events = len(events)
     t0r, t0w = bus.clock.now(), time.monotonic()
-    res = await grasp.run(goal, timeout_s=180)
+    handle = await grasp.send(goal, timeout_s=180)
+    at_close = asyncio.ensure_future(_pads_at_close(bus, truth, handle, kind))
+    res = await handle.result()
+    if at_close.done() and at_close.result() is not None:
+        out["pads_offset_at_close_m"], out["pads_height_at_close_m"] = at_close.result()
+    at_close.cancel()
     out.update(attempted=True, grasp_robot_s=bus.clock.now() - t0r, grasp_wall_s=time.monotonic() - t0w)
     r = res.result
     if r is not None and r.grasped_m is not None:
@@ -475,6 +498,8 @@ def _line(t: dict) -> str:
                f"tilt {t.get('place_tilt_deg', 0):.0f} deg, {100 * t.get('place_dz_m', 0):+.1f} cm up"
                + (f", touching {t['place_touching']}" if t.get("place_touching") else "") + ")"
                if "place_outcome" in t else "")
+            + (f"  pads {100 * t['pads_offset_at_close_m']:+.1f} cm across, {100 * t['pads_height_at_close_m']:.1f} cm up at the close"
+               if "pads_offset_at_close_m" in t else "")
             + (f"  BASE MOVED {100 * t['base_moved_m']:.1f} cm, {t['base_turned_deg']:+.2f} deg"
                if t.get("base_moved_m", 0.0) > 0.002 or abs(t.get("base_turned_deg", 0.0)) > 0.1 else "")
             + (f"  FALSE ALARMS {t['false_alarms']}" if t.get("false_alarms") else ""))

@@ -28,7 +28,8 @@ from services.common.bus import Latest, StaleInput
 from services.common.lease import Lease, LeaseRefused
 from services.common.robot import RobotDescription
 from services.manipulation.config import ManipulationConfig
-from services.manipulation.kinematics import OutsideWorkspace, fingertips_in_base, roll_near, solve_overhead
+from services.manipulation.kinematics import (OutsideWorkspace, fingertips_in_base, roll_near, solve_overhead,
+                                              streamed_joint_speeds)
 from services.manipulation.monitor import Collision, CollisionMonitor
 
 
@@ -206,20 +207,27 @@ class ArmSession:
             raise Abort("failed", f"lost the lease: {self.lease.lost_reason}", step)
 
     # -- commands ---------------------------------------------------------------------------------
-    def arm_to(self, q_rad, speed_radps: float | None = None) -> None:
+    def arm_to(self, q_rad, speed_radps: float | None = None, joint_speeds_radps=None) -> None:
         s = speed_radps or self.io.rd.arm.max_joint_speed_radps
         self.io.pub_arm.put(ArmCmd(header=self.header(), positions_rad=np.asarray(q_rad, float), max_speed_radps=s,
+                                   joint_speeds_radps=None if joint_speeds_radps is None else np.asarray(joint_speeds_radps, float),
                                    lease_id=self.lease.id("arm") if self.lease else ""))
 
     def stream_to(self, q_rad, ahead_s: float | None = None) -> None:
         """A set-point of a streamed motion, ``ahead_s`` ahead of where the arm is: the servos
-        slew to it at the speed that gets there in that time (no staircase of full-speed jumps)."""
+        slew to it at the speed that gets there in that time (no staircase of full-speed jumps),
+        each joint at its own (`streamed_joint_speeds`), so they arrive together and the
+        fingertips stay on the motion's Cartesian path."""
         look = ahead_s or self.lookahead_s()
         a = self.io.arm.latest
         q = np.asarray(q_rad, float)
         cur = q if a is None else np.asarray(a.positions_rad, float)
-        speed = float(np.clip(np.max(np.abs(q - cur)) / look, 0.02, self.io.rd.arm.max_joint_speed_radps))
-        self.arm_to(q, speed)
+        top = self.io.rd.arm.max_joint_speed_radps
+        if self.io.cfg.motion.coordinated_streaming:
+            speeds = streamed_joint_speeds(cur, q, look, top)
+            self.arm_to(q, float(np.max(speeds)), speeds)
+        else:
+            self.arm_to(q, float(np.clip(np.max(np.abs(q - cur)) / look, 0.02, top)))
 
     def lookahead_s(self) -> float:
         """How far ahead a streamed set-point runs: ``motion.lookahead_s``, or two control ticks
@@ -431,3 +439,4 @@ def is_overhead(q_rad, tol_rad: float = 0.05) -> bool:
 
 def wrap_pi(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
+

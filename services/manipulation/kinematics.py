@@ -248,3 +248,21 @@ if __name__ == "__main__":
             print(xy, s, "carriage", p.carriage_m, np.round(p.start.q_rad, 3), np.round(p.start.tips_in_base(rd), 4))
         except OutsideWorkspace as exc:
             print(xy, s, "refused:", exc.reason)
+
+
+def streamed_joint_speeds(cur_rad, target_rad, lookahead_s: float, max_speed_radps: float,
+                          min_speed_radps: float = 0.02) -> np.ndarray:
+    """Per-joint slew speeds (rad/s) that take every joint from ``cur_rad`` to ``target_rad`` in
+    ``lookahead_s`` (a coordinated move), scaled down together when the fastest would exceed
+    ``max_speed_radps`` and none below ``min_speed_radps`` (a joint nearly there just holds).
+
+    One speed for all joints (the streaming before session 19) let the joints with less to go
+    arrive first and wait: in a vertical descent at 5 cm/s with the 0.3 s look-ahead the joints
+    that moved most lagged 0.3 s and the others none, which put the fingertips 0.3-1.7 cm beside
+    the line by the encoders' own FK (the towel's grasps that stood a finger on its top)."""
+    d = np.abs(np.asarray(target_rad, float) - np.asarray(cur_rad, float))
+    v = d / max(float(lookahead_s), 1e-6)
+    peak = float(np.max(v)) if v.size else 0.0
+    if peak > max_speed_radps:
+        v = v * (max_speed_radps / peak)
+    return np.maximum(v, min_speed_radps)

@@ -172,7 +172,7 @@ class SimService(Service):
         bus.subscribe(k.base_cmd_vel, BaseCmdVel, Latest(), self._leased("base", lambda m: w.set_base_cmd(m.linear_mps, m.angular_radps)))
         bus.subscribe(k.zenither_cmd, ZenitherCmd, Latest(), self._leased("zenither", lambda m: w.set_zenither_target(m.height_m)))
         bus.subscribe(k.tilt_cmd, TiltCmd, Latest(), self._leased("tilt", lambda m: w.set_tilt(m.angle_rad, m.speed_radps)))
-        bus.subscribe(k.arm_cmd, ArmCmd, Latest(), self._leased("arm", lambda m: w.set_arm_targets(m.positions_rad, m.max_speed_radps)))
+        bus.subscribe(k.arm_cmd, ArmCmd, Latest(), self._leased("arm", lambda m: w.set_arm_targets(m.positions_rad, m.max_speed_radps, m.joint_speeds_radps)))
         bus.subscribe(k.gripper_cmd, GripperCmd, Latest(), self._leased("gripper", lambda m: w.set_gripper(m.aperture_m, m.effort_n)))
         bus.subscribe(k.pantilt_cmd, PanTiltCmd, Latest(), self._leased("pantilt", lambda m: w.set_pantilt(m.pan_rad, m.tilt_rad)))
         bus.subscribe(k.estop, EStop, Fifo(16), self._guard(self._on_estop))
@@ -659,7 +659,8 @@ class SimService(Service):
         return Truth(header=self._h("world"), scenario=self.world.scenario.name,
                      robot=Pose2D(x_m=r["x_m"], y_m=r["y_m"], theta_rad=r["yaw_rad"]), objects=objs,
                      gripper_contacts=[ContactTruth(**c) for c in tr["gripper_contacts"]],
-                     laser_spot_world_m=None if tr["laser_spot_m"] is None else tuple(tr["laser_spot_m"]))
+                     laser_spot_world_m=None if tr["laser_spot_m"] is None else tuple(tr["laser_spot_m"]),
+                     finger_pads_world_m=[tuple(p) for p in tr["finger_pads_m"]])
 
     async def teardown(self) -> None:
         try:

@@ -242,14 +242,23 @@ class SimWorld:
         if speed_radps is not None:
             self._tilt_speed = float(np.clip(abs(_finite(speed_radps)), 1e-3, lz.tilt_max_speed_radps))
 
-    def set_arm_targets(self, q_rad, max_speed_radps: float | None = None) -> None:
-        """Joint targets (``RobotDescription.arm.joint_names`` order); optional slew limit."""
+    def set_arm_targets(self, q_rad, max_speed_radps: float | None = None, joint_speeds_radps=None) -> None:
+        """Joint targets (``RobotDescription.arm.joint_names`` order); optional slew limit, for
+        every joint or per joint (``joint_speeds_radps``, each clipped to ``max_speed_radps`` and
+        the arm's maximum: a coordinated move when they are in proportion to the distances)."""
         q = np.asarray(q_rad, float)
         if q.shape != (5,) or not np.all(np.isfinite(q)):
             raise ValueError("arm targets must be 5 finite angles")
         self._arm_tgt = np.clip(q, self.rd.arm.q_min_rad, self.rd.arm.q_max_rad)
+        top = self.rd.arm.max_joint_speed_radps
         if max_speed_radps is not None:
-            self._arm_speed = float(np.clip(abs(_finite(max_speed_radps)), 1e-3, self.rd.arm.max_joint_speed_radps))
+            top = float(np.clip(abs(_finite(max_speed_radps)), 1e-3, top))
+            self._arm_speed = top
+        if joint_speeds_radps is not None:
+            js = np.asarray(joint_speeds_radps, float)
+            if js.shape != (5,) or not np.all(np.isfinite(js)):
+                raise ValueError("arm joint speeds must be 5 finite numbers")
+            self._arm_speed = np.clip(np.abs(js), 1e-3, top)
 
     def set_gripper(self, aperture_m: float, effort_n: float) -> None:
         """Aperture between the pads and the closing force limit per finger."""
@@ -629,7 +638,8 @@ class SimWorld:
             objs[n] = {"pos_m": p.tolist(), "quat_wxyz": q.tolist()}
         return {"stamp_s": self.time_s, "robot": {"x_m": x, "y_m": y, "yaw_rad": yaw}, "objects": objs,
                 "gripper_contacts": self.gripper_contacts(),
-                "laser_spot_m": None if self._pointer_hit is None else self._pointer_hit.tolist()}
+                "laser_spot_m": None if self._pointer_hit is None else self._pointer_hit.tolist(),
+                "finger_pads_m": [self.d.geom_xpos[self.m.geom(f"finger_{s}_pad").id].tolist() for s in ("left", "right")]}
 
     def warnings(self) -> dict[str, int]:
         """Non-zero MuJoCo warning counters (instability, contact buffer, bad qacc ...)."""

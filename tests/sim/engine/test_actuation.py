@@ -138,3 +138,21 @@ def test_arm_joints_slew_at_the_commanded_speed(world, speed):
     assert v == pytest.approx(expected, rel=0.15)
     w.step_for(3.0)
     assert w.arm_state().position[0] == pytest.approx(q1[0], abs=0.01)
+
+
+def test_per_joint_speeds_make_the_joints_arrive_together(world):
+    """`ArmCmd.joint_speeds_radps` (session 19): speeds in proportion to the joints' distances
+    slew the set-points along the joint-space chord, so the joints get there together; with one
+    speed the joint with less to go arrives first."""
+    w = world
+    q0 = w.arm_state().position.copy()
+    dq = np.array([0.4, 0.0, 0.0, 0.2, 0.1])
+    w.set_arm_targets(q0 + dq, 0.5, np.abs(dq) / 1.0)       # all there in 1 s
+    w.step_for(0.5)
+    half = w.arm_state().target - q0
+    assert np.allclose(w._arm_set - q0, dq * 0.5, atol=0.02), (w._arm_set - q0)
+    w.step_for(1.5)
+    assert np.allclose(w.arm_state().position, q0 + dq, atol=0.01)
+    assert np.allclose(half, dq)                              # the targets themselves are the goal
+    with pytest.raises(ValueError):
+        w.set_arm_targets(q0, 0.5, [0.1, 0.1, 0.1])
