@@ -221,7 +221,7 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     handle = await grasp.send(goal, timeout_s=180)
     at_close = asyncio.ensure_future(_pads_at_close(bus, truth, handle, kind))
     res = await handle.result()
-    if at_close.done() and at_close.result() is not None:
+    if at_close.done() and not at_close.cancelled() and at_close.exception() is None and at_close.result() is not None:
         out["pads_offset_at_close_m"], out["pads_height_at_close_m"] = at_close.result()
     at_close.cancel()
     out.update(attempted=True, grasp_robot_s=bus.clock.now() - t0r, grasp_wall_s=time.monotonic() - t0w)

@@ -439,4 +439,3 @@ def is_overhead(q_rad, tol_rad: float = 0.05) -> bool:
 
 def wrap_pi(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
-

@@ -182,7 +182,6 @@ class Behaviours:
         q_prev = np.asarray(s.q_rad, dtype=float)
         sess.start_motion(True)
         seen = 0
-        sp_prev_shift = 0.0
         while machine.outcome is None:
             r = Readings(s.t_s, float(s.tips_m(rd)[2]), s.aperture_m, s.aperture_vel_mps, s.left_f, s.right_f,
                          s.palm_ir, self._plate_fz(sess, s))
@@ -192,7 +191,7 @@ class Behaviours:
                 self.svc.trace.append((r.t_s, machine.phase, r.tips_z_m, r.aperture_m, r.plate_fz_n,
                                        float(np.linalg.norm(r.left_f)), float(np.linalg.norm(r.right_f)),
                                        float(r.left_f[0]), float(r.right_f[0]), r.palm_ir,
-                                       *(float(v) for v in s.tips_m(rd)[:2]), *(float(v) for v in xy + sp_prev_shift * left),
+                                       *(float(v) for v in s.tips_m(rd)[:2]), *(float(v) for v in xy + sp.shift_m * left),
                                        *(float(v) for v in s.q_rad)))
             for e in machine.events[seen:]:
                 self._fb(ctx, e.step, e.text, s)
@@ -205,7 +204,6 @@ class Behaviours:
                 raise Abort("failed", exc.reason, step) from None
             q = roll_near(pose.q_rad, q_prev, rd)
             q_prev = q
-            sp_prev_shift = sp.shift_m
             sess.stream_to(q)
             sess.gripper_to(sp.aperture_m, sp.effort_n)
             if machine.outcome is not None:

@@ -310,8 +310,7 @@ def settled_finger_reference(samples, band_n: float) -> tuple[np.ndarray, np.nda
 def finger_window(samples) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
     """A window of (left, right) finger force samples (N): each finger's per-component median and
     the range of its vertical force (finger x) over the window."""
-    left = np.array([np.asarray(s[0], float)[:3] for s in samples])
-    right = np.array([np.asarray(s[1], float)[:3] for s in samples])
+    left, right = _stack(samples)
     return (np.median(left, axis=0), np.median(right, axis=0),
             (float(np.ptp(left[:, 0])), float(np.ptp(right[:, 0]))))
 
@@ -320,10 +319,17 @@ def swing_margins(samples, left_ref: np.ndarray, right_ref: np.ndarray) -> tuple
     """How far each finger's vertical force (finger x) strayed from its reference over a window of
     (left, right) samples (N): the swing of a held object that did not settle. The place's 2 N test
     (001 sec 4.5) then asks for 2 N beyond it, so the swing itself is not taken for the surface."""
-    left = np.array([np.asarray(s[0], float)[0] for s in samples])
-    right = np.array([np.asarray(s[1], float)[0] for s in samples])
-    return (float(np.max(np.abs(left - float(left_ref[0])))) if len(left) else 0.0,
-            float(np.max(np.abs(right - float(right_ref[0])))) if len(right) else 0.0)
+    if len(samples) == 0:
+        return 0.0, 0.0
+    left, right = _stack(samples)
+    return (float(np.max(np.abs(left[:, 0] - float(left_ref[0])))),
+            float(np.max(np.abs(right[:, 0] - float(right_ref[0])))))
+
+
+def _stack(samples) -> tuple[np.ndarray, np.ndarray]:
+    """A window of (left, right) finger force samples as two (n, 3) arrays (N, the fingers' frames)."""
+    return (np.array([np.asarray(s[0], float)[:3] for s in samples]),
+            np.array([np.asarray(s[1], float)[:3] for s in samples]))
 
 
 def vertical_excess_n(left_f, right_f, ref: tuple[np.ndarray, np.ndarray], margins_n=(0.0, 0.0)) -> float:

@@ -239,16 +239,6 @@ def tips_z_in_base(q_rad, carriage_m: float, rd: RobotDescription) -> float:
     return float(fingertips_in_base(q_rad, carriage_m, rd)[2])
 
 
-if __name__ == "__main__":
-    rd = RobotDescription.default()
-    for xy, s in [((0.45, 0.0), 0.0), ((0.55, 0.2), 0.715), ((0.40, -0.1), 0.40), ((0.8, 0.0), 0.0)]:
-        try:
-            p = plan_overhead(xy, 0.3, s, rd, radius_min_m=0.1, radius_max_m=0.35, half_angle_deg=45, laser_above_m=0.1,
-                              start_above_m=0.2, bottom_below_m=0.01)
-            print(xy, s, "carriage", p.carriage_m, np.round(p.start.q_rad, 3), np.round(p.start.tips_in_base(rd), 4))
-        except OutsideWorkspace as exc:
-            print(xy, s, "refused:", exc.reason)
-
 
 def streamed_joint_speeds(cur_rad, target_rad, lookahead_s: float, max_speed_radps: float,
                           min_speed_radps: float = 0.02) -> np.ndarray:
@@ -266,3 +256,14 @@ def streamed_joint_speeds(cur_rad, target_rad, lookahead_s: float, max_speed_rad
     if peak > max_speed_radps:
         v = v * (max_speed_radps / peak)
     return np.maximum(v, min_speed_radps)
+
+
+if __name__ == "__main__":
+    rd = RobotDescription.default()
+    for xy, s in [((0.45, 0.0), 0.0), ((0.55, 0.2), 0.715), ((0.40, -0.1), 0.40), ((0.8, 0.0), 0.0)]:
+        try:
+            p = plan_overhead(xy, 0.3, s, rd, radius_min_m=0.1, radius_max_m=0.35, half_angle_deg=45, laser_above_m=0.1,
+                              start_above_m=0.2, bottom_below_m=0.01)
+            print(xy, s, "carriage", p.carriage_m, np.round(p.start.q_rad, 3), np.round(p.start.tips_in_base(rd), 4))
+        except OutsideWorkspace as exc:
+            print(xy, s, "refused:", exc.reason)
