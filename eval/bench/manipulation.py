@@ -13,7 +13,9 @@ near the click on a flat surface the bench does what the executive does
 grasp at the click; ``--unsegmented refuse``: not attempted (001, the benches before 2026-12-24). The bench referees from the sim's truth,
 never the service: a grasp succeeded if the object is 8 cm above where it lay (the 10 cm lift) and
 still between the fingers 2 s later; the robot's own verdict is compared (false successes, false
-failures). A held object is then placed 10 cm to the side on the same surface (001 sec 4.5):
+failures). A grasp the robot calls failed lets go of the object at once, so it is refereed at the
+robot's check instead (the sim's next truth sample after the grasp's 'check' feedback, the lift
+done): held there is a false failure (001 sec 5.4's 'dollar bill grasp not detected'). A held object is then placed 10 cm to the side on the same surface (001 sec 4.5):
 success = resting upright (< 15 deg) within 3 cm of the goal. Every collision stop during these
 collision-free trials is a false alarm (001 sec 4.6.3). Collision trials put a wall segment in the
 arm's sweep to a grasp point: detected = the action ended ``collision``; the peak is the
@@ -154,15 +156,9 @@ async def _reset(bus, path: str, seed: int) -> None:
     await asyncio.sleep(0.5)
 
 
-async def _pads_at_close(bus, truth, handle, kind: str) -> tuple[float, float] | None:
-    """Where the arm put the fingers when the grasp's close began (the sim's truth, the next
-    sample after the 'close' feedback): the pads' midpoint from the object's centre along the
-    closing axis (m, signed toward the left pad) and the pads' height above the object's bottom (m)."""
-    while True:
-        fb = await handle.feedback.get()
-        if fb.step == "close":
-            break
-    w = await _truth_after(bus, truth, 0.0)
+def _pads_across_and_up(w: Truth, kind: str) -> tuple[float, float] | None:
+    """The pads' midpoint from the object's centre along the closing axis (m, signed toward the
+    left pad) and the pads' height above the object's bottom (m), from one truth sample."""
     if len(w.finger_pads_world_m) != 2:
         return None
     left, right = (np.asarray(p, float) for p in w.finger_pads_world_m)
@@ -170,6 +166,28 @@ async def _pads_at_close(bus, truth, handle, kind: str) -> tuple[float, float] |
     axis = (left - right)[:2] / max(float(np.linalg.norm((left - right)[:2])), 1e-9)
     mid = (left + right) / 2.0
     return float((mid[:2] - p[:2]) @ axis), float(mid[2] - p[2])
+
+
+async def _watch_grasp(bus, truth, handle, kind: str, out: dict) -> None:
+    """The sim's truth at two moments of the grasp, from its feedback: the next sample after the
+    'close' step (where the arm put the fingers: ``pads_*_at_close_m``) and the next after the
+    'check' step, the lift done and the robot reading its fingers (``at_check``: the object's
+    position and the fingers touching it). A grasp the robot then calls failed opens the gripper,
+    so whether it held the object is refereed there (a false failure: 001 sec 5.4's 'dollar bill
+    grasp not detected')."""
+    while True:
+        fb = await handle.feedback.get()
+        if fb.step == "close" and "pads_offset_at_close_m" not in out:
+            w = await _truth_after(bus, truth, 0.0)
+            pads = _pads_across_and_up(w, kind)
+            if pads is not None:
+                out["pads_offset_at_close_m"], out["pads_height_at_close_m"] = pads
+        elif fb.step == "check":
+            w = await _truth_after(bus, truth, 0.0)
+            p, _ = _obj(w, kind)
+            out["at_check"] = {"stamp_s": float(w.header.stamp_s), "pos_m": [float(v) for v in p],
+                               "touching": sorted({c.finger for c in w.gripper_contacts if c.body.startswith(kind)})}
+            return
 
 
 async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Path, method: str = "overhead_2009",
@@ -219,11 +237,12 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     n_events = len(events)
     t0r, t0w = bus.clock.now(), time.monotonic()
     handle = await grasp.send(goal, timeout_s=180)
-    at_close = asyncio.ensure_future(_pads_at_close(bus, truth, handle, kind))
+    watch = asyncio.ensure_future(_watch_grasp(bus, truth, handle, kind, out))
     res = await handle.result()
-    if at_close.done() and not at_close.cancelled() and at_close.exception() is None and at_close.result() is not None:
-        out["pads_offset_at_close_m"], out["pads_height_at_close_m"] = at_close.result()
-    at_close.cancel()
+    t_result = bus.clock.now()
+    if watch.done() and not watch.cancelled():
+        watch.exception()   # retrieved: a failed truth wait leaves the fields out, never the trial
+    watch.cancel()
     out.update(attempted=True, grasp_robot_s=bus.clock.now() - t0r, grasp_wall_s=time.monotonic() - t0w)
     r = res.result
     if r is not None and r.grasped_m is not None:
@@ -241,8 +260,14 @@ async def _trial(bus, clients, truth, events, kind, surface, rng, seed, tmp: Pat
     # a base that slid or turned under the arm's motions moves every point the scan measured
     out["base_moved_m"] = float(math.hypot(world.robot.x_m - start_pose.x_m, world.robot.y_m - start_pose.y_m))
     out["base_turned_deg"] = float(math.degrees(math.remainder(world.robot.theta_rad - start_pose.theta_rad, 2 * math.pi)))
-    # lifted by the method's lift less 2 cm (001: 10 cm -> 8 cm; 002: 4 cm -> 2 cm) and still held 2 s later
-    out["truth"] = bool(p[2] > p0[2] + (0.02 if method == "eye_in_hand_2008" else 0.08) and touching)
+    # lifted by the method's lift less 2 cm (001: 10 cm -> 8 cm; 002: 4 cm -> 2 cm) and still held 2 s later;
+    # a grasp the robot called failed (it then opened the fingers): held at its check
+    rise = 0.02 if method == "eye_in_hand_2008" else 0.08
+    out["truth"] = bool(p[2] > p0[2] + rise and touching)
+    chk = out.get("at_check")
+    if not out["verdict"] and chk is not None and chk["stamp_s"] <= t_result:
+        out["held_at_check"] = bool(chk["pos_m"][2] > p0[2] + rise and chk["touching"])
+        out["truth"] = out["truth"] or out["held_at_check"]
     if out["truth"] and out["verdict"]:
         goal = _place_xy(rng, surface, p0[:2])
         pres = await place.run(PlaceGoal(place_m=(*goal, g.surface_height_m), surface_height_m=g.surface_height_m),
@@ -500,6 +525,7 @@ def _line(t: dict) -> str:
                if "place_outcome" in t else "")
             + (f"  pads {100 * t['pads_offset_at_close_m']:+.1f} cm across, {100 * t['pads_height_at_close_m']:.1f} cm up at the close"
                if "pads_offset_at_close_m" in t else "")
+            + ("  HELD AT THE CHECK (then let go)" if t.get("held_at_check") else "")
             + (f"  BASE MOVED {100 * t['base_moved_m']:.1f} cm, {t['base_turned_deg']:+.2f} deg"
                if t.get("base_moved_m", 0.0) > 0.002 or abs(t.get("base_turned_deg", 0.0)) > 0.1 else "")
             + (f"  FALSE ALARMS {t['false_alarms']}" if t.get("false_alarms") else ""))

@@ -9,6 +9,8 @@ Frames: an object's body origin is at the centre of its bottom face, x along its
 placing it on a surface only needs the surface height. Concave objects (cup, bowl) are composed
 of a bottom disk and a ring of wall boxes so their rim can be grasped; the hand towel and the
 slipper use soft contacts (a low direct contact stiffness) so the fingers sink in when squeezing.
+The dollar bill is a flexible sheet (a MuJoCo 2D flex, `Sheet`) rather than a rigid box: closing
+fingers drag it together and it buckles up between them, as a real bill does.
 
     python -m services.sim.objects      # prints the catalog: size, mass, material
 """
@@ -34,6 +36,26 @@ class Part(BaseModel):
     material: Material | None = None                        # overrides the object's class
 
 
+class Sheet(BaseModel):
+    """A thin flexible sheet (paper money): a MuJoCo 2D flex grid in the object's x-y plane, its edges
+    inextensible (equality constraints) and no bending stiffness, so it drapes and buckles like
+    cloth. MuJoCo 4's flex elasticity (a bending stiffness) needs the Euler integrator; the world
+    runs ``implicitfast``, so a paper's stiffness is left out.
+
+    The collision sheet is ``2 * radius_m`` thick, thicker than a real bill (0.1 mm): MuJoCo's soft
+    contacts let the finger pads sink ~0.3-2 mm into what they press, and two pads closing on a
+    0.2 or 0.1 mm sheet lying on the floor slid over it (a standalone test of session 20: lifted in
+    0-1 of 4 placements) where at 0.5 mm they lifted it in 2-4 of 4. The laser's rays pass through
+    a flex (``mj_ray`` skips flexes): the sheet is invisible to the laser, as a real bill on a
+    surface nearly is (001 sec 5.4: flat thin objects cannot be segmented)."""
+
+    model_config = ConfigDict(frozen=True)
+    length_m: float                   # along the object's x
+    width_m: float                    # along the object's y
+    count: tuple[int, int] = (9, 5)   # vertices along x, y
+    radius_m: float = 0.0005          # the collision half-thickness
+
+
 class ObjectSpec(BaseModel):
     model_config = ConfigDict(frozen=True)
     name: str
@@ -42,6 +64,7 @@ class ObjectSpec(BaseModel):
     rgba: tuple[float, float, float, float]
     parts: tuple[Part, ...]
     soft: bool = False          # squeezable (hand towel, slipper)
+    sheet: Sheet | None = None  # a flexible sheet (the dollar bill) in place of the parts' geoms
     graspable: bool = True      # fits the 12 cm gripper from above (the papers' book and plate do not)
     note: str = ""
 
@@ -120,7 +143,8 @@ _CATALOG: tuple[ObjectSpec, ...] = (
     ObjectSpec(name="pencil", mass_kg=0.006, material=_D, rgba=(0.95, 0.8, 0.1, 1), parts=(_lying_capsule(0.007, 0.18),)),
     ObjectSpec(name="medicine_box", mass_kg=0.04, material=_D, rgba=(0.95, 0.95, 0.95, 1), parts=(_box(0.11, 0.06, 0.025),)),
     ObjectSpec(name="dollar_bill", mass_kg=0.001, material=_D, rgba=(0.6, 0.75, 0.55, 1), parts=(_box(0.156, 0.066, 0.0001),),
-               note="~0.1 mm thick: too thin to segment or to feel in the grasp (001 sec 5.4)"),
+               sheet=Sheet(length_m=0.156, width_m=0.066),
+               note="~0.1 mm thick: too thin to segment or to feel in the grasp (001 sec 5.4); a flexible sheet"),
     ObjectSpec(name="plastic_fork", mass_kg=0.005, material=_D, rgba=(0.95, 0.95, 0.95, 1),
                parts=(_box(0.12, 0.012, 0.004), Part(type="box", size=(0.022, 0.013, 0.002), pos=(0.08, 0.0, 0.002)))),
     ObjectSpec(name="book", mass_kg=0.5, material=_D, rgba=(0.2, 0.3, 0.6, 1), parts=(_box(0.24, 0.17, 0.03),), graspable=False),
@@ -157,8 +181,33 @@ SOFT_SOLIMP = "0.5 0.5 0.001"
 SOFT_CONTACT_XML = f'solref="{SOFT_SOLREF}" solimp="{SOFT_SOLIMP}" priority="2" friction="1.0 0.02 0.002"'
 
 
+# A sheet's contacts: a 1 g sheet of 45 vertices (22 mg each) on MuJoCo's default (mass-scaled) soft
+# contacts sinks 0.37 of its 0.5 mm radius into the floor under its own weight and the finger pads
+# press through it; a near-hard impedance (dmax 0.9999) with priority over the pads and the floor
+# keeps it on top (0.002 mm into the floor at rest).
+SHEET_CONTACT_XML = 'condim="3" friction="0.8 0.01 0.001" priority="1" solref="0.004 1" solimp="0.99 0.9999 0.001"'
+
+
+def sheet_body_xml(instance: str, spec: ObjectSpec, pos, quat) -> str:
+    """A static frame body holding the sheet's flex (named ``instance``; its vertices are bodies of
+    their own, ``<instance>_<i>``). The laser's material registry gets nothing: rays skip flexes."""
+    sh = spec.sheet
+    nx, ny = sh.count
+    return "\n".join([
+        f'<body name="{instance}" pos="{fmt(*pos)}" quat="{fmt(*quat)}">',
+        f'  <flexcomp name="{instance}" type="grid" dim="2" count="{nx} {ny} 1" '
+        f'spacing="{fmt(sh.length_m / (nx - 1), sh.width_m / (ny - 1), 1.0)}" pos="{fmt(0, 0, sh.radius_m)}" '
+        f'radius="{fmt(sh.radius_m)}" mass="{fmt(spec.mass_kg)}" rgba="{fmt(*spec.rgba)}">',
+        '    <edge equality="true"/>',
+        f'    <contact {SHEET_CONTACT_XML} selfcollide="none"/>',
+        '  </flexcomp>',
+        '</body>'])
+
+
 def object_body_xml(reg: Registry, instance: str, spec: ObjectSpec, pos, quat) -> str:
-    """A free body for one object instance; geom masses follow the parts' volumes."""
+    """A free body for one object instance; geom masses follow the parts' volumes (a sheet: `sheet_body_xml`)."""
+    if spec.sheet is not None:
+        return sheet_body_xml(instance, spec, pos, quat)
     vol = sum(volume(p.type, p.size) for p in spec.parts)
     density = spec.mass_kg / vol
     lines = [f'<body name="{instance}" pos="{fmt(*pos)}" quat="{fmt(*quat)}">', f'  <freejoint name="{instance}_free"/>']

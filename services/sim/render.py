@@ -156,6 +156,7 @@ class RenderThread:
         d.time = state.time_s
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)
+        mujoco.mj_flex(m, d)  # a sheet's (the dollar bill's) vertices
         frames = []
         for name in cameras:
             if self._closing:

@@ -150,7 +150,9 @@ class SimWorld:
         self._palm_site = m.site("palm_ir").id
         self._spot_mocap = int(m.body_mocapid[m.body("laser_spot").id])
         self._spot_geom = m.geom("laser_spot").id
-        self._obj_body = {o.name: m.body(o.name).id for o in self.built.objects}
+        self._obj_body = {o.name: m.body(o.name).id for o in self.built.objects if o.object_spec().sheet is None}
+        self._sheets = {o.name: _SheetIndex.of(m, self.d, o.name) for o in self.built.objects if o.object_spec().sheet is not None}
+        self._flex_name = {sh.flex_id: n for n, sh in self._sheets.items()}
         self._finger_geoms = {m.geom("finger_left_pad").id: "left", m.geom("finger_left_strip").id: "left",
                               m.geom("finger_right_pad").id: "right", m.geom("finger_right_strip").id: "right"}
         # "soft_grip": the noslip solver runs while a finger touches a soft object (checked every control tick)
@@ -463,6 +465,7 @@ class SimWorld:
         # Poses in MjData lag qpos by one step after mj_step; refresh them (and the mocap spot).
         mujoco.mj_kinematics(self.m, self.d)
         mujoco.mj_camlight(self.m, self.d)
+        mujoco.mj_flex(self.m, self.d)
         frame = self.cameras.render(self.d, camera, noise)
         frame.T_camera_in_base = self.camera_pose_reported(camera, frame.T_camera_in_base)
         return frame
@@ -611,6 +614,9 @@ class SimWorld:
         return float(q[self._qadr["base_x"]]), float(q[self._qadr["base_y"]]), float(q[self._qadr["base_yaw"]])
 
     def object_pose_world(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """An object's frame in the world: its body's; a sheet's from its vertices (`_SheetIndex.pose`)."""
+        if name in self._sheets:
+            return self._sheets[name].pose(self.d)
         bid = self._obj_body[name]
         return self.d.xpos[bid].copy(), self.d.xquat[bid].copy()
 
@@ -621,19 +627,23 @@ class SimWorld:
         f6 = np.zeros(6)
         for i in range(d.ncon):
             c = d.contact[i]
-            for mine, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+            for k in (0, 1):
+                mine, other = int(c.geom[k]), int(c.geom[1 - k])
                 if mine in self._finger_geoms and other not in self._finger_geoms:
+                    if other >= 0:
+                        geom, body = m.geom(other).name, m.body(m.geom_bodyid[other]).name
+                    else:  # a flex: the sheet object's name for both
+                        geom = body = self._flex_name.get(int(c.flex[1 - k]), "flex")
                     mujoco.mj_contactForce(m, d, i, f6)
-                    out.append({"finger": self._finger_geoms[mine], "geom": m.geom(other).name,
-                                "body": m.body(m.geom_bodyid[other]).name, "normal_force_n": float(f6[0]),
-                                "position_m": tuple(float(v) for v in c.pos)})
+                    out.append({"finger": self._finger_geoms[mine], "geom": geom, "body": body,
+                                "normal_force_n": float(f6[0]), "position_m": tuple(float(v) for v in c.pos)})
         return out
 
     def truth(self) -> dict:
         """Ground truth for the evaluation harness and tests only (``<ns>/sim/truth/**``)."""
         x, y, yaw = self.robot_pose_world()
         objs = {}
-        for n in self._obj_body:
+        for n in (*self._obj_body, *self._sheets):
             p, q = self.object_pose_world(n)
             objs[n] = {"pos_m": p.tolist(), "quat_wxyz": q.tolist()}
         return {"stamp_s": self.time_s, "robot": {"x_m": x, "y_m": y, "yaw_rad": yaw}, "objects": objs,
@@ -654,6 +664,49 @@ class SimWorld:
         if self.cameras is not None:
             self.cameras.close()
             self.cameras = None
+
+
+@dataclass(frozen=True)
+class _SheetIndex:
+    """Where a sheet's (`objects.Sheet`) vertices are in ``flexvert_xpos`` and which of them make
+    its edges, from the grid as built (the frame body's x and y)."""
+
+    flex_id: int
+    vert_adr: int
+    vert_num: int
+    radius_m: float
+    x_lo: np.ndarray   # vertex masks: the edge at the sheet's -x, +x, -y, +y
+    x_hi: np.ndarray
+    y_lo: np.ndarray
+    y_hi: np.ndarray
+
+    @staticmethod
+    def of(m: mujoco.MjModel, d: mujoco.MjData, name: str) -> _SheetIndex:
+        fid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_FLEX, name)
+        adr, num = int(m.flex_vertadr[fid]), int(m.flex_vertnum[fid])
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_flex(m, d)
+        bid = m.body(name).id
+        local = (d.flexvert_xpos[adr:adr + num] - d.xpos[bid]) @ d.xmat[bid].reshape(3, 3)
+        x, y = local[:, 0], local[:, 1]
+        tol = 1e-6
+        return _SheetIndex(fid, adr, num, float(m.flex_radius[fid]), x <= x.min() + tol, x >= x.max() - tol,
+                           y <= y.min() + tol, y >= y.max() - tol)
+
+    def pose(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """(position, quat wxyz) of the sheet like a rigid object's frame: the vertices' centroid
+        lowered by the collision half-thickness (the bottom face), x from its -x edge to its +x edge,
+        z the normal of x and the -y -> +y direction (up for a sheet lying face up)."""
+        v = d.flexvert_xpos[self.vert_adr:self.vert_adr + self.vert_num]
+        ex = v[self.x_hi].mean(0) - v[self.x_lo].mean(0)
+        ey = v[self.y_hi].mean(0) - v[self.y_lo].mean(0)
+        ex /= max(np.linalg.norm(ex), 1e-12)
+        ez = np.cross(ex, ey)
+        ez /= max(np.linalg.norm(ez), 1e-12)
+        R = np.column_stack([ex, np.cross(ez, ex), ez])
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, R.reshape(-1))
+        return v.mean(0) - self.radius_m * ez, q
 
 
 def _finite(x: float) -> float:

@@ -177,7 +177,8 @@ def test_concave_objects_are_grasped_by_the_rim(kind, rim_r, height):
 @pytest.mark.parametrize("kind,detected", [("pill", True), ("straw", True), ("plastic_fork", True), ("dollar_bill", False)])
 def test_small_and_thin_objects(kind, detected):
     """The gripper descends until the fingertips reach the surface (001 sec 4.4.1). Pills, straws
-    and forks are held and felt; the 0.1 mm dollar bill cannot be pinched (001 sec 4.4.1, 5.4)."""
+    and forks are held and felt; the dollar bill (a 1 mm flexible sheet, `test_sheet.py`) is not
+    pinched by fingertips closing on its top (001 sec 4.4.1, 5.4)."""
     xy = (0.52, 0.0)
     w = SimWorld(_scenario(kind, xy, yaw_deg=0.0))
     g = Grasper(w, xy, 0.0, math.pi / 2)                       # across the object's width
