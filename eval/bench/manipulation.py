@@ -156,16 +156,17 @@ async def _reset(bus, path: str, seed: int) -> None:
     await asyncio.sleep(0.5)
 
 
-def _pads_across_and_up(w: Truth, kind: str) -> tuple[float, float] | None:
+def _pads_across_and_up(w: Truth, kind: str) -> tuple[float, float, float] | None:
     """The pads' midpoint from the object's centre along the closing axis (m, signed toward the
-    left pad) and the pads' height above the object's bottom (m), from one truth sample."""
+    left pad), the pads' height above the object's bottom (m) and the left pad's height above the
+    right's (m), from one truth sample."""
     if len(w.finger_pads_world_m) != 2:
         return None
     left, right = (np.asarray(p, float) for p in w.finger_pads_world_m)
     p, _ = _obj(w, kind)
     axis = (left - right)[:2] / max(float(np.linalg.norm((left - right)[:2])), 1e-9)
     mid = (left + right) / 2.0
-    return float((mid[:2] - p[:2]) @ axis), float(mid[2] - p[2])
+    return float((mid[:2] - p[:2]) @ axis), float(mid[2] - p[2]), float(left[2] - right[2])
 
 
 async def _watch_grasp(bus, truth, handle, kind: str, out: dict) -> None:
@@ -181,7 +182,7 @@ async def _watch_grasp(bus, truth, handle, kind: str, out: dict) -> None:
             w = await _truth_after(bus, truth, 0.0)
             pads = _pads_across_and_up(w, kind)
             if pads is not None:
-                out["pads_offset_at_close_m"], out["pads_height_at_close_m"] = pads
+                out["pads_offset_at_close_m"], out["pads_height_at_close_m"], out["pads_dz_at_close_m"] = pads
         elif fb.step == "check":
             w = await _truth_after(bus, truth, 0.0)
             p, _ = _obj(w, kind)
@@ -523,7 +524,8 @@ def _line(t: dict) -> str:
                f"tilt {t.get('place_tilt_deg', 0):.0f} deg, {100 * t.get('place_dz_m', 0):+.1f} cm up"
                + (f", touching {t['place_touching']}" if t.get("place_touching") else "") + ")"
                if "place_outcome" in t else "")
-            + (f"  pads {100 * t['pads_offset_at_close_m']:+.1f} cm across, {100 * t['pads_height_at_close_m']:.1f} cm up at the close"
+            + (f"  pads {100 * t['pads_offset_at_close_m']:+.1f} cm across, {100 * t['pads_height_at_close_m']:.1f} cm up "
+               f"(left {1000 * t.get('pads_dz_at_close_m', float('nan')):+.1f} mm above right) at the close"
                if "pads_offset_at_close_m" in t else "")
             + ("  HELD AT THE CHECK (then let go)" if t.get("held_at_check") else "")
             + (f"  BASE MOVED {100 * t['base_moved_m']:.1f} cm, {t['base_turned_deg']:+.2f} deg"
