@@ -183,8 +183,9 @@ SOFT_CONTACT_XML = f'solref="{SOFT_SOLREF}" solimp="{SOFT_SOLIMP}" priority="2" 
 
 # A sheet's contacts: a 1 g sheet of 45 vertices (22 mg each) on MuJoCo's default (mass-scaled) soft
 # contacts sinks 0.37 of its 0.5 mm radius into the floor under its own weight and the finger pads
-# press through it; a near-hard impedance (dmax 0.9999) with priority over the pads and the floor
-# keeps it on top (0.002 mm into the floor at rest).
+# press through it; a near-hard impedance (dmax 0.9999) with priority over the floor keeps it on top
+# (0.002 mm into the floor at rest). Its priority equals the pads' (1): on it the pads keep their
+# friction (1.2, the larger of the two), so a pressing pad drags it over the floor (0.8).
 SHEET_CONTACT_XML = 'condim="3" friction="0.8 0.01 0.001" priority="1" solref="0.004 1" solimp="0.99 0.9999 0.001"'
 
 
