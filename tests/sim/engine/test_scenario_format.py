@@ -4,7 +4,9 @@ it was when the format was extended keeps loading and gives the same world.
 The reference (``data/scenario_digests.json``) was recorded from the code *before* the format
 was extended (commit ca635b5): per file and seed, a digest of every world geom of the compiled
 model (not the robot's, which other issues change): body, type, size, world pose at the home
-keyframe, rgba, the laser's material class (nor the sim-only pop-up box pool, parked below the floor), contact bits and friction, body masses. Re-record
+keyframe, rgba, the laser's material class (nor the sim-only pop-up box pool, parked below the floor), contact bits and friction, body masses;
+and every flex (the dollar bill since 2026-12-25: floor_objects re-recorded then): its vertices at
+home, radius, rgba, contact bits and friction. Re-record
 only for a deliberate change of the world (say why in the commit):
 
     python -m tests.sim.engine.test_scenario_format --record
@@ -50,6 +52,13 @@ def world_digest(path: Path, seed: int | None) -> str:
                      *np.round(m.geom_rgba[g], 4).tolist(), int(bw.geom_material[g]), int(m.geom_contype[g]),
                      int(m.geom_conaffinity[g]), int(m.geom_group[g]), *np.round(m.geom_friction[g], 6).tolist(),
                      round(float(m.body_mass[b]), 7)])
+    if m.nflex:  # a flexible sheet (the dollar bill, since 2026-12-25): its vertices at home, contact bits, friction
+        mujoco.mj_flex(m, d)
+        for f in range(m.nflex):
+            adr, num = int(m.flex_vertadr[f]), int(m.flex_vertnum[f])
+            rows.append([mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_FLEX, f), "flex", num, round(float(m.flex_radius[f]), 6),
+                         *np.round(d.flexvert_xpos[adr:adr + num], 6).ravel().tolist(), *np.round(m.flex_rgba[f], 4).tolist(),
+                         int(m.flex_contype[f]), int(m.flex_conaffinity[f]), *np.round(m.flex_friction[f], 6).tolist()])
     rows.sort(key=repr)
     return hashlib.sha256(json.dumps(rows).encode()).hexdigest()
 
