@@ -222,12 +222,9 @@ class ArmSession:
         a = self.io.arm.latest
         q = np.asarray(q_rad, float)
         cur = q if a is None else np.asarray(a.positions_rad, float)
-        top = self.io.rd.arm.max_joint_speed_radps
-        if self.io.cfg.motion.coordinated_streaming:
-            speeds = streamed_joint_speeds(cur, q, look, top)
-            self.arm_to(q, float(np.max(speeds)), speeds)
-        else:
-            self.arm_to(q, float(np.clip(np.max(np.abs(q - cur)) / look, 0.02, top)))
+        speeds = streamed_joint_speeds(cur, q, look, self.io.rd.arm.max_joint_speed_radps)
+        # the fastest joint's speed is the one speed for all without coordinated_streaming
+        self.arm_to(q, float(np.max(speeds)), speeds if self.io.cfg.motion.coordinated_streaming else None)
 
     def lookahead_s(self) -> float:
         """How far ahead a streamed set-point runs: ``motion.lookahead_s``, or two control ticks

@@ -239,7 +239,6 @@ def tips_z_in_base(q_rad, carriage_m: float, rd: RobotDescription) -> float:
     return float(fingertips_in_base(q_rad, carriage_m, rd)[2])
 
 
-
 def streamed_joint_speeds(cur_rad, target_rad, lookahead_s: float, max_speed_radps: float,
                           min_speed_radps: float = 0.02) -> np.ndarray:
     """Per-joint slew speeds (rad/s) that take every joint from ``cur_rad`` to ``target_rad`` in

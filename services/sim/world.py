@@ -153,8 +153,9 @@ class SimWorld:
         self._obj_body = {o.name: m.body(o.name).id for o in self.built.objects if o.object_spec().sheet is None}
         self._sheets = {o.name: _SheetIndex.of(m, self.d, o.name) for o in self.built.objects if o.object_spec().sheet is not None}
         self._flex_name = {sh.flex_id: n for n, sh in self._sheets.items()}
-        self._finger_geoms = {m.geom("finger_left_pad").id: "left", m.geom("finger_left_strip").id: "left",
-                              m.geom("finger_right_pad").id: "right", m.geom("finger_right_strip").id: "right"}
+        self._pad_geoms = (m.geom("finger_left_pad").id, m.geom("finger_right_pad").id)
+        self._finger_geoms = {self._pad_geoms[0]: "left", m.geom("finger_left_strip").id: "left",
+                              self._pad_geoms[1]: "right", m.geom("finger_right_strip").id: "right"}
         # "soft_grip": the noslip solver runs while a finger touches a soft object (checked every control tick)
         self._soft_grip_watch = scope == "soft_grip" and soft and self.cfg.noslip_iterations > 0
         self._is_finger_geom = np.zeros(m.ngeom, bool)
@@ -649,7 +650,7 @@ class SimWorld:
         return {"stamp_s": self.time_s, "robot": {"x_m": x, "y_m": y, "yaw_rad": yaw}, "objects": objs,
                 "gripper_contacts": self.gripper_contacts(),
                 "laser_spot_m": None if self._pointer_hit is None else self._pointer_hit.tolist(),
-                "finger_pads_m": [self.d.geom_xpos[self.m.geom(f"finger_{s}_pad").id].tolist() for s in ("left", "right")]}
+                "finger_pads_m": [self.d.geom_xpos[g].tolist() for g in self._pad_geoms]}
 
     def warnings(self) -> dict[str, int]:
         """Non-zero MuJoCo warning counters (instability, contact buffer, bad qacc ...)."""

@@ -149,10 +149,10 @@ def test_per_joint_speeds_make_the_joints_arrive_together(world):
     dq = np.array([0.4, 0.0, 0.0, 0.2, 0.1])
     w.set_arm_targets(q0 + dq, 0.5, np.abs(dq) / 1.0)       # all there in 1 s
     w.step_for(0.5)
-    half = w.arm_state().target - q0
+    goal = w.arm_state().target - q0
     assert np.allclose(w._arm_set - q0, dq * 0.5, atol=0.02), (w._arm_set - q0)
     w.step_for(1.5)
     assert np.allclose(w.arm_state().position, q0 + dq, atol=0.01)
-    assert np.allclose(half, dq)                              # the targets themselves are the goal
+    assert np.allclose(goal, dq)                              # the targets themselves are the goal
     with pytest.raises(ValueError):
         w.set_arm_targets(q0, 0.5, [0.1, 0.1, 0.1])

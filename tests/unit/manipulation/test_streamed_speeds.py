@@ -4,6 +4,7 @@ all joints a 5 cm/s vertical descent ran 0.3-1.7 cm beside its line, and a finge
 towel's top)."""
 
 import numpy as np
+import pytest
 
 from services.common.robot import RobotDescription
 from services.manipulation.kinematics import fingertips_in_base, solve_overhead, streamed_joint_speeds
@@ -49,3 +50,14 @@ def test_a_streamed_vertical_descent_stays_on_its_line():
             worst[mode] = max(worst[mode], float(np.hypot(tips[0] - xy[0], tips[1] - xy[1])))
     assert worst["each"] < 0.002, worst
     assert worst["one"] > 2 * worst["each"], worst
+
+
+def test_the_fastest_joints_speed_is_the_one_speed_for_all():
+    """Without ``motion.coordinated_streaming`` the arm streams at the per-joint speeds' maximum:
+    the farthest joint's distance over the look-ahead, within [0.02, max]."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        cur, tgt = rng.uniform(-2, 2, 5), rng.uniform(-2, 2, 5) * rng.choice([1e-3, 0.1, 1.0])
+        look = float(rng.uniform(0.05, 0.5))
+        one = np.clip(np.max(np.abs(tgt - cur)) / look, 0.02, RD.arm.max_joint_speed_radps)
+        assert np.max(streamed_joint_speeds(cur, tgt, look, RD.arm.max_joint_speed_radps)) == pytest.approx(one, rel=1e-12)
