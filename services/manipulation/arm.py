@@ -28,7 +28,7 @@ from services.common.bus import Latest, StaleInput
 from services.common.lease import Lease, LeaseRefused
 from services.common.robot import RobotDescription
 from services.manipulation.config import ManipulationConfig
-from services.manipulation.kinematics import (OutsideWorkspace, fingertips_in_base, roll_near, solve_overhead,
+from services.manipulation.kinematics import (OutsideWorkspace, fingertips_in_base, roll_near, slew_origin, solve_overhead,
                                               streamed_joint_speeds)
 from services.manipulation.monitor import Collision, CollisionMonitor
 
@@ -126,6 +126,7 @@ class ArmSession:
         self.peak_finger_n = 0.0
         self.step = ""                # the step of the last control tick (for the collision's log line)
         self.motion_tick_max_s = 0.0  # the longest control tick (robot time) since the motion started
+        self.last_target_rad: np.ndarray | None = None  # the last arm target sent (`arm_to`)
 
     async def __aenter__(self) -> "ArmSession":
         io = self.io
@@ -209,6 +210,7 @@ class ArmSession:
     # -- commands ---------------------------------------------------------------------------------
     def arm_to(self, q_rad, speed_radps: float | None = None, joint_speeds_radps=None) -> None:
         s = speed_radps or self.io.rd.arm.max_joint_speed_radps
+        self.last_target_rad = np.asarray(q_rad, float).copy()
         self.io.pub_arm.put(ArmCmd(header=self.header(), positions_rad=np.asarray(q_rad, float), max_speed_radps=s,
                                    joint_speeds_radps=None if joint_speeds_radps is None else np.asarray(joint_speeds_radps, float),
                                    lease_id=self.lease.id("arm") if self.lease else ""))
@@ -217,11 +219,20 @@ class ArmSession:
         """A set-point of a streamed motion, ``ahead_s`` ahead of where the arm is: the servos
         slew to it at the speed that gets there in that time (no staircase of full-speed jumps),
         each joint at its own (`streamed_joint_speeds`), so they arrive together and the
-        fingertips stay on the motion's Cartesian path."""
+        fingertips stay on the motion's Cartesian path.
+
+        The servos' own set-point slews from the last target toward the new one, and lies between
+        where the arm is and the last target: the speed covers the farther of the two
+        (`slew_origin`). From where the arm is alone, a set-point that turns back (the descent
+        stopped by a contact: the target is where the fingertips met the surface, the servos'
+        set-point still below it) got a speed for the few mm between the arm and the target, and
+        the servos went on pressing into the surface for 0.1-0.3 s after the stop (a scripted
+        probe at 20 and 80 ms control ticks, session 21; with the farther origin: one tick)."""
         look = ahead_s or self.lookahead_s()
         a = self.io.arm.latest
         q = np.asarray(q_rad, float)
         cur = q if a is None else np.asarray(a.positions_rad, float)
+        cur = slew_origin(cur, self.last_target_rad, q)
         speeds = streamed_joint_speeds(cur, q, look, self.io.rd.arm.max_joint_speed_radps)
         # the fastest joint's speed is the one speed for all without coordinated_streaming
         self.arm_to(q, float(np.max(speeds)), speeds if self.io.cfg.motion.coordinated_streaming else None)

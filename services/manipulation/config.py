@@ -79,6 +79,20 @@ class GraspConfig(_Frozen):
     recentre_rise_m: float = Field(0.01, gt=0, description="not in the papers: up this far above the finger's contact "
                                                             "before the sideways move, so the finger clears the edge")
     max_recentres: int = Field(1, ge=0, description="not in the papers: recentre at most this often per grasp")
+    relieve_press: bool = Field(True, description="not in the papers: after a descent ended by a finger's or the force "
+                                "plate's contact, raise the fingertips until they no longer press before the close "
+                                "(`relieve_below_n`, at most `relieve_max_m`). The descent's overshoot at 5 cm/s leaves "
+                                "15-35 N on a fingertip on the stiff floor; that finger's floor friction then holds it and "
+                                "ends the close with a squeeze above 8 N before the fingers move, and its press tilts the "
+                                "hand ~1 mm across the fingers, so the other finger passes over a flat thing (the dollar "
+                                "bill, session 21). False: close where the descent stopped (literal 001 sec 4.4.1)")
+    relieve_below_n: float = Field(0.5, gt=0, description="not in the papers: relieved = both fingers' vertical force "
+                                   "(tared) below this, half the 1 N contact (001 sec 4.4.1), and the force plate's below "
+                                   "half its contact")
+    relieve_speed_mps: float = Field(0.005, gt=0, description="not in the papers: the relief's upward speed (5 mm/s: one "
+                                     "50 Hz tick = 0.1 mm, so it stops within a few tenths of a mm of the surface)")
+    relieve_max_m: float = Field(0.004, gt=0, description="not in the papers: the relief rises at most this far, then "
+                                 "closes where it is (a contact that does not ease is the object, not the surface)")
     close_effort_n: float = Field(10.0, gt=0, le=_GRIP.max_effort_n,
                                   description="not in the papers: the finger effort cap while closing, above the 8 N stop")
     stop_force_n: float = Field(_GRIP.grasp_stop_force_n, gt=0, description="001 sec 4.4.1: close until a finger > 8 N")

@@ -11,6 +11,8 @@ the commanded yaw (the service moves it there: step ``approach``). Then:
    (a cup's rim): rise, move toward that finger along the closing axis, descend again; with
    ``recentre_with_palm_ir`` also when the palm IR saw the object first (a flat object nearly as
    wide as the aperture, one finger on its edge).
+   ``relieve`` (not in the papers, ``relieve_press``): after a finger's or the force plate's
+   contact, rise slowly until the fingertips no longer press (the descent's overshoot).
 2. ``close``: close the gripper until it presses against the object or the surface; if neither
    finger feels more than 8 N and the fingers did not reach their minimum gap, ``raise`` by a
    small amount and close again, repeatedly. The 8 N is read across the fingers by default
@@ -104,6 +106,7 @@ class OverheadGrasp:
         self._shift_goal = 0.0
         self._recentres = 0
         self._sub = ""              # the recentre's sub-step: rise, shift, settle
+        self._relief_z0 = 0.0       # the fingertips' height where the relief started
 
     # -- helpers --------------------------------------------------------------------------------
     def _enter(self, r: Readings, phase: str, text: str) -> None:
@@ -191,8 +194,13 @@ class OverheadGrasp:
             if why:
                 self._z_cmd = r.tips_z_m  # stop where it is
                 self._z_closed = r.tips_z_m
-                self._enter(r, "close", f"contact: {why}; closing")
-                return self._close_sp(self._z_cmd)
+                if c.relieve_press and self.contact in ("finger", "forceplate"):
+                    self._relief_z0 = r.tips_z_m
+                    self._enter(r, "relieve", f"contact: {why}; rising until the fingertips no longer press")
+                else:
+                    self._enter(r, "close", f"contact: {why}; closing")
+                return self._close_sp(self._z_cmd) if self.phase == "close" else \
+                    Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
             floor = self._bottom_z if self._ir_z is None else max(self._bottom_z, self._ir_z - c.palm_ir_follow_m)
             self._v = min(c.descend_speed_mps, self._v + c.accel_mps2 * dt)
             self._z_cmd = max(floor, self._z_cmd - self._v * dt)
@@ -212,6 +220,22 @@ class OverheadGrasp:
                 self._z_cmd = r.tips_z_m
                 self._enter(r, "descend", f"descending again {100 * abs(self._shift):.1f} cm toward the "
                                           f"{'left' if self._shift > 0 else 'right'} finger")
+            return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
+
+        if self.phase == "relieve":  # up slowly until the press of the descent's overshoot is gone
+            vert = max(abs(float(lt[0])), abs(float(rt[0])))
+            plate = abs(r.plate_fz_n - self._fz0)
+            rise = r.tips_z_m - self._relief_z0
+            if vert < c.relieve_below_n and plate < c.forceplate_contact_n / 2:
+                self._z_cmd = r.tips_z_m
+                self._enter(r, "close", f"relieved {1000 * max(rise, 0.0):.1f} mm up ({vert:.2f} N on the fingers, "
+                                        f"{plate:.2f} N on the plate); closing")
+                return self._close_sp(self._z_cmd)
+            if rise >= c.relieve_max_m or self._z_cmd - self._relief_z0 >= c.relieve_max_m + 0.002:
+                self._z_cmd = r.tips_z_m
+                self._enter(r, "close", f"still {vert:.2f} N on a finger {1000 * rise:.1f} mm up: closing")
+                return self._close_sp(self._z_cmd)
+            self._z_cmd += c.relieve_speed_mps * dt
             return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
 
         if self.phase == "close":

@@ -257,6 +257,17 @@ def streamed_joint_speeds(cur_rad, target_rad, lookahead_s: float, max_speed_rad
     return np.maximum(v, min_speed_radps)
 
 
+def slew_origin(measured_rad, last_target_rad, target_rad) -> np.ndarray:
+    """Per joint, of the arm's measured position and the last target sent, the one farther from
+    the new ``target_rad``: where a streamed move's distance is counted from (the servos' own
+    set-point lies between the two). None for ``last_target_rad``: the measured position."""
+    m = np.asarray(measured_rad, float)
+    if last_target_rad is None:
+        return m
+    last, t = np.asarray(last_target_rad, float), np.asarray(target_rad, float)
+    return np.where(np.abs(t - last) > np.abs(t - m), last, m)
+
+
 if __name__ == "__main__":
     rd = RobotDescription.default()
     for xy, s in [((0.45, 0.0), 0.0), ((0.55, 0.2), 0.715), ((0.40, -0.1), 0.40), ((0.8, 0.0), 0.0)]:

@@ -81,8 +81,8 @@ def test_nothing_there_descends_to_the_surface_and_fails_at_the_check():
     o = m.outcome
     assert o.outcome == "failed" and o.step == "check" and "1.5 N" in o.reason
     assert m.contact == "finger"                       # the fingertips met the surface (> 1 N vertically)
-    close = next(e for e in m.events if e.step == "close")
-    assert "1.0 N" in close.text
+    ended = next(e for e in m.events if e.step in ("relieve", "close"))   # the step after the descent
+    assert ended.step == "relieve" and "1.0 N" in ended.text
 
 
 def test_a_slipping_object_is_a_failure():
@@ -98,7 +98,7 @@ def test_the_descent_stops_at_a_finger_force_above_1_n_not_before():
         r = p.readings()
         before = m.phase
         sp = m.step(r)
-        if before == "descend" and m.phase == "close":
+        if before == "descend" and m.phase in ("relieve", "close"):
             stop_force = r.left_f[0] - 0.3
         p.apply(sp)
     assert stop_force is not None and 1.0 < stop_force < 3.0
@@ -121,7 +121,7 @@ def test_the_force_plate_contact_ends_the_descent():
     m.step(p.readings(plate_fz=32.0))
     p.apply(m.step(p.readings(plate_fz=32.0)))
     m.step(p.readings(plate_fz=32.0 + CFG.forceplate_contact_n + 0.5))
-    assert m.phase == "close" and m.contact == "forceplate"
+    assert m.phase == "relieve" and m.contact == "forceplate"
 
 
 def test_close_and_raise_repeats_while_pressed_below_8_n():
@@ -151,7 +151,8 @@ def test_the_descents_axial_press_does_not_end_the_close(rule, phase_after):
     begins. Read across the fingers (``squeeze``, the default), that is not the close's 8 N: the
     fingers go on closing. Read whole (``magnitude``, literal), the close ends before the fingers
     move and the grasp lifts nothing (three demo/test runs on 2026-12-15)."""
-    cfg = CFG.model_copy(update={"close_stop_force": rule, "finger_on_top": "close"})  # one finger pressing: no recentre
+    # one finger pressing: no recentre; no relief (the press is what this is about)
+    cfg = CFG.model_copy(update={"close_stop_force": rule, "finger_on_top": "close", "relieve_press": False})
     m = OverheadGrasp(cfg, SURFACE, 0.12, 50.0)
     rest = np.array([0.3, 0.0, 0.0])
     m.step(Readings(0.0, SURFACE + 0.2, 0.12, 0.0, rest, rest, False, 32.0))
@@ -252,7 +253,7 @@ def test_both_fingers_on_top_close_as_001_and_recentres_are_capped():
     rest, press = np.array([0.3, 0.0, 0.0]), np.array([2.3, 0.0, 0.0])
     m.step(Readings(0.0, SURFACE + 0.1, 0.12, 0.0, rest, rest, False, 32.0))
     m.step(Readings(0.02, SURFACE + 0.09, 0.12, 0.0, press, press, False, 32.0))
-    assert m.phase == "close" and m.contact == "finger"
+    assert m.phase == "relieve" and m.contact == "finger"
 
     m = OverheadGrasp(CFG, SURFACE, 0.12, 50.0)
     t, z = 0.0, SURFACE + 0.1
@@ -265,7 +266,7 @@ def test_both_fingers_on_top_close_as_001_and_recentres_are_capped():
     assert m.phase == "close" and sp.shift_m == pytest.approx(CFG.recentre_shift_m)
 
 
-@pytest.mark.parametrize("with_ir, phase", [(False, "close"), (True, "recentre")])
+@pytest.mark.parametrize("with_ir, phase", [(False, "relieve"), (True, "recentre")])
 def test_one_finger_on_a_flat_objects_edge_after_the_palm_ir_recentres_only_when_asked(with_ir, phase):
     """A flat object nearly as wide as the aperture (the 10 cm towel in the 12 cm gripper), 1.5 cm
     off along the closing axis: the palm IR sees it, then the left finger lands on its edge before
@@ -285,4 +286,47 @@ def test_one_finger_on_a_flat_objects_edge_after_the_palm_ir_recentres_only_when
     m.step(Readings(0.0, SURFACE + 0.1, 0.12, 0.0, rest, rest, False, 32.0))
     m.step(Readings(0.02, SURFACE + 0.03, 0.12, 0.0, rest, rest, True, 32.0))
     m.step(Readings(0.04, SURFACE + 0.004, 0.12, 0.0, press, rest, True, 32.0))
-    assert m.phase == "close", m.events
+    assert m.phase == "relieve", m.events
+
+
+@pytest.mark.parametrize("relieve", [True, False])
+def test_the_descents_press_is_relieved_before_the_close(relieve):
+    """The descent overshoots its 1 N contact into the surface (this plant lags 50 ms at 5 cm/s).
+    With ``relieve_press`` (the default) the fingertips rise slowly until both read below 0.5 N
+    and close there, within a few mm of the contact; without it (001 as written) the close starts
+    on the press."""
+    p = Plant(present=False)
+    m = OverheadGrasp(CFG.model_copy(update={"relieve_press": relieve}), SURFACE, 0.12, 50.0)
+    at_close = contact_z = None
+    while m.outcome is None and p.t < 30:
+        r = p.readings()
+        before = m.phase
+        p.apply(m.step(r))
+        if before == "descend" and m.phase != "descend":
+            contact_z = r.tips_z_m
+        if m.phase == "close" and at_close is None:
+            at_close = p.readings()
+    steps = [e.step for e in m.events]
+    assert ("relieve" in steps) == relieve, steps
+    press = at_close.left_f[0] - 0.3
+    if relieve:
+        assert press < CFG.relieve_below_n and 0.0 <= at_close.tips_z_m - contact_z < CFG.relieve_max_m, (press, m.events)
+        assert "relieved" in next(e for e in m.events if e.step == "close").text
+    else:
+        assert press > CFG.finger_contact_n, press
+
+
+def test_a_press_that_does_not_ease_closes_after_the_reliefs_rise():
+    """A vertical force that stays (the finger on the object, not the surface): the relief rises
+    `relieve_max_m`, then closes there and says so."""
+    m = OverheadGrasp(CFG, SURFACE, 0.12, 50.0)
+    rest, press = np.array([0.3, 0.0, 0.0]), np.array([2.3, 0.0, 0.0])
+    m.step(Readings(0.0, SURFACE + 0.1, 0.12, 0.0, rest, rest, False, 32.0))
+    m.step(Readings(0.02, SURFACE + 0.03, 0.12, 0.0, press, press, True, 32.0))
+    assert m.phase == "relieve"
+    t, z = 0.02, SURFACE + 0.03
+    while m.phase == "relieve" and t < 5.0:
+        t += 0.02
+        z = m.step(Readings(t, z, 0.12, 0.0, press, press, True, 32.0)).tips_z_m
+    assert m.phase == "close" and "still" in m.events[-1].text, m.events
+    assert z - (SURFACE + 0.03) == pytest.approx(CFG.relieve_max_m, abs=0.0005)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from services.common.robot import RobotDescription
-from services.manipulation.kinematics import fingertips_in_base, solve_overhead, streamed_joint_speeds
+from services.manipulation.kinematics import fingertips_in_base, slew_origin, solve_overhead, streamed_joint_speeds
 
 RD = RobotDescription.default()
 
@@ -61,3 +61,29 @@ def test_the_fastest_joints_speed_is_the_one_speed_for_all():
         look = float(rng.uniform(0.05, 0.5))
         one = np.clip(np.max(np.abs(tgt - cur)) / look, 0.02, RD.arm.max_joint_speed_radps)
         assert np.max(streamed_joint_speeds(cur, tgt, look, RD.arm.max_joint_speed_radps)) == pytest.approx(one, rel=1e-12)
+
+
+def test_a_set_point_that_turns_back_is_slewed_from_the_last_target():
+    """The descent stopped by a contact (session 21): the fingertips met the floor, the servos'
+    set-point ran on below it (here, the worst case: at the last target, a look-ahead below), and
+    the new target is where the fingertips stopped. Counted from the measured position (the
+    target itself) every joint got the 0.02 rad/s floor and the set-point took seconds to come
+    back up, pressing into the floor all along; counted from `slew_origin` (here the last target)
+    it is back within the look-ahead."""
+    carriage, xy, yaw, look = 0.103, (0.53, -0.09), 0.4, 0.3
+    contact = solve_overhead(xy, 0.02, yaw, carriage, RD).q_rad.copy()
+    ahead = solve_overhead(xy, 0.02 - 0.05 * look, yaw, carriage, RD).q_rad.copy()
+    assert np.array_equal(slew_origin(contact, None, contact), contact)
+    # going on (the target farther than the last one): counted from where the arm is
+    on = solve_overhead(xy, 0.0, yaw, carriage, RD).q_rad
+    assert np.array_equal(slew_origin(contact, ahead, on), contact)
+    back = {}
+    for mode in ("measured", "slew_origin"):
+        ref, t = ahead.copy(), 0.0      # the servos' set-point, a look-ahead below the contact
+        cur = contact if mode == "measured" else slew_origin(contact, ahead, contact)
+        speeds = streamed_joint_speeds(cur, contact, look, RD.arm.max_joint_speed_radps)
+        while np.max(np.abs(ref - contact)) > 1e-6 and t < 10.0:
+            ref, t = _slew(ref, contact, speeds, 0.01), t + 0.01
+        back[mode] = t
+    assert back["slew_origin"] <= look + 0.02, back
+    assert back["measured"] > 3 * look, back
