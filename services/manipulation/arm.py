@@ -215,24 +215,28 @@ class ArmSession:
                                    joint_speeds_radps=None if joint_speeds_radps is None else np.asarray(joint_speeds_radps, float),
                                    lease_id=self.lease.id("arm") if self.lease else ""))
 
-    def stream_to(self, q_rad, ahead_s: float | None = None) -> None:
+    def stream_to(self, q_rad, ahead_s: float | None = None, turn_back: bool = False) -> None:
         """A set-point of a streamed motion, ``ahead_s`` ahead of where the arm is: the servos
         slew to it at the speed that gets there in that time (no staircase of full-speed jumps),
         each joint at its own (`streamed_joint_speeds`), so they arrive together and the
         fingertips stay on the motion's Cartesian path.
 
-        The servos' own set-point slews from the last target toward the new one, and lies between
-        where the arm is and the last target: the speed covers the farther of the two
-        (`slew_origin`). From where the arm is alone, a set-point that turns back (the descent
+        With ``turn_back`` (the grasp machine's set-points): the servos' own set-point slews from
+        the last target toward the new one, and lies between where the arm is and the last target,
+        so the speed covers the farther of the two (`slew_origin`). From where the arm is alone, a set-point that turns back (the descent
         stopped by a contact: the target is where the fingertips met the surface, the servos'
         set-point still below it) got a speed for the few mm between the arm and the target, and
         the servos went on pressing into the surface for 0.1-0.3 s after the stop (a scripted
-        probe at 20 and 80 ms control ticks, session 21; with the farther origin: one tick)."""
+        probe at 20 and 80 ms control ticks, session 21; with the farther origin: one tick). Not
+        for the touch's hold, whose regulator turns its set-point back and forth every tick: there
+        the faster slews bounced the fingertips off the wall (in contact 41 % of a hold, two
+        integration tests failed once in a full run)."""
         look = ahead_s or self.lookahead_s()
         a = self.io.arm.latest
         q = np.asarray(q_rad, float)
         cur = q if a is None else np.asarray(a.positions_rad, float)
-        cur = slew_origin(cur, self.last_target_rad, q)
+        if turn_back:
+            cur = slew_origin(cur, self.last_target_rad, q)
         speeds = streamed_joint_speeds(cur, q, look, self.io.rd.arm.max_joint_speed_radps)
         # the fastest joint's speed is the one speed for all without coordinated_streaming
         self.arm_to(q, float(np.max(speeds)), speeds if self.io.cfg.motion.coordinated_streaming else None)

@@ -204,7 +204,7 @@ class Behaviours:
                 raise Abort("failed", exc.reason, step) from None
             q = roll_near(pose.q_rad, q_prev, rd)
             q_prev = q
-            sess.stream_to(q)
+            sess.stream_to(q, turn_back=True)  # the descent's contact stop turns the set-point back
             sess.gripper_to(sp.aperture_m, sp.effort_n)
             if machine.outcome is not None:
                 break
