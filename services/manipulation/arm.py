@@ -223,14 +223,14 @@ class ArmSession:
 
         With ``turn_back`` (the grasp machine's set-points): the servos' own set-point slews from
         the last target toward the new one, and lies between where the arm is and the last target,
-        so the speed covers the farther of the two (`slew_origin`). From where the arm is alone, a set-point that turns back (the descent
-        stopped by a contact: the target is where the fingertips met the surface, the servos'
-        set-point still below it) got a speed for the few mm between the arm and the target, and
-        the servos went on pressing into the surface for 0.1-0.3 s after the stop (a scripted
-        probe at 20 and 80 ms control ticks, session 21; with the farther origin: one tick). Not
-        for the touch's hold, whose regulator turns its set-point back and forth every tick: there
-        the faster slews bounced the fingertips off the wall (in contact 41 % of a hold, two
-        integration tests failed once in a full run)."""
+        so the speed covers the farther of the two (`slew_origin`). From where the arm is alone, a
+        set-point that turns back (the descent stopped by a contact: the target is where the
+        fingertips met the surface, the servos' set-point still below it) got a speed for the few
+        mm between the arm and the target, and the servos went on pressing into the surface for
+        0.1-0.3 s after the stop (a scripted probe at 20 and 80 ms control ticks, session 21; with
+        the farther origin: one tick). Not for the touch's hold, whose regulator turns its
+        set-point back and forth every tick: there the faster slews bounced the fingertips off the
+        wall (in contact 41 % of a hold, two integration tests failed once in a full run)."""
         look = ahead_s or self.lookahead_s()
         a = self.io.arm.latest
         q = np.asarray(q_rad, float)

@@ -132,6 +132,10 @@ class OverheadGrasp:
     def _close_sp(self, z: float, expect: bool = True) -> Setpoint:
         return Setpoint(z, self.cfg.min_aperture_m, self.cfg.close_effort_n, expect, self._shift)
 
+    def _open_sp(self) -> Setpoint:
+        """The fingertips at the commanded height, the gripper open (descend, recentre, relieve)."""
+        return Setpoint(self._z_cmd, self.max_aperture_m, self.cfg.close_effort_n, True, self._shift)
+
     def _on_top(self, lt: np.ndarray, rt: np.ndarray) -> str:
         """'left' / 'right' when that finger alone feels the vertical contact (the other below
         half the contact threshold), else ''."""
@@ -190,21 +194,20 @@ class OverheadGrasp:
                                            f"({self._recentres}/{c.max_recentres})")
                 self._sub = "rise"
                 self.contact = ""
-                return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
+                return self._open_sp()
             if why:
                 self._z_cmd = r.tips_z_m  # stop where it is
                 self._z_closed = r.tips_z_m
                 if c.relieve_press and self.contact in ("finger", "forceplate"):
                     self._relief_z0 = r.tips_z_m
                     self._enter(r, "relieve", f"contact: {why}; rising until the fingertips no longer press")
-                else:
-                    self._enter(r, "close", f"contact: {why}; closing")
-                return self._close_sp(self._z_cmd) if self.phase == "close" else \
-                    Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
+                    return self._open_sp()
+                self._enter(r, "close", f"contact: {why}; closing")
+                return self._close_sp(self._z_cmd)
             floor = self._bottom_z if self._ir_z is None else max(self._bottom_z, self._ir_z - c.palm_ir_follow_m)
             self._v = min(c.descend_speed_mps, self._v + c.accel_mps2 * dt)
             self._z_cmd = max(floor, self._z_cmd - self._v * dt)
-            return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)  # seeks contact
+            return self._open_sp()  # seeks contact
 
         if self.phase == "recentre":  # rise, then sideways at the descent's speed, then settle, then descend
             if self._sub == "rise":
@@ -220,23 +223,25 @@ class OverheadGrasp:
                 self._z_cmd = r.tips_z_m
                 self._enter(r, "descend", f"descending again {100 * abs(self._shift):.1f} cm toward the "
                                           f"{'left' if self._shift > 0 else 'right'} finger")
-            return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
+            return self._open_sp()
 
         if self.phase == "relieve":  # up slowly until the press of the descent's overshoot is gone
             vert = max(abs(float(lt[0])), abs(float(rt[0])))
             plate = abs(r.plate_fz_n - self._fz0)
             rise = r.tips_z_m - self._relief_z0
+            text = ""
             if vert < c.relieve_below_n and plate < c.forceplate_contact_n / 2:
+                text = (f"relieved {1000 * max(rise, 0.0):.1f} mm up ({vert:.2f} N on the fingers, "
+                        f"{plate:.2f} N on the plate); closing")
+            elif rise >= c.relieve_max_m or self._z_cmd - self._relief_z0 >= c.relieve_max_m + 0.002:
+                # (or the command's own rise: fingertips held down that do not follow it)
+                text = f"still {vert:.2f} N on a finger {1000 * rise:.1f} mm up: closing"
+            if text:
                 self._z_cmd = r.tips_z_m
-                self._enter(r, "close", f"relieved {1000 * max(rise, 0.0):.1f} mm up ({vert:.2f} N on the fingers, "
-                                        f"{plate:.2f} N on the plate); closing")
-                return self._close_sp(self._z_cmd)
-            if rise >= c.relieve_max_m or self._z_cmd - self._relief_z0 >= c.relieve_max_m + 0.002:
-                self._z_cmd = r.tips_z_m
-                self._enter(r, "close", f"still {vert:.2f} N on a finger {1000 * rise:.1f} mm up: closing")
+                self._enter(r, "close", text)
                 return self._close_sp(self._z_cmd)
             self._z_cmd += c.relieve_speed_mps * dt
-            return Setpoint(self._z_cmd, self.max_aperture_m, c.close_effort_n, True, self._shift)
+            return self._open_sp()
 
         if self.phase == "close":
             if c.close_stop_force == "squeeze":  # across the fingers: what the closing produces (config)
