@@ -229,8 +229,9 @@ class ArmSession:
         mm between the arm and the target, and the servos went on pressing into the surface for
         0.1-0.3 s after the stop (a scripted probe at 20 and 80 ms control ticks, session 21; with
         the farther origin: one tick). Not for the touch's hold, whose regulator turns its
-        set-point back and forth every tick: there the faster slews bounced the fingertips off the
-        wall (in contact 41 % of a hold, two integration tests failed once in a full run)."""
+        set-point back and forth every tick: a precaution, after both touch integration tests
+        failed once with it there (in contact 41 % of a hold); they failed again beside a bench
+        without it, so the cause is not settled."""
         look = ahead_s or self.lookahead_s()
         a = self.io.arm.latest
         q = np.asarray(q_rad, float)
