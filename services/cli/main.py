@@ -381,7 +381,7 @@ def cmd_estop(args: argparse.Namespace) -> int:
         if args.release:
             bus.publish(bus.keys.estop_release, EStopRelease(operator=os.environ.get("USER", "cli"), reason=args.reason))
         else:
-            bus.publish(bus.keys.estop, EStop(engaged=True, reason=args.reason or "elle estop"))
+            bus.publish(bus.keys.estop, EStop(engaged=True, reason=args.reason or "elle estop"), lane="safety")
         try:
             st = await state.wait_for(lambda s: s.engaged != args.release, args.timeout)
         except asyncio.TimeoutError:

@@ -21,7 +21,7 @@ import os
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Awaitable, Callable, Generic, TypeVar
+from typing import Any, Awaitable, Callable, Generic, Literal, TypeVar
 
 import zenoh
 from pydantic import BaseModel, Field
@@ -140,13 +140,14 @@ class StaleInput(RuntimeError):
     """An input has no sample, or only one older than the bound asked for (robot time): what
     depends on it must stop. ``reason`` is for a person."""
 
-    def __init__(self, key: str, age_s: float | None, max_age_s: float):
+    def __init__(self, key: str, age_s: float | None, max_age_s: float, detail: str = ""):
         self.key, self.age_s, self.max_age_s = key, age_s, max_age_s
         if age_s is None:
             self.reason = f"no sample on {key} yet (needs one no older than {max_age_s:.2f} s)"
         else:
             self.reason = f"{key} is stale: last sample {age_s:.2f} s old (bound {max_age_s:.2f} s, robot time)"
-        super().__init__(self.reason)
+        self.detail = detail  # for the log, not the person: where the time went (`Subscription.staleness_detail`)
+        super().__init__(self.reason + (f" [{detail}]" if detail else ""))
 
 
 @dataclass
@@ -212,6 +213,7 @@ class Subscription(Generic[M]):
         self.latest: M | None = None
         self.latest_key: str | None = None
         self.latest_stamp_s: float | None = None  # robot time of the latest sample (its header stamp, else arrival)
+        self.latest_arrival_wall: float | None = None  # time.monotonic() when it was decoded
         self.received = 0
         self.dropped = 0
         self.decode_errors = 0
@@ -296,6 +298,7 @@ class Subscription(Generic[M]):
         header = getattr(msg, "header", None)
         stamp = getattr(header, "stamp_s", 0.0) if header is not None else 0.0
         self.latest_stamp_s = float(stamp) if stamp else self.bus.now()
+        self.latest_arrival_wall = time.monotonic()
         return msg
 
     # -- staleness (robot time) -------------------------------------------------------------------
@@ -319,8 +322,22 @@ class Subscription(Generic[M]):
             raise ValueError(f"no staleness bound for {self.key}: pass max_age_s")
         age = self.age_s()
         if age is None or age > bound or self.latest is None:
-            raise StaleInput(self.key, age, bound)
+            raise StaleInput(self.key, age, bound, self.staleness_detail())
         return self.latest
+
+    def staleness_detail(self) -> str:
+        """Where a stale input's time went, for the log: wall seconds since its latest sample was
+        decoded and since the robot clock last ticked (samples that stopped arriving, vs a clock
+        that ran on while this process's loop was held up), and how many were received."""
+        now = time.monotonic()
+        clock = getattr(self.bus, "clock", None)
+        tick = getattr(clock, "last_tick_wall", None)
+        parts = [f"{self.received} received"]
+        if self.latest_arrival_wall is not None:
+            parts.append(f"the latest decoded {now - self.latest_arrival_wall:.2f} s ago (wall)")
+        if tick is not None:
+            parts.append(f"the clock's last tick {now - tick:.2f} s ago (wall)")
+        return ", ".join(parts)
 
     async def wait_fresh(self, timeout_s: float, max_age_s: float | None = None) -> M:
         """Wait (robot time) until a sample no older than the bound exists."""
@@ -399,15 +416,34 @@ class Subscription(Generic[M]):
         self.bus._subs.discard(self)
 
 
+Lane = Literal["safety", "control", "data", "bulk"]
+LANES: dict[str, Any] = {
+    "safety": zenoh.Priority.REAL_TIME,  # the estop's state, a gate's stop
+    "control": zenoh.Priority.INTERACTIVE_HIGH,  # the clock, hardware states and commands, wrenches, leases, heartbeats
+    "data": zenoh.Priority.DATA,  # Zenoh's default: everything else
+    "bulk": zenoh.Priority.DATA_LOW,  # camera images, and every big payload (BIG_PAYLOAD_BYTES)
+}
+"""A publisher's lane is its Zenoh priority. Each Zenoh link has one transmission queue per priority
+and drains the higher ones first, so camera frames (0.3-0.9 MB each, many 64 KB batches) fill only
+the bulk queue. In one lane, when a consumer reads its link slowly (a CPU-starved process), the
+queue towards it fills with frame fragments and the small DROP-policy samples behind them are
+dropped in runs: `elle bench lanes` lost 26 % of a 50 Hz state that way, in holes of up to 0.3 s,
+and none on lanes. In the stack under load the same holes stopped a grasp on a stale arm state
+(0.21 s, bound 0.2 s: CI, stop 27) and cut 0.1 s out of both the arm's state and the odometry
+while the interface took stereo frames (session 22). Within a lane samples keep their order;
+across lanes a later sample may overtake, so a lane is chosen per stream, never per message."""
+
+
 class Publisher(Generic[M]):
     """A typed publisher on one key. ``matching`` tells whether anyone subscribes (so sensors can
-    render only on demand)."""
+    render only on demand). ``lane``: its Zenoh priority (`LANES`)."""
 
-    def __init__(self, bus: "Bus", key: str, model: type[M], block: bool = False):
+    def __init__(self, bus: "Bus", key: str, model: type[M], block: bool = False, lane: Lane = "data"):
         self.bus = bus
         self.key = key
         self.model = model
-        kwargs: dict[str, Any] = {"encoding": zenoh.Encoding(model.zenoh_encoding())}
+        self.lane = lane
+        kwargs: dict[str, Any] = {"encoding": zenoh.Encoding(model.zenoh_encoding()), "priority": LANES[lane]}
         if block:  # events a client waits for (statuses, clicks): wait for room on the link, never drop
             kwargs["congestion_control"] = zenoh.CongestionControl.BLOCK
         self._pub = bus.session.declare_publisher(key, **kwargs)
@@ -634,19 +670,21 @@ class Bus:
         return task
 
     # -- pub/sub --------------------------------------------------------------------------------
-    def publisher(self, key: str, model: type[M], *, block: bool = False) -> Publisher[M]:  # noqa: D417
+    def publisher(self, key: str, model: type[M], *, block: bool = False, lane: Lane = "data") -> Publisher[M]:  # noqa: D417
         """A typed publisher. ``block=True`` for events someone waits for (a status, a click, a
         result): Zenoh's congestion control BLOCK instead of DROP, so a saturated link delays
         them instead of losing them silently (issue 14: 0.8-6 % of click statuses lost at
-        3,300 clicks/s). Sensor streams keep DROP: the next sample supersedes a lost one."""
+        3,300 clicks/s). Sensor streams keep DROP: the next sample supersedes a lost one.
+        ``lane``: the stream's Zenoh priority (`LANES`): "control" for the clock, hardware states
+        and commands, "bulk" for images, "safety" for stops; "data" (default) for the rest."""
         self._check_io("out", key)
         _check_key(key)
-        pub = Publisher(self, key, model, block=block)
+        pub = Publisher(self, key, model, block=block, lane=lane)
         self._declared.append(pub._pub)
         return pub
 
-    def publish(self, key: str, msg: Message) -> None:
-        """One-off put (for a stream, declare a `publisher`)."""
+    def publish(self, key: str, msg: Message, *, lane: Lane = "data") -> None:
+        """One-off put (for a stream, declare a `publisher`); ``lane`` as for `publisher`."""
         self._check_io("out", key)
         _check_key(key)
         if self.closing or self.session is None:  # as Publisher.put_bytes: dropped and counted, not raised
@@ -658,7 +696,7 @@ class Bus:
             return
         # one-off puts are events (commands, results, statuses): BLOCK, never dropped silently
         self.session.put(key, payload, encoding=zenoh.Encoding(type(msg).zenoh_encoding()),
-                         congestion_control=zenoh.CongestionControl.BLOCK)
+                         congestion_control=zenoh.CongestionControl.BLOCK, priority=LANES[lane])
         self.counters.msgs_out += 1
 
     def _put_big(self, key: str, payload: bytes, encoding: str | None) -> None:
@@ -668,7 +706,7 @@ class Bus:
             self.counters.refused_out += 1
             raise PayloadTooLarge(f"{key}: a {len(payload) / 1e6:.1f} MB message exceeds the {MAX_PAYLOAD_BYTES / 1e6:.0f} MB "
                                   "bound every decoder enforces; send less (or a reference to it)")
-        kwargs: dict[str, Any] = {"congestion_control": zenoh.CongestionControl.BLOCK}
+        kwargs: dict[str, Any] = {"congestion_control": zenoh.CongestionControl.BLOCK, "priority": LANES["bulk"]}
         if encoding is not None:
             kwargs["encoding"] = zenoh.Encoding(encoding)
         self.session.put(key, payload, **kwargs)

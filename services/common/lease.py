@@ -74,7 +74,7 @@ class _AliveBeat:
 
     def __init__(self, bus, holder: str):
         self.holder = holder
-        self.pub = bus.publisher(bus.keys.lease_alive(holder), LeaseAlive)
+        self.pub = bus.publisher(bus.keys.lease_alive(holder), LeaseAlive, lane="control")
         self.users = 0
         self.beats = 0
         self._wake = threading.Event()

@@ -194,7 +194,7 @@ class Service:
         self.bus.io_strict = os.environ.get("ELLE_STRICT_IO") == "1"
         self.clock = Clock(self.bus)
         self.bus.clock = self.clock  # subscriptions' staleness and waits in robot time
-        self._hb_pub = self.bus.publisher(self.keys.heartbeat(self.name), Heartbeat)
+        self._hb_pub = self.bus.publisher(self.keys.heartbeat(self.name), Heartbeat, lane="control")
         await self.setup()
         self.bus.declare_token(self.keys.live(self.name))
         self.state = "running"

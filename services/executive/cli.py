@@ -88,7 +88,7 @@ def _stop(args) -> int:
     from services.common.client import with_bus
 
     async def run(bus) -> int:
-        bus.publish(bus.keys.service("executive", "stop"), StopRequest(reason=args.reason[:200]))
+        bus.publish(bus.keys.service("executive", "stop"), StopRequest(reason=args.reason[:200]), lane="safety")
         await asyncio.sleep(0.1)  # let the put leave before the session closes
         print("stop sent")
         return 0

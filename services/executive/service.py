@@ -72,7 +72,7 @@ class ExecutiveService(Service):
         self.pub_outcome = bus.publisher(k.service("executive", "outcome"), BehaviourOutcome)
         self.pub_click_status = bus.publisher(k.service("executive", "click", "status"), ClickStatus)
         self.pub_request = bus.publisher(k.click_request, ClickRequest)
-        self.pub_stop = bus.publisher(k.base_gate_stop(GATE_MONITOR), BaseStop)
+        self.pub_stop = bus.publisher(k.base_gate_stop(GATE_MONITOR), BaseStop, lane="safety")
         self.pub_listen = bus.publisher(k.interface_listen, ListenCmd)
         self._listening: bool | None = None
         # inputs

@@ -92,7 +92,7 @@ class InterfaceService(Service):
         self.pub_state = bus.publisher(k.interface_state, InterfaceState)
         self.pub_spot = bus.publisher(k.interface_spot, SpotObservation)
         self.pub_faces = bus.publisher(k.interface_faces, Faces)
-        self.pub_pantilt = bus.publisher(k.pantilt_cmd, PanTiltCmd)
+        self.pub_pantilt = bus.publisher(k.pantilt_cmd, PanTiltCmd, lane="control")
         self.pantilt = bus.subscribe(k.pantilt_state, PanTiltState, Latest())
         self.odom = bus.subscribe(k.base_odom, Odometry, Latest())
         bus.subscribe(k.click_in, Click, Fifo(64), self._on_client_click)

@@ -83,9 +83,9 @@ class ArmIO:
         self.plate = bus.subscribe(k.forceplate_wrench, ForcePlateWrench, Latest(), on_plate, max_age_s=age)
         self.ir = bus.subscribe(k.palm_ir, PalmIR, Latest(), max_age_s=age)
         self.estop = bus.subscribe(k.estop_state, EStopState, Latest())
-        self.pub_arm = bus.publisher(k.arm_cmd, ArmCmd)
-        self.pub_grip = bus.publisher(k.gripper_cmd, GripperCmd)
-        self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd)
+        self.pub_arm = bus.publisher(k.arm_cmd, ArmCmd, lane="control")
+        self.pub_grip = bus.publisher(k.gripper_cmd, GripperCmd, lane="control")
+        self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd, lane="control")
         self.tick_s = 1.0 / m.rate_hz  # the control ticks' period in robot time (EMA), kept across actions
         self.tick_max_s = 0.0
 
@@ -95,6 +95,7 @@ class ArmIO:
             a, g, z = self.arm.fresh(), self.gripper.fresh(), self.zen.fresh()
             f, p, ir = self.fingers.fresh(), self.plate.fresh(), self.ir.fresh()
         except StaleInput as exc:
+            self.log.warning("stopping on a stale input: %s", exc)  # with its detail: where the time went
             raise Abort("stale_input", exc.reason) from None
         return Snapshot(self.clock.now(), np.asarray(a.positions_rad, float), float(z.height_m), float(g.aperture_m),
                         float(g.velocity_mps), _vec(f.left), _vec(f.right), bool(ir.blocked), _wrench6(p.wrench))

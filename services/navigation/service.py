@@ -71,7 +71,7 @@ class NavigationService(Service):
         self.gate = BaseGate(dict(cfg.gate.sources), cfg.gate.source_timeout_s,
                              rd.base.max_speed_mps, rd.base.max_yaw_rate_radps)
         k, bus = self.keys, self.bus
-        self.pub_cmd = bus.publisher(k.base_cmd_vel, BaseCmdVel)
+        self.pub_cmd = bus.publisher(k.base_cmd_vel, BaseCmdVel, lane="control")
         self.pub_status = bus.publisher(k.base_gate_status, BaseGateStatus)
         self.lease: Lease | None = None
         self.last: GateOutput | None = None
@@ -83,8 +83,8 @@ class NavigationService(Service):
         self._odom = bus.subscribe(k.base_odom, Odometry, Latest(), max_age_s=cfg.motion.odom_max_age_s)
         self._zen = bus.subscribe(k.zenither_state, ZenitherState, Latest(), max_age_s=0.5)
         self._tilt = bus.subscribe(k.tilt_state, TiltState, Latest(), max_age_s=0.5)
-        self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd)
-        self.pub_tilt = bus.publisher(k.tilt_cmd, TiltCmd)
+        self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd, lane="control")
+        self.pub_tilt = bus.publisher(k.tilt_cmd, TiltCmd, lane="control")
         self.screen = SafetyScreen(cfg.screen, rd)
         self.screen_errors = 0  # laser lines the screen failed on (each one a stop)
         self.robot = rd

@@ -112,8 +112,8 @@ class PerceptionService(Service):
         self.lease: Lease | None = None
         self.estop = EStopWatch(bus)
         self.lines_rejected = 0
-        self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd)
-        self.pub_tilt = bus.publisher(k.tilt_cmd, TiltCmd)
+        self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd, lane="control")
+        self.pub_tilt = bus.publisher(k.tilt_cmd, TiltCmd, lane="control")
         self.pub_scan = bus.publisher(k.service("perception", "scan"), ScanResult)
         self.scans: collections.OrderedDict[str, CachedScan] = collections.OrderedDict()
         self.scan_server = ActionServer(bus, PERCEPTION_SCAN, self._scan)

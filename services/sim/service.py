@@ -142,20 +142,20 @@ class SimService(Service):
         self.world.d.time = resumed
         self.log.info("scenario %s (seed %d), speed %s", self.world.scenario.name, self.world.scenario.seed, cfg.speed)
         k, bus = self.keys, self.bus
-        self.pub_clock = bus.publisher(k.sim_clock, Clock)
-        self.pub_odom = bus.publisher(k.base_odom, Odometry)
-        self.pub_zen = bus.publisher(k.zenither_state, ZenitherState)
-        self.pub_tilt = bus.publisher(k.tilt_state, TiltState)
-        self.pub_arm = bus.publisher(k.arm_state, ArmState)
-        self.pub_grip = bus.publisher(k.gripper_state, GripperState)
-        self.pub_pt = bus.publisher(k.pantilt_state, PanTiltState)
-        self.pub_fingers = bus.publisher(k.fingers_wrench, FingerWrenches)
-        self.pub_plate = bus.publisher(k.forceplate_wrench, ForcePlateWrench)
-        self.pub_ir = bus.publisher(k.palm_ir, PalmIR)
+        self.pub_clock = bus.publisher(k.sim_clock, Clock, lane="control")
+        self.pub_odom = bus.publisher(k.base_odom, Odometry, lane="control")
+        self.pub_zen = bus.publisher(k.zenither_state, ZenitherState, lane="control")
+        self.pub_tilt = bus.publisher(k.tilt_state, TiltState, lane="control")
+        self.pub_arm = bus.publisher(k.arm_state, ArmState, lane="control")
+        self.pub_grip = bus.publisher(k.gripper_state, GripperState, lane="control")
+        self.pub_pt = bus.publisher(k.pantilt_state, PanTiltState, lane="control")
+        self.pub_fingers = bus.publisher(k.fingers_wrench, FingerWrenches, lane="control")
+        self.pub_plate = bus.publisher(k.forceplate_wrench, ForcePlateWrench, lane="control")
+        self.pub_ir = bus.publisher(k.palm_ir, PalmIR, lane="control")
         self.pub_laser = bus.publisher(k.laser_scan, LaserScan)
-        self.pub_estop = bus.publisher(k.estop_state, EStopState)
+        self.pub_estop = bus.publisher(k.estop_state, EStopState, lane="safety")
         self.pub_truth = bus.publisher(k.sim_truth("state"), Truth)
-        self.pub_cams = {name: bus.publisher(k.camera_image(name), Image) for name in cfg.cameras}
+        self.pub_cams = {name: bus.publisher(k.camera_image(name), Image, lane="bulk") for name in cfg.cameras}
         # renders run in their own thread (its GL contexts); the loop only copies the state
         self.renders = RenderThread(self.world.rd, cfg.engine.cameras)
         self._cams_rendering: set[str] = set()

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 
 from schemas.common import Ack, Heartbeat
 from schemas.hw import (
@@ -143,8 +144,20 @@ async def test_zenither_cameras_on_demand_and_reset(router, namespace):
         reached = await zen.wait_for(lambda z: abs(z.height_m - 0.6) < 0.01 and not z.moving, 20)
         assert reached.target_m == 0.6
         hb0 = await heartbeat(bus, "sim")
+        # the lanes (services.common.bus.LANES): control samples outrank camera frames on every link
+        priorities: dict[str, set] = {}
+        raw = [bus.session.declare_subscriber(key, zenoh.handlers.Callback(
+            lambda smp: priorities.setdefault(str(smp.key_expr), set()).add(str(smp.priority)), indirect=False))
+            for key in (bus.keys.arm_state, bus.keys.sim_clock, bus.keys.estop_state, bus.keys.camera_image("omni"))]
         cams = bus.subscribe(bus.keys.camera_image("omni"), Image, Latest())
         img = await cams.get(timeout=20)
+        await bus.clock.sleep(1.1)  # the estop's state is published at 1 Hz
+        for sub in raw:
+            sub.undeclare()
+        assert priorities == {bus.keys.arm_state: {str(zenoh.Priority.INTERACTIVE_HIGH)},
+                              bus.keys.sim_clock: {str(zenoh.Priority.INTERACTIVE_HIGH)},
+                              bus.keys.estop_state: {str(zenoh.Priority.REAL_TIME)},
+                              bus.keys.camera_image("omni"): {str(zenoh.Priority.DATA_LOW)}}, priorities
         arr = img.to_array()
         assert arr.shape == (img.height, img.width, 3) and arr.std() > 5, "a rendered image has content"
         assert img.T_camera_in_base.shape == (4, 4) and img.intrinsics.fx > 0
