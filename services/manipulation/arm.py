@@ -24,7 +24,9 @@ from schemas.hw import (
 )
 from schemas.common import Header
 from schemas.manipulation import ArmMonitorEvent
+from services.common.aio import within
 from services.common.bus import Latest, StaleInput
+from services.common.clock import backstop_s
 from services.common.lease import Lease, LeaseRefused
 from services.common.robot import RobotDescription
 from services.manipulation.config import ManipulationConfig
@@ -88,14 +90,17 @@ class ArmIO:
         self.pub_zen = bus.publisher(k.zenither_cmd, ZenitherCmd, lane="control")
         self.tick_s = 1.0 / m.rate_hz  # the control ticks' period in robot time (EMA), kept across actions
         self.tick_max_s = 0.0
+        self.stale_rides = 0  # motions that a stale input stopped and that went on once it was fresh (`stale_grace_s`)
 
-    def snapshot(self) -> Snapshot:
-        """Fresh readings or `Abort("stale_input")`."""
+    def snapshot(self, log_stale: bool = True) -> Snapshot:
+        """Fresh readings or `Abort("stale_input")` (logged with where the time went, unless
+        ``log_stale`` is False)."""
         try:
             a, g, z = self.arm.fresh(), self.gripper.fresh(), self.zen.fresh()
             f, p, ir = self.fingers.fresh(), self.plate.fresh(), self.ir.fresh()
         except StaleInput as exc:
-            self.log.warning("stopping on a stale input: %s", exc)  # with its detail: where the time went
+            if log_stale:
+                self.log.warning("stale input: %s", exc)  # with its detail: where the time went
             raise Abort("stale_input", exc.reason) from None
         return Snapshot(self.clock.now(), np.asarray(a.positions_rad, float), float(z.height_m), float(g.aperture_m),
                         float(g.velocity_mps), _vec(f.left), _vec(f.right), bool(ir.blocked), _wrench6(p.wrench))
@@ -273,7 +278,42 @@ class ArmSession:
         except Abort as exc:
             self.hold_arm()
             exc.step = step
+            if exc.outcome == "stale_input" and self.io.cfg.motion.stale_grace_s > 0:
+                return await self._ride_out_stale(step, exc)
             raise
+
+    async def _ride_out_stale(self, step: str, first: Abort) -> Snapshot:
+        """A stale input has stopped the arm (`hold_arm`: it holds where its last state put it).
+        Wait up to ``motion.stale_grace_s`` (robot time; a wall backstop for a frozen clock) for
+        every input to be fresh again, checking collision, estop and lease as every tick does;
+        then the motion goes on from where the arm is. Not fresh in time: `first` is raised
+        (the action fails with ``stale_input``, as it did at once before session 22)."""
+        io = self.io
+        grace = io.cfg.motion.stale_grace_s
+        t0 = io.clock.now()
+        io.log.warning("%s: %s: the arm holds; waiting up to %.2f s (robot time) for fresh input", step, first.reason, grace)
+
+        async def fresh_again() -> Snapshot | None:
+            while io.clock.now() - t0 <= grace:
+                await io.clock.sleep(1.0 / io.cfg.motion.rate_hz)
+                self.check(step)
+                try:
+                    return io.snapshot(log_stale=False)
+                except Abort as exc:
+                    if exc.outcome != "stale_input":
+                        raise
+            return None
+
+        try:
+            s = await within(fresh_again(), backstop_s(grace))
+        except TimeoutError:
+            s = None
+        if s is None:
+            raise first
+        io.stale_rides += 1
+        io.log.info("%s: every input fresh again after %.2f s (robot time): the motion goes on (%d such holds so far)",
+                    step, io.clock.now() - t0, io.stale_rides)
+        return s
 
     async def move_joints(self, q_rad, step: str, speed_radps: float | None = None, expect_contact: bool = False,
                           record: Callable[[Snapshot], None] | None = None, min_s: float = 0.3) -> Snapshot:

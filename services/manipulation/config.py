@@ -313,6 +313,12 @@ class MotionConfig(_Frozen):
     carriage_timeout_s: float = Field(10.0, gt=0, description="robot seconds for the carriage to reach its height")
     lease_ttl_s: float = Field(2.0, gt=0, description="the arm / gripper / zenither leases held during an action")
     state_max_age_s: float = Field(0.2, gt=0, description="arm, gripper and zenither state older than this stops the arm")
+    stale_grace_s: float = Field(0.5, ge=0, description=(
+        "not in the papers: a stale input (past its bound: `state_max_age_s`, `monitor.sensor_max_age_s`) stops the "
+        "arm at once (it holds where its last state put it), and the action waits this long (robot time) for every "
+        "input to be fresh again before it fails with stale_input; fresh in time, the motion goes on. 0: fail at once "
+        "(before session 22). Whole-stack tests under load lost 0.1-0.3 s of one stream now and then (CI's demo: "
+        "the arm's state 0.21 s old; a touch: the fingers' wrench 0.30 s old) and failed the whole behaviour"))
     stow_q_rad: tuple[float, ...] = Field(_ARM.q_home_rad, description="the driving pose (robot description's home)")
     stowed_tolerance_rad: float = Field(0.05, gt=0, description="every joint within this of stow_q_rad: the arm is stowed "
                                         "(GripperStatus.arm_stowed)")

@@ -18,7 +18,7 @@ import pytest
 from schemas.common import Header, Wrench
 from schemas.hw import ForcePlateWrench
 from services.common.robot import RobotDescription
-from services.manipulation.arm import ArmSession, Snapshot, finger_yaw_of
+from services.manipulation.arm import Abort, ArmSession, Snapshot, finger_yaw_of
 from services.manipulation.config import ManipulationConfig
 from services.manipulation.kinematics import fingertips_in_base, solve_overhead
 from services.manipulation.monitor import CollisionMonitor, FingerJumpMonitor, ForcePlateMonitor, ForcePlateTable
@@ -90,7 +90,12 @@ class FakeIO:
         """The arm state subscription's latest sample (ArmIO.arm.latest)."""
         return SimpleNamespace(latest=SimpleNamespace(positions_rad=self.arm_sim.q.copy()))
 
-    def snapshot(self) -> Snapshot:
+    stale_between: tuple[float, float] = (math.inf, math.inf)  # robot seconds during which an input is stale
+    stale_rides = 0
+
+    def snapshot(self, log_stale: bool = True) -> Snapshot:
+        if self.stale_between[0] <= self.clock.now() < self.stale_between[1]:
+            raise Abort("stale_input", "test/hw/fingers/wrench is stale")
         return Snapshot(self.clock.now(), self.arm_sim.q.copy(), CARRIAGE_M, RD.gripper.max_aperture_m, 0.0,
                         np.zeros(6), np.zeros(6), False, WEIGHT.copy())
 
@@ -165,3 +170,59 @@ def test_a_line_from_a_tilted_hand_moves_onto_the_line_smoothly_first():
     # and the line ends on its pose: the last link vertical again
     assert float(np.max(np.abs(io.arm_sim.q[3] - solve_overhead(
         tips[:2], float(tips[2]) + 0.05, finger_yaw_of(q0), CARRIAGE_M, RD).q_rad[3]))) < 0.02
+
+
+def _move_with_a_stale_input(stale_s: float, grace_s: float):
+    """A 0.3 rad joint move with an input stale for ``stale_s`` from 0.5 s into it."""
+    q0 = _overhead_q()
+    io, sess = _session(q0)
+    io.cfg = CFG.model_copy(update={"motion": CFG.motion.model_copy(update={"stale_grace_s": grace_s})})
+    q1 = q0 + np.array([0.3, 0.0, 0.0, 0.0, 0.0])
+    started = []
+
+    async def run():
+        await sess.tare_at_rest("test")  # the move's own tare first, so the window is inside the motion
+        io.stale_between = (io.clock.now() + 0.5, io.clock.now() + 0.5 + stale_s)
+        started.append(io.clock.now())
+        return await sess.move_joints(q1, "test")
+
+    return io, sess, q1, run, started
+
+
+def test_an_input_stale_for_less_than_the_grace_holds_the_arm_then_the_motion_goes_on():
+    io, sess, q1, run, _ = _move_with_a_stale_input(0.3, 0.5)
+    sess.lease = SimpleNamespace(id=lambda actuator: "lease-1", lost=asyncio.Event())
+    track: list[tuple[float, np.ndarray]] = []
+    step = io.arm_sim.step
+
+    def tracked(dt):
+        step(dt)
+        track.append((io.arm_sim.t, io.arm_sim.q.copy()))
+
+    io.arm_sim.step = tracked
+    s = asyncio.run(run())
+    assert np.max(np.abs(s.q_rad - q1)) < CFG.motion.at_target_rad
+    assert io.stale_rides == 1
+    # the stop: a hold where the arm was, and it stood still while the input was stale
+    t0, t1 = io.stale_between
+    during = np.array([q for t, q in track if t0 + 0.05 <= t < t1])
+    assert len(during) > 10 and np.max(np.ptp(during, axis=0)) < 1e-6, np.ptp(during, axis=0)
+    before = np.array([q for t, q in track if t0 - 0.2 <= t < t0])
+    assert np.max(np.ptp(before, axis=0)) > 1e-3  # ... while it was moving before
+
+
+def test_an_input_stale_past_the_grace_fails_the_motion_with_stale_input():
+    io, sess, q1, run, _ = _move_with_a_stale_input(2.0, 0.5)
+    with pytest.raises(Abort) as err:
+        asyncio.run(run())
+    assert err.value.outcome == "stale_input" and err.value.step == "test"
+    assert io.stale_between[0] + 0.5 <= io.clock.now() < io.stale_between[0] + 0.7  # it waited the grace, no more
+    assert io.stale_rides == 0
+
+
+def test_without_a_grace_a_stale_input_fails_at_once():
+    io, sess, q1, run, _ = _move_with_a_stale_input(0.3, 0.0)
+    with pytest.raises(Abort) as err:
+        asyncio.run(run())
+    assert err.value.outcome == "stale_input"
+    assert io.clock.now() < io.stale_between[0] + 0.05
