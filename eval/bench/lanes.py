@@ -31,7 +31,6 @@ import asyncio
 import os
 import subprocess
 import sys
-import threading
 import time
 from typing import Any
 
@@ -87,7 +86,7 @@ async def _publish_main(endpoint: str, ns: str, mode: str, seconds: float) -> No
                 pub_frame.put(Frame(header=Header(stamp_s=n_frame / FRAME_HZ), seq=n_frame, data=payload))
                 n_frame += 1
             await asyncio.sleep(0.002)
-        pub_state.put(State(header=Header(stamp_s=-1.0), seq=-n_state))  # the end, and how many were sent
+        print(n_state, flush=True)  # how many were sent (stdout: a sample saying so could be dropped too)
         await asyncio.sleep(0.5)
 
 
@@ -98,7 +97,7 @@ class _Starved:
         self.frames = 0
         self.sent: int | None = None
         self.t_first: float | None = None
-        self.done = threading.Event()
+        self.last_arrival = time.monotonic()
         self.stall_s = stall_s
         import zenoh
 
@@ -108,11 +107,7 @@ class _Starved:
 
     def _on_state(self, sample: Any) -> None:
         msg = decode(State, bytes(sample.payload.to_bytes()))
-        if msg.seq < 0 or msg.header.stamp_s < 0:
-            self.sent = -msg.seq
-            self.done.set()
-            return
-        now = time.monotonic()
+        now = self.last_arrival = time.monotonic()
         if self.t_first is None and msg.seq == 0:
             self.t_first = now
         self.states.append((msg.seq, now))
@@ -165,12 +160,14 @@ async def _measure(args: argparse.Namespace) -> dict:
                 st = _Starved(sub_session, ns, args.stall_ms / 1e3)
                 proc = subprocess.Popen([sys.executable, "-m", "eval.bench.lanes", "--publish", endpoint, "--ns", ns,
                                          "--mode", mode, "--seconds", str(args.seconds)],
-                                        env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                                        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
                 try:
-                    ok = await asyncio.to_thread(st.done.wait, args.seconds + 30.0)
-                    if not ok:
-                        raise RuntimeError(f"the publisher ({mode}) never said it was done: "
-                                           f"{proc.stderr.read(2000).decode(errors='replace') if proc.poll() is not None else 'still running'}")
+                    out, err = await asyncio.to_thread(proc.communicate, None, args.seconds + 60.0)
+                    if proc.returncode != 0 or not out.strip():
+                        raise RuntimeError(f"the publisher ({mode}) failed: {err.decode(errors='replace')[-2000:]}")
+                    st.sent = int(out.split()[-1])
+                    while time.monotonic() - st.last_arrival < 2.0:  # what is still in flight arrives
+                        await asyncio.sleep(0.2)
                     per_mode[mode].append(_figures(st, args.seconds))
                 finally:
                     st.close()
