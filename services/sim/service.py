@@ -237,6 +237,11 @@ class SimService(Service):
 
     async def _on_lease(self, req):
         rep = self.leases.request(req, self.world.time_s, time.monotonic())
+        if rep.granted and req.holder in self._alive_at:
+            # a granted request is the holder heard from: its beats' last time may be from a lease it let go of
+            # long ago (every re-acquire after 0.1 s idle paused its actuators until its first new beat came in:
+            # "not heard from for 3.99 s" at each of perception's scans)
+            self._alive_at[req.holder] = time.monotonic()
         if req.op == "release" and rep.granted:
             self._hold(req.actuator)  # a released actuator stays where it is
         if rep.granted and req.op == "acquire":

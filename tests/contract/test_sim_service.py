@@ -134,6 +134,28 @@ async def test_one_owner_per_actuator(router, namespace):
         assert abs(after.pose.x_m - x) < 0.01
 
 
+async def test_a_holder_that_takes_a_lease_again_is_not_paused_as_silent(router, namespace):
+    """The driver pauses the actuators of a holder whose `LeaseAlive` beats stopped (a frozen
+    process). A holder that let its leases go (its beats stop with them) and asks again later is
+    heard from by asking: before session 22 the driver took the last beat of its previous lease as
+    its last sign of life and paused its actuators at each new lease until its first new beat came
+    in (241 of the 244 pauses of a manipulation bench)."""
+    async with router.bus(namespace) as bus, \
+            ServiceUnderTest("sim", router, namespace, config={"speed": "max"}, **SIM) as sim:
+        bus.clock = RobotClock(bus)
+        zen = bus.subscribe(bus.keys.zenither_state, ZenitherState, Latest())
+        await zen.get(timeout=10)
+        for height_m in (0.5, 0.6, 0.5):
+            async with Lease(bus, bus.clock, "manipulation", ["zenither"]) as lease:
+                bus.publish(bus.keys.zenither_cmd, ZenitherCmd(height_m=height_m, lease_id=lease.id("zenither")))
+                await zen.wait_for(lambda z: abs(z.height_m - height_m) < 0.01, 20)
+            t_idle = time.monotonic()
+            await zen.wait_for(lambda z: time.monotonic() > t_idle + 0.3, 1000)  # idle past the beats' 0.1 s bound (wall; at speed max that is seconds of robot time)
+        out = sim.read_output()
+        assert "lease on zenither granted to manipulation" in out
+        assert "lease holder manipulation not heard from" not in out, out[-2000:]
+
+
 async def test_zenither_cameras_on_demand_and_reset(router, namespace):
     async with router.bus(namespace) as bus, ServiceUnderTest("sim", router, namespace, config={"speed": "max"}, **SIM):
         zen = bus.subscribe(bus.keys.zenither_state, ZenitherState, Latest())
