@@ -26,7 +26,8 @@ IO = ServiceIO(
         Port("hw/estop/release", EStopRelease, "fifo(16)", doc="the only release of the estop latch (the operator's key)"),
         Port("sim/laser_pointer", LaserPointerCmd, "fifo(16)", doc="the simulated user's laser pointer"),
         Port("*/lease_alive", LeaseAlive, "fifo(256)", doc="lease holders' alive beats (50 Hz wall): a holder silent for "
-             "`lease_alive_timeout_s` (0.1 s wall) has its zenither / tilt / arm / pan-tilt motion paused until heard again"),
+             "`lease_alive_timeout_s` (0.1 s wall) has its zenither / tilt / arm / pan-tilt motion paused until heard again "
+             "(a granted lease request counts as heard from)"),
     ),
     outputs=(
         Port("sim/clock", Clock, doc="sim time and the measured real-time factor, 100 Hz; never goes back (a reset keeps "
