@@ -273,6 +273,11 @@ class ArmSession:
         self.motion_tick_max_s = max(self.motion_tick_max_s, dt)
         self.step = step
         self.check(step)
+        return await self.fresh_snapshot(step)
+
+    async def fresh_snapshot(self, step: str) -> Snapshot:
+        """`ArmIO.snapshot`, a stale input ridden out as every tick does (`_ride_out_stale`):
+        for a step's reading between motions (the eye-in-hand grasp's after its segmentation)."""
         try:
             return self.io.snapshot()
         except Abort as exc:

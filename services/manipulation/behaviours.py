@@ -242,7 +242,7 @@ class Behaviours:
                                   f"{100 * e.max_shift_m:.0f} cm, eye_in_hand.max_shift_m)", "segment")
         yaw = float((rep.major_axis_yaw_rad + math.pi / 2) % math.pi)  # the fingers close across the major axis
         ws, g = cfg.workspace, cfg.grasp
-        s = self.svc.io.snapshot()
+        s = await sess.fresh_snapshot("segment")  # a stale input here failed a pill's grasp (session 22's bench)
         tips_z = float(s.tips_m(rd)[2])
         try:
             workspace_check(xy, plan.carriage_m, rd, ws.radius_min_m, ws.radius_max_m, ws.half_angle_deg)

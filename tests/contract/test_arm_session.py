@@ -226,3 +226,16 @@ def test_without_a_grace_a_stale_input_fails_at_once():
         asyncio.run(run())
     assert err.value.outcome == "stale_input"
     assert io.clock.now() < io.stale_between[0] + 0.05
+
+
+def test_a_steps_reading_between_motions_rides_out_a_stale_input_too():
+    q0 = _overhead_q()
+    io, sess = _session(q0)
+    io.stale_between = (0.0, 0.2)  # stale from the start, for 0.2 s of robot time (the grace is 0.5 s)
+    s = asyncio.run(sess.fresh_snapshot("segment"))
+    assert io.clock.now() >= 0.2 and io.stale_rides == 1
+    assert np.max(np.abs(s.q_rad - q0)) < 1e-9
+    io.stale_between = (io.clock.now(), io.clock.now() + 2.0)  # past the grace: stale_input, at that step
+    with pytest.raises(Abort) as err:
+        asyncio.run(sess.fresh_snapshot("segment"))
+    assert err.value.outcome == "stale_input" and err.value.step == "segment"
