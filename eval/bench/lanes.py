@@ -86,7 +86,7 @@ async def _publish_main(endpoint: str, ns: str, mode: str, seconds: float) -> No
                 pub_frame.put(Frame(header=Header(stamp_s=n_frame / FRAME_HZ), seq=n_frame, data=payload))
                 n_frame += 1
             await asyncio.sleep(0.002)
-        print(n_state, flush=True)  # how many were sent (stdout: a sample saying so could be dropped too)
+        print(n_state, n_frame, flush=True)  # how many were sent (stdout: a sample saying so could be dropped too)
         await asyncio.sleep(0.5)
 
 
@@ -95,7 +95,8 @@ class _Starved:
     def __init__(self, session: Any, ns: str, stall_s: float):
         self.states: list[tuple[int, float]] = []  # (seq, arrival monotonic)
         self.frames = 0
-        self.sent: int | None = None
+        self.sent: int | None = None  # states and frames the publisher sent (its stdout)
+        self.frames_sent = 0
         self.t_first: float | None = None
         self.last_arrival = time.monotonic()
         self.stall_s = stall_s
@@ -121,12 +122,12 @@ class _Starved:
             s.undeclare()
 
 
-def _figures(st: _Starved, seconds: float) -> dict:
+def _figures(st: _Starved) -> dict:
     sent = st.sent or 0
     seqs = sorted({s for s, _ in st.states})
     got = len(seqs)
     holes = np.diff([-1] + seqs + [sent]) if sent else np.array([1])
-    longest_hole_s = float((holes.max() - 0) / STATE_HZ) if len(holes) else float("nan")
+    longest_hole_s = float(holes.max() / STATE_HZ)
     # latency: arrival minus the send schedule (the publisher sends seq n at n / STATE_HZ after its start,
     # and seq 0's arrival anchors the schedule)
     lat = []
@@ -138,7 +139,7 @@ def _figures(st: _Starved, seconds: float) -> dict:
         "longest_state_hole_ms": round(1e3 * longest_hole_s, 1),
         "holes_over_bound": int(np.sum(holes / STATE_HZ > STATE_BOUND_S)) if sent else 0,
         "state_latency_p99_ms": round(float(np.percentile(lat, 99)) * 1e3, 1) if lat else float("nan"),
-        "frames_sent": int(seconds * FRAME_HZ), "frames_received": st.frames,
+        "frames_sent": st.frames_sent, "frames_received": st.frames,
     }
 
 
@@ -165,10 +166,10 @@ async def _measure(args: argparse.Namespace) -> dict:
                     out, err = await asyncio.to_thread(proc.communicate, None, args.seconds + 60.0)
                     if proc.returncode != 0 or not out.strip():
                         raise RuntimeError(f"the publisher ({mode}) failed: {err.decode(errors='replace')[-2000:]}")
-                    st.sent = int(out.split()[-1])
+                    st.sent, st.frames_sent = (int(v) for v in out.split()[-2:])
                     while time.monotonic() - st.last_arrival < 2.0:  # what is still in flight arrives
                         await asyncio.sleep(0.2)
-                    per_mode[mode].append(_figures(st, args.seconds))
+                    per_mode[mode].append(_figures(st))
                 finally:
                     st.close()
                     proc.wait(30)

@@ -330,8 +330,7 @@ class Subscription(Generic[M]):
         decoded and since the robot clock last ticked (samples that stopped arriving, vs a clock
         that ran on while this process's loop was held up), and how many were received."""
         now = time.monotonic()
-        clock = getattr(self.bus, "clock", None)
-        tick = getattr(clock, "last_tick_wall", None)
+        tick = self.bus.clock.last_tick_wall if self.bus.clock is not None else None
         parts = [f"{self.received} received"]
         if self.latest_arrival_wall is not None:
             parts.append(f"the latest decoded {now - self.latest_arrival_wall:.2f} s ago (wall)")
@@ -442,7 +441,6 @@ class Publisher(Generic[M]):
         self.bus = bus
         self.key = key
         self.model = model
-        self.lane = lane
         kwargs: dict[str, Any] = {"encoding": zenoh.Encoding(model.zenoh_encoding()), "priority": LANES[lane]}
         if block:  # events a client waits for (statuses, clicks): wait for room on the link, never drop
             kwargs["congestion_control"] = zenoh.CongestionControl.BLOCK
